@@ -1,0 +1,37 @@
+# DronePaint ground station. Every target sets up .venv first (idempotent, quick when done).
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test test-all bench lint setup clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@$(PY) -m pip install -q --upgrade pip
+	@# torch first: the CPU build on disk (other versions pull gigabytes of CUDA)
+	@$(PY) -m pip install -q "torch==2.13.0"
+	@$(PY) -m pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/dronepaint demo --out out/demo
+
+test: $(STAMP)
+	@bash tools/ensure_chromium.sh
+	$(PY) -m pytest -q
+
+test-all: $(STAMP)
+	@bash tools/ensure_chromium.sh
+	$(PY) -m pytest -q -m 'not hardware'
+
+bench: $(STAMP)
+	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf $(VENV) out .pytest_cache
