@@ -1,0 +1,150 @@
+"""Readers for labelled landmark CSVs in the layouts of `../shared/data/gestures` (see its README).
+
+Every reader returns a `LandmarkSet` whose `points` are (N, 21, 3) in *isotropic* image units
+(proportional to pixels on both axes, v down; z NaN where the file has none), which is what
+`gesture.features` expects. The layouts, recognized from the header:
+
+- with `img_w`, `img_h` (hagrid512_landmarks_trainval): normalized x, y, z -> x*w, y*h, z*w;
+- with `z0` but no image size (hagrid_landmarks_train): the aspect ratio is unknown; rows are
+  scaled as the common 512x683 portrait HaGRID frame and flagged `aspect_known=False` (training
+  augments their aspect ratio);
+- without `z0` (kazuhito_format_keypoints): 2-D wrist-relative rows of a mirrored webcam frame,
+  already isotropic; z is NaN. Mirroring does not matter (features canonicalize chirality).
+
+Labels come from `label8`; empty or `none...` (e.g. "none(fist)") is the negative class `none`.
+Groups (for person-disjoint splits): `user_id` where present, else `author`, else the file name.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gesture.errors import LandmarkError, SourceError
+
+CLASSES: tuple[str, ...] = ("none", "one", "two", "three", "four", "five", "okay", "rock",
+                            "thumbs up")
+ASSUMED_HAGRID_SIZE_PX = (512, 683)  # width, height of the usual HaGRID-512 portrait frame
+DATA_FILES = ("hagrid_landmarks_train.csv", "hagrid512_landmarks_trainval.csv",
+              "kazuhito_format_keypoints.csv")
+
+
+@dataclass(frozen=True, eq=False)
+class LandmarkSet:
+    """Labelled hands. points: (N, 21, 3) isotropic image units, v down, z NaN if unknown."""
+
+    points: np.ndarray
+    labels: np.ndarray        # (N,) str, members of CLASSES
+    source: np.ndarray        # (N,) str, file name
+    group: np.ndarray         # (N,) str, person / author / user id ("" if unknown)
+    split: np.ndarray         # (N,) str, the file's own split column ("" if none)
+    aspect_known: np.ndarray  # (N,) bool
+    orig_label: np.ndarray    # (N,) str, the source's own label
+
+    def __len__(self) -> int:
+        return int(self.labels.shape[0])
+
+    def label_idx(self) -> np.ndarray:
+        lookup = {c: i for i, c in enumerate(CLASSES)}
+        return np.array([lookup[s] for s in self.labels], dtype=np.int64)
+
+    def subset(self, mask: np.ndarray) -> LandmarkSet:
+        return LandmarkSet(*(getattr(self, f)[mask] for f in (
+            "points", "labels", "source", "group", "split", "aspect_known", "orig_label")))
+
+    @staticmethod
+    def concat(sets: Sequence[LandmarkSet]) -> LandmarkSet:
+        fields = ("points", "labels", "source", "group", "split", "aspect_known", "orig_label")
+        return LandmarkSet(*(np.concatenate([getattr(s, f) for s in sets]) for f in fields))
+
+
+def normalize_label(raw: str, where: str) -> str:
+    lab = raw.strip().lower()
+    if lab == "" or lab.startswith("none"):
+        return "none"
+    if lab == "thumbs_up":
+        lab = "thumbs up"
+    if lab not in CLASSES:
+        raise LandmarkError(f"{where}: unknown label8 {raw!r} (expected one of {list(CLASSES)})")
+    return lab
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def read_landmark_csv(path: str | Path) -> LandmarkSet:
+    """Read one CSV in any of the shared layouts (see module docstring)."""
+    path = Path(path)
+    try:
+        f = open(path, newline="")  # noqa: SIM115 - closed by the `with` below
+    except OSError as exc:
+        raise SourceError(f"cannot open landmark CSV {path}: {exc.strerror}") from exc
+    with f:
+        reader = csv.DictReader(f)
+        header = reader.fieldnames or []
+        cols = set(header)
+        need = ["label8"] + [f"{a}{i}" for i in range(21) for a in "xy"]
+        missing = [c for c in need if c not in cols]
+        if missing:
+            raise LandmarkError(f"{path}: missing column(s) {missing[:6]}"
+                                f"{' ...' if len(missing) > 6 else ''}; "
+                                "need label8, x0,y0[,z0] .. x20,y20[,z20]")
+        has_z = all(f"z{i}" in cols for i in range(21))
+        has_size = "img_w" in cols and "img_h" in cols
+        xcols = [f"x{i}" for i in range(21)]
+        ycols = [f"y{i}" for i in range(21)]
+        zcols = [f"z{i}" for i in range(21)]
+        pts, labels, groups, splits, origs = [], [], [], [], []
+        for rown, row in enumerate(reader, start=2):
+            where = f"{path.name} line {rown}"
+            try:
+                x = np.array([float(row[c]) for c in xcols])
+                y = np.array([float(row[c]) for c in ycols])
+                z = np.array([float(row[c]) for c in zcols]) if has_z else np.full(21, np.nan)
+                if has_size:
+                    w_px, h_px = float(row["img_w"]), float(row["img_h"])
+                elif has_z:
+                    w_px, h_px = ASSUMED_HAGRID_SIZE_PX
+                else:
+                    w_px = h_px = 1.0
+            except (TypeError, ValueError) as exc:
+                raise LandmarkError(f"{where}: non-numeric landmark value ({exc})") from exc
+            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+                raise LandmarkError(f"{where}: NaN/inf landmark value")
+            pts.append(np.stack([x * w_px, y * h_px, z * w_px], axis=1))
+            labels.append(normalize_label(row.get("label8") or "", where))
+            groups.append(row.get("user_id") or row.get("author") or "")
+            splits.append(row.get("hagrid_split") or "")
+            origs.append(row.get("hagrid_class") or row.get("hagrid_label")
+                         or row.get("orig_label") or "")
+    n = len(labels)
+    if n == 0:
+        raise LandmarkError(f"{path}: no data rows")
+    return LandmarkSet(
+        points=np.array(pts, dtype=np.float64).reshape(n, 21, 3),
+        labels=np.array(labels), source=np.array([path.name] * n),
+        group=np.array(groups), split=np.array(splits),
+        aspect_known=np.full(n, has_size or not has_z), orig_label=np.array(origs))
+
+
+def read_shared_data(folder: str | Path) -> tuple[LandmarkSet, dict[str, str]]:
+    """All three shared CSVs of `folder` concatenated, and {file name: sha256}."""
+    folder = Path(folder)
+    sets, hashes = [], {}
+    for name in DATA_FILES:
+        p = folder / name
+        if not p.is_file():
+            raise SourceError(f"training data file missing: {p}")
+        sets.append(read_landmark_csv(p))
+        hashes[name] = sha256_file(p)
+    return LandmarkSet.concat(sets), hashes

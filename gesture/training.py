@@ -1,0 +1,180 @@
+"""Training the gesture classifier on the shared real datasets (seeded, a minute or two on 1 core).
+
+Validation split (by person where the data allows it):
+- hagrid512_landmarks_trainval: the rows of HaGRID's own `val` split — HaGRID splits by user, so
+  these are people never seen in training ("held-out people");
+- hagrid_landmarks_train: no person ids in the file, so a stratified random 15 % (NOT
+  person-disjoint: said so in the metrics);
+- kazuhito_format_keypoints: per (author, label) the last 20 % of the rows in file order — the
+  recordings are sequential, so this is a later, contiguous stretch of each recording session.
+
+Augmentation (fresh each epoch, on the points before features): small out-of-plane 3-D rotation
+(rows with z), in-plane rotation and scale (the features remove them; kept so the numerics see
+them), anisotropic aspect (wide for rows whose image size is unknown), landmark jitter, random
+mirroring, dropping z. The loss weights every (source, label) cell equally so that no source's
+largest class dominates. Temperature scaling is fitted on the validation split (min NLL).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from gesture.classifier import GestureClassifier, GestureNet
+from gesture.datasets import CLASSES, LandmarkSet
+from gesture.features import features_from_points
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    seed: int = 0
+    epochs: int = 60
+    batch_size: int = 256
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    hidden: tuple[int, int] = (128, 64)
+    dropout: float = 0.1
+    jitter_palm: float = 0.02        # landmark noise, std as a fraction of the palm size
+    tilt_deg: float = 20.0           # out-of-plane rotation range (rows with z)
+    aspect_known: float = 0.08       # +- log-aspect range, rows with a known image size
+    aspect_unknown: float = 0.30     # +- log-aspect range, rows with unknown image size
+    drop_z_p: float = 0.3
+    threads: int = 1
+
+
+def validation_mask(data: LandmarkSet, rng: np.random.Generator) -> np.ndarray:
+    """Boolean mask of validation rows (see module docstring)."""
+    val = np.zeros(len(data), dtype=bool)
+    val |= (data.source == "hagrid512_landmarks_trainval.csv") & (data.split == "val")
+    ht = np.flatnonzero(data.source == "hagrid_landmarks_train.csv")
+    for lab in CLASSES:
+        rows = ht[data.labels[ht] == lab]
+        if len(rows):
+            pick = rng.choice(rows, size=round(0.15 * len(rows)), replace=False)
+            val[pick] = True
+    kz = data.source == "kazuhito_format_keypoints.csv"
+    for author in np.unique(data.group[kz]):
+        for lab in CLASSES:
+            rows = np.flatnonzero(kz & (data.group == author) & (data.labels == lab))
+            if len(rows):
+                val[rows[int(np.floor(0.8 * len(rows))):]] = True
+    return val
+
+
+def augment(points: np.ndarray, aspect_known: np.ndarray, cfg: TrainConfig,
+            rng: np.random.Generator) -> np.ndarray:
+    """A randomly perturbed copy of (N, 21, 3) isotropic points (z may be NaN)."""
+    p = points - points[:, :1]
+    n = p.shape[0]
+    has_z = np.all(np.isfinite(p[..., 2]), axis=1)
+    # out-of-plane tilt (about the image x and y axes) for rows with z
+    ax, ay = np.deg2rad(rng.uniform(-cfg.tilt_deg, cfg.tilt_deg, (2, n)))
+    z = np.where(has_z[:, None], p[..., 2], 0.0)
+    y1 = np.cos(ax)[:, None] * p[..., 1] - np.sin(ax)[:, None] * z
+    z1 = np.sin(ax)[:, None] * p[..., 1] + np.cos(ax)[:, None] * z
+    x2 = np.cos(ay)[:, None] * p[..., 0] + np.sin(ay)[:, None] * z1
+    z2 = -np.sin(ay)[:, None] * p[..., 0] + np.cos(ay)[:, None] * z1
+    p = np.where(has_z[:, None, None], np.stack([x2, y1, z2], axis=2), p)
+    # anisotropic aspect (pixel grid / unknown image size), applied in the image frame
+    rngw = np.where(aspect_known, cfg.aspect_known, cfg.aspect_unknown)
+    a = np.exp(rng.uniform(-1, 1, n) * rngw)
+    p[..., 1] *= a[:, None]
+    # in-plane rotation, scale, mirror
+    th = rng.uniform(-np.pi, np.pi, n)
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    x, y = c * p[..., 0] - s * p[..., 1], s * p[..., 0] + c * p[..., 1]
+    sc = np.exp(rng.uniform(-0.5, 0.5, n))[:, None]
+    mirror = np.where(rng.random(n) < 0.5, -1.0, 1.0)[:, None]
+    p = np.stack([x * sc * mirror, y * sc, p[..., 2] * sc], axis=2)
+    palm = np.linalg.norm(p[:, 9, :2], axis=1)
+    p = p + rng.normal(0, 1, p.shape) * (cfg.jitter_palm * palm)[:, None, None]
+    drop = has_z & (rng.random(n) < cfg.drop_z_p)
+    p[drop, :, 2] = np.nan
+    p[~has_z, :, 2] = np.nan
+    return p
+
+
+def sample_weights(data: LandmarkSet) -> np.ndarray:
+    keys = np.char.add(np.char.add(data.source.astype(str), "|"), data.labels.astype(str))
+    _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    w = 1.0 / counts[inv]
+    return w / w.mean()
+
+
+def fit_temperature(logits: np.ndarray, y: np.ndarray) -> float:
+    """Temperature minimizing the NLL of softmax(logits / T) on held-out rows (grid in log T)."""
+    best_t, best = 1.0, np.inf
+    for t in np.exp(np.linspace(np.log(0.25), np.log(8.0), 121)):
+        z = logits / t
+        z = z - z.max(axis=1, keepdims=True)
+        nll = -np.mean(z[np.arange(len(y)), y] - np.log(np.exp(z).sum(axis=1)))
+        if nll < best:
+            best_t, best = float(t), nll
+    return best_t
+
+
+def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
+          log=None) -> tuple[GestureClassifier, dict]:
+    """Train on ~val rows, calibrate and measure on val rows. Returns (classifier, metrics)."""
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    tr = data.subset(~val)
+    y_tr = torch.from_numpy(tr.label_idx())
+    w_tr = torch.from_numpy(sample_weights(tr)).float()
+    f0 = features_from_points(tr.points)
+    net = GestureNet(hidden=cfg.hidden, dropout=cfg.dropout)
+    net.mean.copy_(torch.from_numpy(f0.mean(axis=0)))
+    net.std.copy_(torch.from_numpy(f0.std(axis=0) + 1e-3))
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps = cfg.epochs * int(np.ceil(len(tr) / cfg.batch_size))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=steps)
+    loss_fn = nn.CrossEntropyLoss(reduction="none")
+    t0 = time.perf_counter()
+    for epoch in range(cfg.epochs):
+        x = torch.from_numpy(features_from_points(augment(tr.points, tr.aspect_known, cfg, rng)))
+        perm = torch.from_numpy(rng.permutation(len(tr)))
+        net.train()
+        total = 0.0
+        for i in range(0, len(tr), cfg.batch_size):
+            b = perm[i:i + cfg.batch_size]
+            loss = (loss_fn(net(x[b]), y_tr[b]) * w_tr[b]).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += float(loss.detach()) * len(b)
+        if log is not None and (epoch % 10 == 9 or epoch == cfg.epochs - 1):
+            log(f"epoch {epoch + 1}/{cfg.epochs} loss {total / len(tr):.4f} "
+                f"({time.perf_counter() - t0:.0f} s)")
+    net.eval()
+    clf = GestureClassifier(net, 1.0)
+    va = data.subset(val)
+    if len(va):
+        logits = clf.logits_from_features(features_from_points(va.points))
+        clf.temperature = fit_temperature(logits, va.label_idx())
+    metrics = evaluate_by_source(clf, va) if len(va) else {}
+    metrics["train_rows"] = len(tr)
+    metrics["val_rows"] = len(va)
+    metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
+    return clf, metrics
+
+
+def evaluate_by_source(clf: GestureClassifier, data: LandmarkSet) -> dict:
+    """Accuracy overall, per source file, per HaGRID-val / webcam author."""
+    pred = np.argmax(clf.probs_from_points(data.points), axis=1)
+    ok = pred == data.label_idx()
+    out: dict = {"accuracy": float(ok.mean()), "n": len(ok), "per_source": {},
+                 "per_author": {}}
+    for src in np.unique(data.source):
+        m = data.source == src
+        out["per_source"][str(src)] = {"accuracy": float(ok[m].mean()), "n": int(m.sum())}
+    kz = data.source == "kazuhito_format_keypoints.csv"
+    for a in np.unique(data.group[kz]):
+        m = kz & (data.group == a)
+        out["per_author"][str(a)] = {"accuracy": float(ok[m].mean()), "n": int(m.sum())}
+    return out
