@@ -1,0 +1,288 @@
+"""How a stroke is flown on PX4 (issue 9): parameters, offboard streaming, corridor watch.
+
+- `tuned_params(link, params)`: an async context manager that sets the PX4 parameters a stroke
+  needs (`mission.px4_tuning`) before a mission-mode flight and restores the vehicle's previous
+  values afterwards, also when the flight fails.
+- `OffboardStreamer`: flies a timed setpoint schedule (position + velocity + acceleration, ENU)
+  in OFFBOARD at a fixed rate (20-50 Hz): streams the first setpoint for `pre_stream_s` before
+  switching (PX4 refuses OFFBOARD without a live stream), then the schedule on the wall clock,
+  and holds (AUTO.LOITER) on link trouble (a failed send, telemetry silent for `link_timeout_s`)
+  or when the loop cannot keep its rate (`max_late_s` behind).
+- `Corridor`: the distance of a position from the planned path, beyond `corridor_m` a breach.
+  The swarm monitor (mission mode) and the streamer (offboard mode) put a vehicle that leaves
+  it into hold and report it — never left to fly on (DESIGN.md: a missed waypoint once sent a
+  PX4 vehicle 86 m along the segment's extension).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import AsyncIterator, Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pymap3d
+
+from gcs_plugin.errors import LinkError
+from gcs_plugin.flight_record import polyline_distance_m
+from gcs_plugin.links.base import PositionSample, VehicleLink
+from mission.model import GeoPoint, MissionItem, Trajectory
+
+NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF = 16, 21, 22
+FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT = 5, 6
+
+
+class OffboardAbortedError(LinkError):
+    """The offboard stream was stopped and the vehicle put into hold; `detail` says why."""
+
+
+# ----------------------------------------------------------------------------- parameters
+@contextlib.asynccontextmanager
+async def tuned_params(link, params: Mapping[str, float],
+                       timeout_s: float = 10.0) -> AsyncIterator[dict[str, float]]:
+    """Set `params` on the vehicle for the duration of the block; restore the old values after.
+
+    Yields the previous values. `link` needs `get_param`/`set_param` (PX4Link has them).
+    Restoring is best effort for every parameter; the first restore failure is raised after
+    all were tried (so one lost reply does not leave the others changed).
+    """
+    previous: dict[str, float] = {}
+    try:
+        for name, value in params.items():
+            previous[name] = await link.get_param(name, timeout_s)
+            await link.set_param(name, float(value), timeout_s)
+        yield dict(previous)
+    finally:
+        first_error: LinkError | None = None
+        for name, value in previous.items():
+            try:
+                await link.set_param(name, value, timeout_s)
+            except LinkError as exc:
+                first_error = first_error or exc
+        if first_error is not None:
+            raise first_error
+
+
+# ----------------------------------------------------------------------------- corridor
+class Corridor:
+    """A tube of radius `corridor_m` around the planned path `path_enu_m` (N, 3)."""
+
+    def __init__(self, path_enu_m: np.ndarray, corridor_m: float = 1.0) -> None:
+        self.path_enu_m = np.asarray(path_enu_m, dtype=float).reshape(-1, 3)
+        if len(self.path_enu_m) == 0:
+            raise ValueError("corridor needs a planned path with at least one point")
+        self.corridor_m = float(corridor_m)
+
+    def distance_m(self, pos_enu_m) -> float:
+        return float(polyline_distance_m(np.asarray(pos_enu_m, dtype=float), self.path_enu_m)[0])
+
+    def check(self, sample: PositionSample) -> float | None:
+        """Metres outside the corridor (> 0 is a breach), None when inside or position unknown."""
+        if sample.pos_enu_m is None:
+            return None
+        outside = self.distance_m(sample.pos_enu_m) - self.corridor_m
+        return outside if outside > 0 else None
+
+
+def path_from_items(items: list[MissionItem] | tuple[MissionItem, ...], origin: GeoPoint,
+                    home: GeoPoint | None = None) -> np.ndarray:
+    """The planned path (N, 3) in ENU metres from `origin`: the mission's waypoints in order.
+
+    Takeoff and land items are left out (the climb and descent are not painted); relative
+    altitudes need `home`.
+    """
+    pts = []
+    for it in items:
+        if it.command != NAV_WAYPOINT:
+            continue
+        lat, lon = it.x / 1e7, it.y / 1e7
+        if it.frame == FRAME_GLOBAL_INT:
+            alt = it.z
+        elif it.frame == FRAME_GLOBAL_RELATIVE_ALT_INT:
+            if home is None:
+                raise ValueError(f"item {it.seq}: relative altitude needs the home position")
+            alt = home.alt_amsl_m + it.z
+        else:
+            raise ValueError(f"item {it.seq}: unsupported frame {it.frame} for a planned path")
+        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, origin.lat_deg, origin.lon_deg,
+                                       origin.alt_amsl_m)
+        pts.append((float(e), float(n), float(u)))
+    return np.array(pts, dtype=float).reshape(-1, 3)
+
+
+def trajectory_from_path(path_enu_m: np.ndarray, speed_m_s: float) -> Trajectory:
+    """A constant-speed timing of a waypoint polyline (for offboard flights from a .plan file).
+
+    The offboard schedule (`mission.setpoints`) makes it feasible (rest-to-rest at corners).
+    """
+    path = np.asarray(path_enu_m, dtype=float).reshape(-1, 3)
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    keep = np.concatenate([[True], seg > 1e-6])
+    path = path[keep]
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    t = np.concatenate([[0.0], np.cumsum(seg / max(speed_m_s, 1e-3))])
+    return Trajectory(t_s=t, pos_enu_m=path, light_on=np.ones(len(t), dtype=bool))
+
+
+# ----------------------------------------------------------------------------- offboard
+@dataclass(frozen=True)
+class Schedule:
+    """Setpoints at times `t_s` (s from the schedule start): ENU position/velocity/acceleration."""
+
+    t_s: np.ndarray
+    pos_enu_m: np.ndarray
+    vel_enu_m_s: np.ndarray
+    acc_enu_m_s2: np.ndarray
+
+    @classmethod
+    def of(cls, s) -> Schedule:
+        """Adopt any object with those four arrays (e.g. mission.setpoints.SetpointSchedule)."""
+        return cls(np.asarray(s.t_s, float), np.asarray(s.pos_enu_m, float).reshape(-1, 3),
+                   np.asarray(s.vel_enu_m_s, float).reshape(-1, 3),
+                   np.asarray(s.acc_enu_m_s2, float).reshape(-1, 3))
+
+    def at(self, t: float) -> tuple[tuple, tuple, tuple]:
+        """Linear interpolation of the schedule at time t (clamped to its ends)."""
+        ts = self.t_s
+        if t <= ts[0]:
+            i, f = 0, 0.0
+        elif t >= ts[-1]:
+            i, f = len(ts) - 1, 0.0
+        else:
+            i = int(np.searchsorted(ts, t, side="right") - 1)
+            f = (t - ts[i]) / (ts[i + 1] - ts[i])
+        j = min(i + 1, len(ts) - 1)
+
+        def lerp(a: np.ndarray) -> tuple:
+            return tuple(float(x) for x in a[i] + f * (a[j] - a[i]))
+
+        return lerp(self.pos_enu_m), lerp(self.vel_enu_m_s), lerp(self.acc_enu_m_s2)
+
+
+@dataclass(frozen=True)
+class StreamReport:
+    """What a stream achieved: setpoints sent, achieved rate, the worst lateness, the start."""
+
+    sent: int
+    rate_hz: float
+    max_late_s: float
+    started_unix_s: float
+    finished_unix_s: float
+
+
+class OffboardStreamer:
+    """Streams a schedule to one link in OFFBOARD; see the module docstring for the rules."""
+
+    def __init__(
+        self,
+        link: VehicleLink,
+        *,
+        rate_hz: float = 20.0,
+        pre_stream_s: float = 1.0,
+        max_late_s: float = 0.25,
+        link_timeout_s: float = 1.5,
+        corridor: Corridor | None = None,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
+        if not 1.0 <= rate_hz <= 100.0:
+            raise ValueError(f"offboard rate {rate_hz} Hz outside 1..100 Hz")
+        self.link = link
+        self.rate_hz = rate_hz
+        self.pre_stream_s = pre_stream_s
+        self.max_late_s = max_late_s
+        self.link_timeout_s = link_timeout_s
+        self.corridor = corridor
+        self._clock = clock
+        self._last_position: PositionSample | None = None
+        self._last_heard_s: float | None = None
+
+    async def _watch_positions(self) -> None:
+        async for p in self.link.positions():
+            self._last_position = p
+            self._last_heard_s = self._clock()
+
+    async def fly_trajectory(self, trajectory: Trajectory, start_timeout_s: float = 10.0,
+                             max_acc_m_s2: float = 2.0) -> StreamReport:
+        """Fly a Trajectory: a feasible schedule from mission.setpoints, then `fly`."""
+        from mission.setpoints import offboard_setpoints  # the mission engineer's module
+
+        sched = offboard_setpoints(trajectory, rate_hz=self.rate_hz, max_acc_m_s2=max_acc_m_s2)
+        return await self.fly(Schedule.of(sched), start_timeout_s=start_timeout_s)
+
+    async def fly(self, schedule: Schedule, *, start_at_unix_s: float | None = None,
+                  start_timeout_s: float = 10.0, hold_at_end: bool = True) -> StreamReport:
+        """Pre-stream, switch to OFFBOARD, stream the schedule, then hold at its end.
+
+        Raises `OffboardAbortedError` (after commanding hold) on link trouble, a missed rate or a
+        corridor breach.
+        """
+        watcher = asyncio.create_task(self._watch_positions())
+        period = 1.0 / self.rate_hz
+        sent, worst_late = 0, 0.0
+        try:
+            p0, _, _ = schedule.at(float(schedule.t_s[0]))
+            zero = (0.0, 0.0, 0.0)
+            t_pre_end = self._clock() + self.pre_stream_s
+            while self._clock() < t_pre_end:
+                await self._send(p0, zero, zero)
+                sent += 1
+                await asyncio.sleep(period)
+            await self.link.start_offboard(start_timeout_s)
+            if start_at_unix_s is not None:
+                while self._clock() < start_at_unix_s:
+                    await self._send(p0, zero, zero)
+                    sent += 1
+                    await asyncio.sleep(min(period, max(0.0, start_at_unix_s - self._clock())))
+            t0 = self._clock()
+            self._last_heard_s = self._last_heard_s or t0
+            duration = float(schedule.t_s[-1] - schedule.t_s[0])
+            k = 0
+            while True:
+                due = t0 + k * period
+                now = self._clock()
+                late = now - due
+                worst_late = max(worst_late, late)
+                if late > self.max_late_s:
+                    await self._abort(f"stream fell {late:.2f} s behind its {self.rate_hz:g} Hz "
+                                      "schedule")
+                if now - (self._last_heard_s or now) > self.link_timeout_s:
+                    await self._abort(f"no telemetry for {now - self._last_heard_s:.1f} s")
+                await self._check_corridor()
+                t_rel = min(now - t0, duration)
+                pos, vel, acc = schedule.at(float(schedule.t_s[0]) + t_rel)
+                await self._send(pos, vel, acc)
+                sent += 1
+                if now - t0 >= duration:
+                    break
+                k += 1
+                await asyncio.sleep(max(0.0, t0 + k * period - self._clock()))
+            t1 = self._clock()
+            if hold_at_end:
+                await self.link.hold()
+            return StreamReport(sent, sent / max(t1 - t0 + self.pre_stream_s, 1e-9), worst_late,
+                                t0, t1)
+        finally:
+            watcher.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await watcher
+
+    async def _check_corridor(self) -> None:
+        if self.corridor is None or self._last_position is None:
+            return
+        outside = self.corridor.check(self._last_position)
+        if outside is not None:
+            await self._abort(f"left its corridor by {outside:.2f} m")
+
+    async def _send(self, pos, vel, acc) -> None:
+        try:
+            await self.link.set_position_setpoint(pos, vel, acc)
+        except LinkError as exc:
+            await self._abort(f"setpoint send failed: {exc.detail}")
+
+    async def _abort(self, why: str) -> None:
+        with contextlib.suppress(LinkError):
+            await self.link.hold()
+        raise OffboardAbortedError(self.link.name, "offboard stream",
+                                   f"{why}; vehicle put into hold")
