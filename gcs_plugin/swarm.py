@@ -108,6 +108,7 @@ class VehicleTrack:
     reason: str = ""
     was_in_air: bool = False
     events: list[str] = field(default_factory=list)
+    progress_times: dict[int, float] = field(default_factory=dict)  # first time `current` == k
 
 
 # A corridor check: the distance outside the corridor in metres (> 0 = breach), or None if fine.
@@ -286,6 +287,7 @@ class SwarmController:
             async for pr in self.links[name].mission_progress():
                 tr.progress = pr
                 tr.last_heard_s = self._clock()
+                tr.progress_times.setdefault(pr.current, tr.last_heard_s)
                 tr.items_reached = max(tr.items_reached, min(pr.current, pr.total))
                 if pr.total > 0 and pr.current >= pr.total and tr.state is FlightState.FLYING:
                     self._finish(tr)
