@@ -39,6 +39,7 @@ class GestureNet(nn.Module):
     def __init__(self, in_dim: int = FEATURE_DIM, hidden: tuple[int, int] = (128, 64),
                  n_classes: int = len(CLASSES), dropout: float = 0.1) -> None:
         super().__init__()
+        self.hidden = tuple(hidden)
         self.register_buffer("mean", torch.zeros(in_dim))
         self.register_buffer("std", torch.ones(in_dim))
         self.body = nn.Sequential(
@@ -97,7 +98,7 @@ class GestureClassifier:
         path.parent.mkdir(parents=True, exist_ok=True)
         torch.save(self.net.state_dict(), path)
         meta = dict(metadata, classes=list(self.classes), feature_version=FEATURE_VERSION,
-                    temperature=self.temperature)
+                    temperature=self.temperature, hidden=list(self.net.hidden))
         path.with_suffix(".json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
         self.metadata = meta
 
