@@ -58,7 +58,7 @@ class FenceENU:
         if _inside(xy, poly) and _edge_distance(xy, poly)[0] >= self.margin_m:
             return p
         # Nearest boundary point, moved inward by margin along the polygon's inward side.
-        d, q, inward = _edge_distance(xy, poly)
+        _d, q, inward = _edge_distance(xy, poly)
         p[:2] = q + inward * self.margin_m
         return p
 
@@ -117,7 +117,7 @@ class LiveFollower:
         self,
         links: Sequence[VehicleLink],
         offsets_enu_m: np.ndarray,
-        config: FollowConfig = FollowConfig(),  # noqa: B008 - frozen, immutable default
+        config: FollowConfig = FollowConfig(),
         fence: FenceENU | None = None,
         clock: Callable[[], float] = time.time,
     ) -> None:
