@@ -1,0 +1,291 @@
+"""A fleet of simulated PX4 vehicles on one asyncio event loop.
+
+`Fleet` is the in-process API (tests, demo, `dronepaint sim`)::
+
+    async with Fleet(3, ports=free_udp_ports(3), speedup=5) as fleet:
+        ...  # MAVSDK connects to udpin://0.0.0.0:<fleet.ports[i]>
+
+Vehicle i (0-based) has system id i + 1 and sends to 127.0.0.1:ports[i] (default
+`base_port + i`, base_port 14540 as PX4 SITL) and, if `gcs_port` is given, also to
+127.0.0.1:gcs_port. Homes lie on a square grid, `spacing_m` apart, east then north of `origin`
+(lat, lon, alt AMSL; default PX4's 47.397742, 8.545594, 488 m).
+
+Time. One task steps every vehicle with a fixed physics step `dt_s` (default 1/250 s) on a
+shared virtual clock that runs `speedup` times wall time (`math.inf`: as fast as the CPU allows,
+yielding to the loop between batches). After each step the endpoint emits the messages that fell
+due. There is no thread per vehicle: datagrams arrive through asyncio DatagramProtocols and are
+handled in the loop between steps. MAVSDK's asyncio binding runs its blocking calls in executor
+threads or native callbacks, so a test can run MAVSDK and the fleet in the same loop.
+
+With speedup K a ground station's 1 Hz heartbeat reaches the vehicle every K s of vehicle time.
+The data-link-loss failsafe (COM_DL_LOSS_T, vehicle time) would then fire at K > COM_DL_LOSS_T/1 s;
+`Fleet` therefore raises COM_DL_LOSS_T to at least 3·K s unless the caller sets it in `params`.
+
+Faults (see sim_harness.faults) apply per vehicle: link faults in the transport, GPS loss and
+battery drops at their vehicle times through the autopilot, mission rejection in the mission
+protocol. Flight logs go to `log_dir/vehicle_<id>.csv` (flushed on stop).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim_harness.errors import SimConfigError
+from sim_harness.faults import LinkFaultFilter, VehicleFaults, faults_for, parse_fault_spec
+from sim_harness.flight_log import FlightLog
+from sim_harness.geodesy import ned2geodetic
+from sim_harness.mavlink_endpoint import VehicleEndpoint
+from sim_harness.transport import VehicleTransport, open_vehicle_transport
+
+__all__ = ["DEFAULT_ORIGIN", "Fleet", "SimVehicle", "grid_homes"]
+
+DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
+DEFAULT_BASE_PORT = 14540
+
+
+def grid_homes(
+    n: int, origin: tuple[float, float, float], spacing_m: float
+) -> list[tuple[float, float, float]]:
+    """Homes of n vehicles on a square grid (columns east, rows north), as (lat, lon, alt AMSL)."""
+    if n < 1:
+        raise SimConfigError(f"fleet needs at least one vehicle, got {n}")
+    if not spacing_m > 0:
+        raise SimConfigError(f"home spacing must be > 0 m, got {spacing_m}")
+    cols = math.ceil(math.sqrt(n))
+    return [
+        ned2geodetic((i // cols) * spacing_m, (i % cols) * spacing_m, 0.0, *origin)
+        for i in range(n)
+    ]
+
+
+@dataclass
+class SimVehicle:
+    """One vehicle of the fleet: its autopilot, MAVLink endpoint, transport, faults and log."""
+
+    index: int
+    system_id: int
+    port: int
+    autopilot: Any
+    endpoint: VehicleEndpoint
+    faults: VehicleFaults
+    transport: VehicleTransport | None = None
+    log: FlightLog | None = None
+    _gps_lost: bool = False
+    _battery_done: bool = False
+
+    def apply_timed_faults(self) -> None:
+        t = self.autopilot.t_s
+        f = self.faults
+        if f.gps_loss_at_s is not None and not self._gps_lost and t >= f.gps_loss_at_s:
+            self._gps_lost = True
+            self.autopilot.inject_gps_loss(True)
+        if f.battery_frac is not None and not self._battery_done and t >= (f.battery_at_s or 0.0):
+            self._battery_done = True
+            self.autopilot.inject_battery(f.battery_frac)
+
+
+class Fleet:
+    """N simulated PX4 vehicles sharing one virtual clock and one event loop (module docstring)."""
+
+    def __init__(
+        self,
+        n_vehicles: int,
+        *,
+        origin: tuple[float, float, float] = DEFAULT_ORIGIN,
+        spacing_m: float = 5.0,
+        base_port: int = DEFAULT_BASE_PORT,
+        ports: list[int] | None = None,
+        gcs_port: int | None = None,
+        host: str = "127.0.0.1",
+        speedup: float = 1.0,
+        dt_s: float = 1.0 / 250.0,
+        dynamics: str = "pointmass",
+        faults: str | dict[int | str, VehicleFaults] | None = None,
+        log_dir: Path | str | None = None,
+        log_period_s: float = 0.05,
+        telemetry_hz: float = 10.0,
+        params: dict[str, float] | None = None,
+        seed: int = 0,
+        wall_clock_s: Callable[[], float] = time.monotonic,
+        unix_time_s: Callable[[], float] = time.time,
+        autopilot_factory: Callable[..., Any] | None = None,
+    ) -> None:
+        if not (speedup > 0):
+            raise SimConfigError(
+                f"speedup must be > 0 (math.inf: as fast as possible), got {speedup}"
+            )
+        if not (0 < dt_s <= 0.05):
+            raise SimConfigError(f"physics step dt_s must be in (0, 0.05] s, got {dt_s}")
+        if ports is not None and len(ports) != n_vehicles:
+            raise SimConfigError(f"{len(ports)} ports given for {n_vehicles} vehicles")
+        self.homes = grid_homes(n_vehicles, origin, spacing_m)
+        if ports is None:
+            ports = [base_port + i for i in range(n_vehicles)]
+        self.ports = list(ports)
+        if any(not 0 < p < 65536 for p in self.ports):
+            raise SimConfigError(f"UDP ports must be in 1..65535, got {self.ports}")
+        self.gcs_port = gcs_port
+        self.host = host
+        self.speedup = float(speedup)
+        self.dt_s = float(dt_s)
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        self._wall = wall_clock_s
+        spec = parse_fault_spec(faults) if isinstance(faults, str) else dict(faults or {})
+        unknown = [k for k in spec if k != "*" and not 1 <= int(k) <= n_vehicles]
+        if unknown:
+            raise SimConfigError(f"fault spec names vehicles {unknown}, fleet has 1..{n_vehicles}")
+        base_params = dict(params or {})
+        if "COM_DL_LOSS_T" not in base_params and math.isfinite(self.speedup):
+            base_params["COM_DL_LOSS_T"] = float(min(300, max(10, math.ceil(3 * self.speedup))))
+        if autopilot_factory is None:
+            from sim_harness.autopilot import Autopilot
+
+            autopilot_factory = Autopilot
+        seeds = np.random.SeedSequence(seed).spawn(2 * n_vehicles)
+        self._unix0 = unix_time_s()
+        self.vehicles: list[SimVehicle] = []
+        for i, (home, port) in enumerate(zip(self.homes, self.ports, strict=True)):
+            sysid = i + 1
+            ap = autopilot_factory(
+                system_id=sysid, home_lat_deg=home[0], home_lon_deg=home[1],
+                home_alt_amsl_m=home[2], dynamics=dynamics, params=dict(base_params),
+                rng=np.random.default_rng(seeds[2 * i]),
+            )
+            vf = faults_for(spec, sysid)
+            vehicle = SimVehicle(i, sysid, port, ap, None, vf)  # type: ignore[arg-type]
+            vehicle.endpoint = VehicleEndpoint(
+                ap, self._sender(vehicle), system_id=sysid, wall_clock_s=wall_clock_s,
+                unix_time_at_start_s=self._unix0, telemetry_hz=telemetry_hz,
+                reject_mission=vf.reject_mission,
+            )
+            vehicle._link_rng = np.random.default_rng(seeds[2 * i + 1])  # type: ignore[attr-defined]
+            if self.log_dir is not None:
+                vehicle.log = FlightLog(self.log_dir / f"vehicle_{sysid}.csv", log_period_s)
+            self.vehicles.append(vehicle)
+        self._task: asyncio.Task | None = None
+        self.steps = 0
+        self.wall_elapsed_s = 0.0
+        self.loop_lag_max_s = 0.0
+
+    @staticmethod
+    def _sender(vehicle: SimVehicle) -> Callable[[bytes], None]:
+        def send(data: bytes) -> None:
+            if vehicle.transport is not None:
+                vehicle.transport.send(data)
+
+        return send
+
+    # --- properties ---------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        """Vehicle (virtual) time since start, seconds."""
+        return self.vehicles[0].autopilot.t_s
+
+    def client_url(self, index: int) -> str:
+        """MAVSDK connection URL for vehicle `index` (0-based)."""
+        return f"udpin://{self.host}:{self.ports[index]}"
+
+    def real_time_factor(self) -> float:
+        """Vehicle seconds simulated per wall second since start."""
+        return self.t_s / self.wall_elapsed_s if self.wall_elapsed_s > 0 else 0.0
+
+    # --- lifetime -----------------------------------------------------------------------
+    async def start(self) -> None:
+        if self._task is not None:
+            raise SimConfigError("fleet already started")
+        for v in self.vehicles:
+            targets = [(self.host, v.port)]
+            if self.gcs_port is not None and self.gcs_port != v.port:
+                targets.append((self.host, self.gcs_port))
+            v.transport = await open_vehicle_transport(
+                targets,
+                self._receiver(v),
+                lambda ap=v.autopilot: ap.t_s,
+                LinkFaultFilter(v.faults, v._link_rng),  # type: ignore[attr-defined]
+                bind=(self.host, 0),
+            )
+        self._task = asyncio.get_running_loop().create_task(self._run(), name="sim-fleet")
+
+    @staticmethod
+    def _receiver(v: SimVehicle) -> Callable[[bytes, tuple[str, int]], None]:
+        def on_datagram(data: bytes, addr: tuple[str, int]) -> None:
+            v.endpoint.receive(data)
+
+        return on_datagram
+
+    async def stop(self) -> None:
+        """Stop stepping, close sockets, flush and close the flight logs."""
+        task, self._task = self._task, None
+        if task is not None:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        for v in self.vehicles:
+            if v.transport is not None:
+                v.transport.close()
+                v.transport = None
+            if v.log is not None:
+                v.log.close()
+
+    async def __aenter__(self) -> Fleet:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()
+
+    # --- stepping -----------------------------------------------------------------------
+    def step_once(self) -> None:
+        """Advance every vehicle by one physics step and emit its messages."""
+        dt = self.dt_s
+        for v in self.vehicles:
+            v.apply_timed_faults()
+            events = v.autopilot.step(dt)
+            v.endpoint.after_step(events)
+            if v.log is not None:
+                v.log.sample(v.autopilot)
+        self.steps += 1
+
+    async def _run(self) -> None:
+        wall0 = self._wall()
+        t0 = self.t_s
+        max_batch = 50  # steps between two looks at the network, at most
+        while True:
+            now = self._wall()
+            self.wall_elapsed_s = now - wall0
+            if math.isinf(self.speedup):
+                for _ in range(max_batch):
+                    self.step_once()
+                await asyncio.sleep(0)
+                continue
+            target_t = t0 + (now - wall0) * self.speedup
+            n = 0
+            while self.t_s + self.dt_s <= target_t + 1e-9 and n < max_batch:
+                self.step_once()
+                n += 1
+            behind_s = (target_t - self.t_s) / self.speedup
+            self.loop_lag_max_s = max(self.loop_lag_max_s, behind_s)
+            if n == max_batch:
+                await asyncio.sleep(0)
+                continue
+            next_t = self.t_s + self.dt_s
+            wait_s = (next_t - t0) / self.speedup - (self._wall() - wall0)
+            await asyncio.sleep(max(wait_s, 0.0005))
+
+    async def run_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
+        """Wait (wall time) until `predicate()` holds, checking after each batch of steps."""
+        deadline = self._wall() + timeout_s
+        while not predicate():
+            if self._wall() > deadline:
+                return False
+            await asyncio.sleep(0.01)
+        return True

@@ -1,0 +1,81 @@
+"""Per-vehicle flight log: one CSV row per sample of the vehicle's true state.
+
+Columns (header line first)::
+
+    t_s, lat_deg, lon_deg, alt_amsl_m, alt_rel_home_m, east_m, north_m, up_m,
+    vel_east_m_s, vel_north_m_s, vel_up_m_s, mode, armed, light_on, light_pwm
+
+`t_s` is vehicle time since the fleet started; ENU is metres from the vehicle's own home
+(PX4 reports NED: the log uses the project's ENU convention); `mode` is the PX4Mode name
+(e.g. AUTO_MISSION); `armed` and `light_on` are 0/1; `light_pwm` is "servo:pwm" pairs joined by
+"|". Rows are buffered and written in blocks; `close()` flushes the rest (the fleet calls it on
+shutdown, also after SIGINT/SIGTERM).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any, TextIO
+
+__all__ = ["COLUMNS", "FlightLog", "read_flight_log"]
+
+COLUMNS = (
+    "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "alt_rel_home_m", "east_m", "north_m", "up_m",
+    "vel_east_m_s", "vel_north_m_s", "vel_up_m_s", "mode", "armed", "light_on", "light_pwm",
+)
+
+
+class FlightLog:
+    """Samples an autopilot's state every `period_s` of vehicle time into `path` (CSV)."""
+
+    def __init__(self, path: Path, period_s: float = 0.05, flush_rows: int = 200) -> None:
+        self.path = Path(path)
+        self.period_s = period_s
+        self._flush_rows = flush_rows
+        self._rows: list[list[Any]] = []
+        self._next_t_s = 0.0
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh: TextIO | None = self.path.open("w", newline="", encoding="utf-8")
+        self._writer = csv.writer(self._fh)
+        self._writer.writerow(COLUMNS)
+        self.rows_written = 0
+
+    def sample(self, ap: Any) -> None:
+        """Record `ap` (an Autopilot) if a sample is due at its time."""
+        t = ap.t_s
+        if t + 1e-9 < self._next_t_s or self._fh is None:
+            return
+        self._next_t_s = t + self.period_s
+        n, e, d = (float(v) for v in ap.pos_ned_m)
+        vn, ve, vd = (float(v) for v in ap.vel_ned_m_s)
+        pwm = "|".join(f"{k}:{v}" for k, v in sorted(ap.light_pwm.items()))
+        self._rows.append([
+            f"{t:.4f}", f"{ap.lat_deg:.8f}", f"{ap.lon_deg:.8f}", f"{ap.alt_amsl_m:.3f}",
+            f"{ap.alt_rel_home_m:.3f}", f"{e:.3f}", f"{n:.3f}", f"{-d:.3f}", f"{ve:.3f}",
+            f"{vn:.3f}", f"{-vd:.3f}", ap.mode.name, int(bool(ap.armed)), int(bool(ap.light_on)),
+            pwm,
+        ])
+        if len(self._rows) >= self._flush_rows:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._fh is None:
+            return
+        self._writer.writerows(self._rows)
+        self.rows_written += len(self._rows)
+        self._rows.clear()
+        self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is None:
+            return
+        self.flush()
+        self._fh.close()
+        self._fh = None
+
+
+def read_flight_log(path: Path) -> list[dict[str, str]]:
+    """The rows of a flight log as dicts keyed by COLUMNS (values as text)."""
+    with Path(path).open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))

@@ -1,0 +1,537 @@
+"""The MAVLink face of one simulated PX4 vehicle (pymavlink, MAVLink 2, common dialect).
+
+`VehicleEndpoint` turns an `Autopilot` (synchronous, virtual time) into what a ground station
+sees of PX4 SITL: HEARTBEAT as MAV_AUTOPILOT_PX4 / MAV_TYPE_QUADROTOR with PX4's custom-mode
+encoding (custom_mode = main << 16 | sub << 24) and the armed bit; telemetry streams; the
+command, parameter, mission and offboard protocols; TIMESYNC; SYSTEM_TIME with a GPS-like unix
+time. It owns no socket and no task: the fleet calls `receive(datagram)` for incoming data and
+`after_step(events)` after every physics step; built messages go out through `send_bytes`.
+
+Timing. Streams are scheduled in *vehicle* time (like PX4 running sped up in lockstep): at
+speedup K a 10 Hz stream sends 10·K messages per wall second. Protocol retries (mission
+re-requests) run on the wall clock, because they answer the network. A stream samples the state
+of the step on which it falls due, so its rate is exact up to the physics step (default 250 Hz).
+
+Streams and default rates (Hz, vehicle time): HEARTBEAT 1, SYS_STATUS 1, EXTENDED_SYS_STATE 2,
+GLOBAL_POSITION_INT / LOCAL_POSITION_NED / ATTITUDE `telemetry_hz` (default 10), VFR_HUD 4,
+ALTITUDE 2, GPS_RAW_INT 2, BATTERY_STATUS 1, HOME_POSITION 0.5, SYSTEM_TIME 1,
+MISSION_CURRENT 1 (and on change), SERVO_OUTPUT_RAW 1 (and on every light change).
+MAV_CMD_SET_MESSAGE_INTERVAL changes any of them (and starts others that have a builder);
+MAV_CMD_REQUEST_MESSAGE sends one at once.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sim_harness.geodesy import geodetic2ned
+from sim_harness.mission_protocol import MissionServer
+from sim_harness.params_protocol import ParamServer
+
+__all__ = ["PX4_CAPABILITIES", "VehicleEndpoint", "px4_custom_mode"]
+
+M = mavlink
+PX4_CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+)
+# PX4 v1.15.0, FIRMWARE_VERSION_TYPE_OFFICIAL (255) in the lowest byte.
+PX4_FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
+_SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_SENSOR_BATTERY
+)
+_GPS_BIT = M.MAV_SYS_STATUS_SENSOR_GPS
+_PREARM_BIT = M.MAV_SYS_STATUS_PREARM_CHECK
+_TARGET_COMPONENTS = (0, 1, 190)  # broadcast, autopilot, mission planner
+_FORCE_ARM_MAGIC = 21196
+_UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
+_ACCEPTED = M.MAV_RESULT_ACCEPTED
+
+
+def px4_custom_mode(main: int, sub: int) -> int:
+    """PX4's HEARTBEAT.custom_mode: main mode in byte 2, sub mode in byte 3."""
+    return (main << 16) | (sub << 24)
+
+
+def _rint(x: float) -> int:
+    """Nearest integer (half up) as a Python int, also for numpy floats."""
+    return math.floor(x + 0.5)
+
+
+def _finite(x: float) -> bool:
+    return x is not None and math.isfinite(x)
+
+
+class VehicleEndpoint:
+    """MAVLink protocol handling and telemetry of one vehicle (see module docstring).
+
+    Parameters: `autopilot` (sim_harness.autopilot.Autopilot), `send_bytes(data)` puts one
+    datagram on the link, `wall_clock_s` is the monotonic wall clock for protocol timeouts,
+    `unix_time_at_start_s` the GPS/unix time when vehicle time was 0 (SYSTEM_TIME, synchronized
+    starts), `reject_mission` a fault that makes every upload end in MAV_MISSION_DENIED.
+    """
+
+    def __init__(
+        self,
+        autopilot: Any,
+        send_bytes: Callable[[bytes], None],
+        *,
+        system_id: int,
+        wall_clock_s: Callable[[], float],
+        unix_time_at_start_s: float,
+        component_id: int = M.MAV_COMP_ID_AUTOPILOT1,
+        telemetry_hz: float = 10.0,
+        reject_mission: bool = False,
+    ) -> None:
+        self.ap = autopilot
+        self.system_id = system_id
+        self.component_id = component_id
+        self._send_bytes = send_bytes
+        self._wall = wall_clock_s
+        self._unix0 = float(unix_time_at_start_s)
+        self.mav = M.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self.missions = MissionServer(
+            self.mav, autopilot, self._send, wall_clock_s, reject=reject_mission
+        )
+        self.params = ParamServer(self.mav, autopilot.params, self._send)
+        self._builders: dict[int, Callable[[], Any]] = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position_int,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position_ned,
+            M.MAVLINK_MSG_ID_ATTITUDE: self._attitude,
+            M.MAVLINK_MSG_ID_VFR_HUD: self._vfr_hud,
+            M.MAVLINK_MSG_ID_ALTITUDE: self._altitude,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self._gps_raw_int,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output_raw,
+            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
+        }
+        self.default_rates_hz: dict[int, float] = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+            M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: telemetry_hz,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: telemetry_hz,
+            M.MAVLINK_MSG_ID_ATTITUDE: telemetry_hz,
+            M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+            M.MAVLINK_MSG_ID_ALTITUDE: 2.0,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+            M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 1.0,
+        }
+        self._interval_s: dict[int, float] = {
+            k: 1.0 / hz for k, hz in self.default_rates_hz.items() if hz > 0
+        }
+        self._next_due_s: dict[int, float] = dict.fromkeys(self._interval_s, 0.0)
+        self._min_due_s = 0.0
+        self._last_current_seq: int | None = None
+        self._last_mission_mode = False
+        self.messages_sent = 0
+        self.messages_received = 0
+        self.gcs_heartbeats = 0
+        self.command_log: list[tuple[int, int]] = []  # (command, result), for inspection
+
+    # --- output --------------------------------------------------------------------------
+    def _send(self, msg: Any) -> None:
+        self._send_bytes(msg.pack(self.mav))
+        self.messages_sent += 1
+
+    def send_now(self, msg_id: int) -> bool:
+        """Build and send message `msg_id` at once; False if there is no builder for it."""
+        build = self._builders.get(msg_id)
+        if build is None:
+            return False
+        self._send(build())
+        return True
+
+    def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
+        self._send(self.mav.statustext_encode(severity, text.encode("ascii", "replace")[:50]))
+
+    # --- per-step hook -----------------------------------------------------------------------
+    def after_step(self, events: list[Any]) -> None:
+        """Emit event messages of the last physics step, then the streams that fell due."""
+        for ev in events:
+            self._on_event(ev)
+        seq = self.ap.mission_current_seq
+        if seq != self._last_current_seq:
+            self._last_current_seq = seq
+            self.send_now(M.MAVLINK_MSG_ID_MISSION_CURRENT)
+        self.missions.tick()
+        t = self.ap.t_s
+        if t + 1e-9 < self._min_due_s:
+            return
+        due = self._next_due_s
+        for msg_id, interval in self._interval_s.items():
+            if t + 1e-9 >= due[msg_id]:
+                self.send_now(msg_id)
+                nxt = due[msg_id] + interval
+                due[msg_id] = nxt if nxt > t else t + interval
+        self._min_due_s = min(due.values()) if due else math.inf
+
+    def _on_event(self, ev: Any) -> None:
+        kind = ev.kind
+        if kind == "item_reached" and ev.seq is not None:
+            self._send(self.mav.mission_item_reached_encode(ev.seq))
+        elif kind == "current_changed":
+            self._last_current_seq = self.ap.mission_current_seq
+            self.send_now(M.MAVLINK_MSG_ID_MISSION_CURRENT)
+        elif kind in ("statustext", "failsafe") and ev.text:
+            self.statustext(ev.text, ev.severity)
+        elif kind in ("mode_changed", "armed", "disarmed"):
+            self.send_now(M.MAVLINK_MSG_ID_HEARTBEAT)
+        elif kind == "landed":
+            self.send_now(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
+        elif kind == "light_changed":
+            self.send_now(M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)
+
+    # --- input -------------------------------------------------------------------------------
+    def receive(self, data: bytes) -> None:
+        """Parse one datagram and handle every message in it that is meant for this vehicle."""
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except M.MAVError:
+            return
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            self.messages_received += 1
+            self.handle(msg)
+
+    def _for_me(self, msg: Any) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, self.system_id) and tc in _TARGET_COMPONENTS
+
+    def handle(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.type == M.MAV_TYPE_GCS:
+                self.gcs_heartbeats += 1
+                self.ap.gcs_heartbeat()
+            return
+        if kind == "TIMESYNC":
+            if msg.tc1 == 0:
+                self._send(self.mav.timesync_encode(int(self.ap.t_s * 1e9) + 1, msg.ts1))
+            return
+        if msg.get_srcSystem() == self.system_id or not self._for_me(msg):
+            return
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._on_command(msg)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._on_setpoint_local(msg)
+        elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            self._on_setpoint_global(msg)
+        elif self.missions.handle(msg):
+            if kind == "MISSION_SET_CURRENT":
+                self._last_current_seq = self.ap.mission_current_seq
+                self.send_now(M.MAVLINK_MSG_ID_MISSION_CURRENT)
+        else:
+            self.params.handle(msg)
+
+    # --- commands --------------------------------------------------------------------------
+    def _on_command(self, msg: Any) -> None:
+        cmd = msg.command
+        p = [msg.param1, msg.param2, msg.param3, msg.param4]
+        if msg.get_type() == "COMMAND_INT":
+            frame = msg.frame
+            lat = msg.x * 1e-7 if msg.x != 0 or msg.y != 0 else math.nan
+            lon = msg.y * 1e-7 if msg.x != 0 or msg.y != 0 else math.nan
+            alt = msg.z
+        else:
+            frame = M.MAV_FRAME_GLOBAL
+            lat, lon, alt = msg.param5, msg.param6, msg.param7
+        try:
+            result = self._dispatch(cmd, p, lat, lon, alt, frame)
+        except (ValueError, TypeError, OverflowError):
+            result = M.MAV_RESULT_DENIED
+        self.command_log.append((cmd, result))
+        self._send(self.mav.command_ack_encode(
+            cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        ))
+
+    def _alt_amsl(self, alt: float, frame: int) -> float:
+        if frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            return alt + self.ap.home[2]
+        return alt
+
+    def _dispatch(
+        self, cmd: int, p: list[float], lat: float, lon: float, alt: float, frame: int
+    ) -> int:
+        ap = self.ap
+        if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            return ap.arm(p[0] > 0.5, force=int(p[1]) == _FORCE_ARM_MAGIC)
+        if cmd == M.MAV_CMD_NAV_TAKEOFF:
+            if _finite(alt):
+                return ap.takeoff(self._alt_amsl(alt, frame) - ap.home[2])
+            return ap.takeoff(None)
+        if cmd == M.MAV_CMD_NAV_LAND:
+            return ap.land()
+        if cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return ap.return_to_launch()
+        if cmd == M.MAV_CMD_DO_SET_MODE:
+            if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return M.MAV_RESULT_DENIED
+            return ap.set_mode(int(p[1]), int(p[2]) if _finite(p[2]) else 0)
+        if cmd == M.MAV_CMD_MISSION_START:
+            return ap.start_mission(int(p[0]) if _finite(p[0]) else 0)
+        if cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            return ap.set_mission_current(int(p[0]))
+        if cmd == M.MAV_CMD_DO_REPOSITION:
+            cur = (ap.lat_deg, ap.lon_deg, ap.alt_amsl_m)
+            tgt_lat = lat if _finite(lat) else cur[0]
+            tgt_lon = lon if _finite(lon) else cur[1]
+            tgt_alt = self._alt_amsl(alt, frame) if _finite(alt) else cur[2]
+            speed = p[0] if _finite(p[0]) and p[0] > 0 else None
+            return ap.reposition(tgt_lat, tgt_lon, tgt_alt, speed)
+        if cmd == M.MAV_CMD_DO_CHANGE_SPEED:
+            return ap.change_speed(p[1]) if _finite(p[1]) and p[1] > 0 else M.MAV_RESULT_DENIED
+        if cmd == M.MAV_CMD_DO_SET_SERVO:
+            return ap.set_servo(int(p[0]), int(p[1]))
+        if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return self._set_interval(int(p[0]), p[1])
+        if cmd == M.MAV_CMD_REQUEST_MESSAGE:
+            return _ACCEPTED if self.send_now(int(p[0])) else _UNSUPPORTED
+        if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self.send_now(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            return _ACCEPTED
+        if cmd == M.MAV_CMD_GET_HOME_POSITION:
+            self.send_now(M.MAVLINK_MSG_ID_HOME_POSITION)
+            return _ACCEPTED
+        return _UNSUPPORTED
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> int:
+        if msg_id not in self._builders:
+            return _UNSUPPORTED
+        if interval_us == 0:  # back to the default rate
+            hz = self.default_rates_hz.get(msg_id, 0.0)
+            interval_s = 1.0 / hz if hz > 0 else -1.0
+        elif interval_us < 0:
+            interval_s = -1.0
+        else:
+            interval_s = interval_us * 1e-6
+        if interval_s <= 0:
+            self._interval_s.pop(msg_id, None)
+            self._next_due_s.pop(msg_id, None)
+        else:
+            self._interval_s[msg_id] = interval_s
+            self._next_due_s[msg_id] = self.ap.t_s
+        self._min_due_s = min(self._next_due_s.values()) if self._next_due_s else math.inf
+        return _ACCEPTED
+
+    @property
+    def stream_rates_hz(self) -> dict[int, float]:
+        """Current stream rates, {message id: Hz of vehicle time}."""
+        return {k: 1.0 / v for k, v in self._interval_s.items()}
+
+    # --- offboard -----------------------------------------------------------------------------
+    @staticmethod
+    def _unpack_setpoint(msg: Any, pos: tuple[float, float, float] | None) -> dict[str, Any]:
+        mask = msg.type_mask
+        out: dict[str, Any] = {}
+        if pos is not None and not mask & 0b111:
+            out["pos_ned_m"] = pos
+        if not mask & 0b111000:
+            out["vel_ned_m_s"] = (msg.vx, msg.vy, msg.vz)
+        if not mask & 0b111000000 and not mask & 512:  # bit 9: afx.. are forces: unsupported
+            out["acc_ned_m_s2"] = (msg.afx, msg.afy, msg.afz)
+        if not mask & 1024:
+            out["yaw_rad"] = msg.yaw
+        return out
+
+    def _on_setpoint_local(self, msg: Any) -> None:
+        if msg.coordinate_frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED):
+            return
+        pos = (msg.x, msg.y, msg.z)
+        if msg.coordinate_frame == M.MAV_FRAME_LOCAL_OFFSET_NED:
+            n, e, d = (float(v) for v in self.ap.pos_ned_m)
+            pos = (n + msg.x, e + msg.y, d + msg.z)
+        self.ap.offboard_setpoint(**self._unpack_setpoint(msg, pos))
+
+    def _on_setpoint_global(self, msg: Any) -> None:
+        frame = msg.coordinate_frame
+        if frame not in (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                         M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT):
+            return
+        pos = None
+        if not msg.type_mask & 0b111:
+            h_lat, h_lon, h_alt = self.ap.home
+            pos = geodetic2ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7,
+                               self._alt_amsl(msg.alt, frame), h_lat, h_lon, h_alt)
+        self.ap.offboard_setpoint(**self._unpack_setpoint(msg, pos))
+
+    # --- message builders ---------------------------------------------------------------------
+    def _boot_ms(self) -> int:
+        return int(self.ap.t_s * 1000.0) & 0xFFFFFFFF
+
+    def _heartbeat(self) -> Any:
+        ap = self.ap
+        main, sub = ap.mode.value
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if main in (3, 4, 6):  # position, auto, offboard: stabilized + guided
+            base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
+        if main == 4:
+            base |= M.MAV_MODE_FLAG_AUTO_ENABLED
+        if ap.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        status = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
+        return self.mav.heartbeat_encode(
+            M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, px4_custom_mode(main, sub), status
+        )
+
+    def _sys_status(self) -> Any:
+        ap = self.ap
+        present = _SENSORS | _GPS_BIT
+        health = _SENSORS if ap.sensors_healthy else 0
+        if ap.gps_fix_type >= 3:
+            health |= _GPS_BIT
+        if ap.sensors_healthy and ap.gps_fix_type >= 3:
+            health |= _PREARM_BIT
+        return self.mav.sys_status_encode(
+            present, present, health, 250, int(ap.battery_voltage_v * 1000), -1,
+            _rint(ap.battery_remaining_frac * 100), 0, 0, 0, 0, 0, 0,
+        )
+
+    def _extended_sys_state(self) -> Any:
+        return self.mav.extended_sys_state_encode(
+            M.MAV_VTOL_STATE_UNDEFINED, int(self.ap.landed_state)
+        )
+
+    def _global_position_int(self) -> Any:
+        ap = self.ap
+        vn, ve, vd = (float(v) for v in ap.vel_ned_m_s)
+        return self.mav.global_position_int_encode(
+            self._boot_ms(), _rint(ap.lat_deg * 1e7), _rint(ap.lon_deg * 1e7),
+            _rint(ap.alt_amsl_m * 1000), _rint(ap.alt_rel_home_m * 1000),
+            _rint(vn * 100), _rint(ve * 100), _rint(vd * 100),
+            _rint(ap.heading_deg * 100) % 36000,
+        )
+
+    def _local_position_ned(self) -> Any:
+        n, e, d = (float(v) for v in self.ap.pos_ned_m)
+        vn, ve, vd = (float(v) for v in self.ap.vel_ned_m_s)
+        return self.mav.local_position_ned_encode(self._boot_ms(), n, e, d, vn, ve, vd)
+
+    def _attitude(self) -> Any:
+        ap = self.ap
+        return self.mav.attitude_encode(
+            self._boot_ms(), ap.roll_rad, ap.pitch_rad, ap.yaw_rad,
+            getattr(ap, "rollspeed_rad_s", 0.0), getattr(ap, "pitchspeed_rad_s", 0.0),
+            getattr(ap, "yawspeed_rad_s", 0.0),
+        )
+
+    def _vfr_hud(self) -> Any:
+        ap = self.ap
+        vn, ve, vd = (float(v) for v in ap.vel_ned_m_s)
+        gs = math.hypot(vn, ve)
+        throttle = 50 if ap.in_air else 0
+        return self.mav.vfr_hud_encode(
+            gs, gs, _rint(ap.heading_deg) % 360, throttle, ap.alt_amsl_m, -vd
+        )
+
+    def _altitude(self) -> Any:
+        ap = self.ap
+        d = float(ap.pos_ned_m[2])
+        return self.mav.altitude_encode(
+            int(ap.t_s * 1e6), ap.alt_amsl_m, ap.alt_amsl_m, -d, ap.alt_rel_home_m,
+            math.nan, math.nan,
+        )
+
+    def _gps_raw_int(self) -> Any:
+        ap = self.ap
+        vn, ve, _ = (float(v) for v in ap.vel_ned_m_s)
+        cog = (math.degrees(math.atan2(ve, vn)) % 360.0) if math.hypot(vn, ve) > 0.1 else 0.0
+        eph = int(min(ap.gps_eph_m * 100, 65534))
+        has_fix = ap.gps_fix_type >= 2
+        return self.mav.gps_raw_int_encode(
+            int(self._unix0 * 1e6 + ap.t_s * 1e6), int(ap.gps_fix_type),
+            _rint(ap.lat_deg * 1e7) if has_fix else 0,
+            _rint(ap.lon_deg * 1e7) if has_fix else 0,
+            _rint(ap.alt_amsl_m * 1000) if has_fix else 0,
+            eph, eph, int(math.hypot(vn, ve) * 100), int(cog * 100) % 36000,
+            int(ap.gps_satellites),
+        )
+
+    def _battery_status(self) -> Any:
+        ap = self.ap
+        voltages = [min(int(ap.battery_voltage_v * 1000), 65534)] + [65535] * 9
+        remaining = _rint(ap.battery_remaining_frac * 100)
+        return self.mav.battery_status_encode(
+            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, voltages, -1, -1, -1,
+            max(0, min(100, remaining)),
+        )
+
+    def _home_position(self) -> Any:
+        lat, lon, alt = self.ap.home
+        return self.mav.home_position_encode(
+            _rint(lat * 1e7), _rint(lon * 1e7), _rint(alt * 1000),
+            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.ap.t_s * 1e6),
+        )
+
+    def _system_time(self) -> Any:
+        return self.mav.system_time_encode(
+            int((self._unix0 + self.ap.t_s) * 1e6), self._boot_ms()
+        )
+
+    def _mission_current(self) -> Any:
+        ap = self.ap
+        total = len(ap.get_items(0))
+        seq = ap.mission_current_seq
+        in_mission = ap.mode.name == "AUTO_MISSION"
+        if total == 0:
+            state = M.MISSION_STATE_NO_MISSION
+        elif seq >= total:
+            state = M.MISSION_STATE_COMPLETE
+        elif in_mission:
+            state = M.MISSION_STATE_ACTIVE
+        elif seq > 0:
+            state = M.MISSION_STATE_PAUSED
+        else:
+            state = M.MISSION_STATE_NOT_STARTED
+        return self.mav.mission_current_encode(
+            max(0, min(seq, 0xFFFF)), total, state, 1 if in_mission else 0
+        )
+
+    def _servo_output_raw(self) -> Any:
+        ap = self.ap
+        motor = 1500 if ap.armed else 900
+        servos = [motor] * 4 + [0] * 12
+        for servo, pwm in ap.light_pwm.items():
+            if 1 <= servo <= 16:
+                servos[servo - 1] = int(pwm)
+        return self.mav.servo_output_raw_encode(int(ap.t_s * 1e6) & 0xFFFFFFFF, 0, *servos)
+
+    def _autopilot_version(self) -> Any:
+        uid = 0x5349_4D00_0000_0000 | self.system_id  # "SIM" + system id
+        return self.mav.autopilot_version_encode(
+            PX4_CAPABILITIES, PX4_FLIGHT_SW_VERSION, 0, 0, 0,
+            [0] * 8, [0] * 8, [0] * 8, 0, 0, uid,
+        )
