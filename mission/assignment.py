@@ -1,0 +1,227 @@
+"""Sharing a drawing among drones, and which drone flies which part.
+
+Sharing (`share_work`) turns the drawing's timed trajectories into exactly one "work" trajectory
+per drone, each starting at t = 0:
+
+- ``copy``: every drone flies the whole drawing (strokes chained in order, joined by light-off
+  transit legs), shifted by its formation slot offset;
+- ``split``: the drones draw together, each a part, so the drawing is done sooner. With at least
+  as many strokes as drones, whole strokes are balanced by length over the drones (longest first
+  to the least loaded one, the LPT rule, within 4/3 of the optimum); with fewer strokes than
+  drones, each stroke is cut along its arc length into equal pieces, the number of pieces per
+  stroke proportional to its length (largest remainder), at least one each.
+
+Assignment (`optimal_assignment`) is scipy's `linear_sum_assignment` on the Euclidean distance
+matrix: it minimizes the total distance flown from home positions to the work starts, and again
+from the work ends to the landing spots. It needs an N × M cost matrix, so it is meant for
+N ≤ a few thousand drones (`max_assignment_n`); beyond that `optimal_assignment` raises rather
+than silently falling back to a heuristic.
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from mission.errors import InfeasibleError, PlanError
+from mission.model import Trajectory
+
+SHARES: tuple[str, ...] = ("copy", "split")
+MAX_ASSIGNMENT_N = 5000
+
+
+def optimal_assignment(
+    from_enu_m: np.ndarray, to_enu_m: np.ndarray, max_assignment_n: int = MAX_ASSIGNMENT_N
+) -> np.ndarray:
+    """For each source row i, the index of its target: minimal total Euclidean distance.
+
+    from_enu_m: (N, 3), to_enu_m: (M, 3) with M >= N. Returns (N,) int indices, all distinct.
+    """
+    a = np.asarray(from_enu_m, dtype=float)
+    b = np.asarray(to_enu_m, dtype=float)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
+        raise PlanError(f"assignment: shapes {a.shape} and {b.shape} do not match")
+    if b.shape[0] < a.shape[0]:
+        raise PlanError(f"assignment: {a.shape[0]} sources but only {b.shape[0]} targets")
+    if max(a.shape[0], b.shape[0]) > max_assignment_n:
+        raise InfeasibleError(
+            f"assignment: {max(a.shape[0], b.shape[0])} drones exceed the optimal assignment's "
+            f"limit of {max_assignment_n} (an N x N cost matrix)"
+        )
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise PlanError("assignment: positions must be finite")
+    cost = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    rows, cols = linear_sum_assignment(cost)
+    out = np.empty(a.shape[0], dtype=int)
+    out[rows] = cols
+    return out
+
+
+def offset_trajectory(traj: Trajectory, offset_enu_m: np.ndarray) -> Trajectory:
+    """The same trajectory shifted in space by `offset_enu_m` (3,) metres."""
+    return Trajectory(traj.t_s, traj.pos_enu_m + np.asarray(offset_enu_m, float), traj.light_on,
+                      traj.color_rgb)
+
+
+def shift_time(traj: Trajectory, dt_s: float) -> Trajectory:
+    """The same trajectory `dt_s` seconds later."""
+    return Trajectory(traj.t_s + dt_s, traj.pos_enu_m, traj.light_on, traj.color_rgb)
+
+
+def chain(trajs: list[Trajectory], transit_speed_m_s: float, min_gap_s: float = 0.1) -> Trajectory:
+    """Fly trajectories one after another, starting at t = 0, joined by straight light-off legs.
+
+    The leg from one end to the next start takes distance / transit_speed_m_s (at least
+    `min_gap_s`); each trajectory keeps its own timing.
+    """
+    if not trajs:
+        raise PlanError("chain: no trajectories")
+    if not transit_speed_m_s > 0:
+        raise PlanError(f"chain: transit_speed_m_s must be > 0, got {transit_speed_m_s}")
+    ts, ps, ls, cs = [], [], [], []
+    t_end = None
+    for k, tr in enumerate(trajs):
+        if len(tr) == 0:
+            raise PlanError(f"chain: trajectory {k} is empty")
+        if t_end is None:
+            shift = -tr.t_s[0]
+        else:
+            gap = float(np.linalg.norm(tr.pos_enu_m[0] - ps[-1][-1])) / transit_speed_m_s
+            shift = t_end + max(gap, min_gap_s) - tr.t_s[0]
+        lo = tr.light_on.copy()
+        if t_end is not None:
+            lo[0] = False  # arriving at a stroke's first point along the transit leg: light off
+        ts.append(tr.t_s + shift)
+        ps.append(tr.pos_enu_m)
+        ls.append(lo)
+        cs.append(tr.color_rgb)
+        t_end = float(ts[-1][-1])
+    return Trajectory(np.concatenate(ts), np.concatenate(ps), np.concatenate(ls),
+                      np.concatenate(cs))
+
+
+def cut_by_length(traj: Trajectory, n_pieces: int) -> list[Trajectory]:
+    """Cut a trajectory into `n_pieces` of equal arc length, each re-timed to start at t = 0.
+
+    Cut points are interpolated in position and time; a piece keeps the original timing, so
+    together the pieces draw the stroke `n_pieces` times faster.
+    """
+    if n_pieces < 1:
+        raise PlanError(f"cut: n_pieces must be >= 1, got {n_pieces}")
+    if n_pieces == 1:
+        return [shift_time(traj, -float(traj.t_s[0]))]
+    p, t = traj.pos_enu_m, traj.t_s
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    total = s[-1]
+    if total <= 0:
+        raise PlanError("cut: cannot split a trajectory of zero length")
+    cuts = np.linspace(0.0, total, n_pieces + 1)
+    out = []
+    for j in range(n_pieces):
+        a, b = cuts[j], cuts[j + 1]
+        inner = np.flatnonzero((s > a) & (s < b))
+        # index of the sample that ends the segment containing arc length x
+        ia = min(int(np.searchsorted(s, a, side="right")), len(s) - 1)
+        ib = min(int(np.searchsorted(s, b, side="left")), len(s) - 1)
+        pa = np.array([np.interp(a, s, p[:, d]) for d in range(3)])
+        pb = np.array([np.interp(b, s, p[:, d]) for d in range(3)])
+        ta, tb = _time_at(s, t, a, "right"), _time_at(s, t, b, "left")
+        tt = np.concatenate([[ta], t[inner], [tb]])
+        pp = np.vstack([pa, p[inner], pb])
+        lo = np.concatenate([[traj.light_on[ia]], traj.light_on[inner], [traj.light_on[ib]]])
+        col = np.vstack([traj.color_rgb[ia], traj.color_rgb[inner], traj.color_rgb[ib]])
+        keep = np.concatenate([[True], np.diff(tt) > 1e-9])
+        out.append(Trajectory(tt[keep] - ta, pp[keep], lo[keep], col[keep]))
+    return out
+
+
+def _time_at(s: np.ndarray, t: np.ndarray, x: float, side: str) -> float:
+    """Time at arc length x; on a stationary stretch (repeated s) the first or last time."""
+    if side == "right":
+        i = int(np.searchsorted(s, x, side="right")) - 1  # last sample with s <= x
+    else:
+        i = int(np.searchsorted(s, x, side="left"))  # first sample with s >= x
+    i = min(max(i, 0), len(s) - 1)
+    if s[i] == x:
+        return float(t[i])
+    j = i + 1 if side == "right" else i - 1
+    j = min(max(j, 0), len(s) - 1)
+    lo, hi = sorted((i, j))
+    if s[hi] == s[lo]:
+        return float(t[lo])
+    return float(t[lo] + (x - s[lo]) / (s[hi] - s[lo]) * (t[hi] - t[lo]))
+
+
+def balance_by_length(lengths_m: list[float], n_bins: int) -> list[list[int]]:
+    """Distribute items over `n_bins` so the largest total length is small (LPT rule).
+
+    Items are taken longest first and given to the least loaded bin (ties: the bin with
+    fewest items, then the lowest); each bin keeps its items in their original order.
+    Deterministic.
+    """
+    if n_bins < 1:
+        raise PlanError(f"balance: n_bins must be >= 1, got {n_bins}")
+    heap = [(0.0, 0, b) for b in range(n_bins)]  # (load, item count, bin): fewest items on ties
+    bins: list[list[int]] = [[] for _ in range(n_bins)]
+    for i in sorted(range(len(lengths_m)), key=lambda k: (-lengths_m[k], k)):
+        load, count, b = heapq.heappop(heap)
+        bins[b].append(i)
+        heapq.heappush(heap, (load + float(lengths_m[i]), count + 1, b))
+    return [sorted(b) for b in bins]
+
+
+def pieces_per_stroke(lengths_m: list[float], n_pieces: int) -> list[int]:
+    """How many pieces each stroke is cut into: proportional to length, >= 1 each, sum n_pieces."""
+    k = len(lengths_m)
+    if n_pieces < k:
+        raise PlanError(f"split: {n_pieces} pieces for {k} strokes")
+    lengths = np.maximum(np.asarray(lengths_m, dtype=float), 1e-9)
+    extra = n_pieces - k
+    quota = lengths / lengths.sum() * extra
+    base = np.floor(quota).astype(int)
+    rest = extra - int(base.sum())
+    order = sorted(range(k), key=lambda i: (-(quota[i] - base[i]), i))
+    for i in order[:rest]:
+        base[i] += 1
+    return [int(b) + 1 for b in base]
+
+
+def share_work(
+    trajs: list[Trajectory],
+    n_vehicles: int,
+    share: str,
+    offsets_enu_m: np.ndarray | None = None,
+    transit_speed_m_s: float = 2.0,
+) -> list[Trajectory]:
+    """One work trajectory per drone (see the module docstring), each starting at t = 0.
+
+    For ``copy`` `offsets_enu_m` (n_vehicles, 3) gives each copy's slot offset (required when
+    n_vehicles > 1). For ``split`` the offsets are not used: the drones draw one shared drawing.
+    """
+    if share not in SHARES:
+        raise PlanError(f"share: unknown mode {share!r} (expected one of {SHARES})")
+    if n_vehicles < 1:
+        raise PlanError(f"share: n_vehicles must be >= 1, got {n_vehicles}")
+    if not trajs:
+        raise PlanError("share: the drawing has no trajectories")
+    if share == "copy":
+        whole = chain(list(trajs), transit_speed_m_s)
+        if offsets_enu_m is None:
+            if n_vehicles > 1:
+                raise PlanError("share copy: formation offsets are required for several drones")
+            offsets_enu_m = np.zeros((1, 3))
+        off = np.asarray(offsets_enu_m, dtype=float)
+        if off.shape != (n_vehicles, 3):
+            raise PlanError(f"share copy: offsets must be ({n_vehicles}, 3), got {off.shape}")
+        return [offset_trajectory(whole, o) for o in off]
+    lengths = [tr.length_m for tr in trajs]
+    if len(trajs) >= n_vehicles:
+        bins = balance_by_length(lengths, n_vehicles)
+        return [chain([trajs[i] for i in b], transit_speed_m_s) for b in bins]
+    counts = pieces_per_stroke(lengths, n_vehicles)
+    work: list[Trajectory] = []
+    for tr, c in zip(trajs, counts, strict=True):
+        work.extend(cut_by_length(tr, c))
+    return work

@@ -1,0 +1,263 @@
+"""The swarm step of the pipeline: formation → sharing → assignment → deconfliction → verification.
+
+`plan_swarm(trajectories, n_vehicles, homes_enu_m, SwarmConfig)` is the one entry point. It
+
+1. shares the drawing's timed trajectories among the drones (`mission.assignment.share_work`),
+   with formation slot offsets for ``copy`` (`mission.formation`);
+2. when homes are given, assigns work to drones optimally (home → work start) and adds the
+   light-off transit legs: every drone starts above its home at its first point's altitude
+   (PX4 climbs vertically there from the ground when a mission starts on the ground), flies
+   straight to its start at `transit_speed_m_s`, hovers until the slowest one has arrived, then
+   all draw together; afterwards each flies to a landing spot (optimal assignment from the work
+   ends; default the homes) at the same altitude, where PX4 can land;
+3. runs the potential field (`mission.deconflict`) on a common `dt_s` grid;
+4. rebuilds each drone's trajectory as reference + deviation: a drone that was never deviated
+   gets its reference back unchanged (same samples), a deviated one gets the reference's samples
+   plus the grid samples around its deviations, so the stroke's corners are kept;
+5. verifies the result independently (`mission.separation.check_separation`) and raises
+   `SeparationError` when it is below the minimum: a failed plan is never returned.
+
+Vehicle ids are 1..N in the order of `SwarmPlan.trajectories` (the i-th home is vehicle i + 1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from mission.assignment import optimal_assignment, share_work
+from mission.deconflict import DeconflictConfig, Deviations, deconflict
+from mission.errors import PlanError
+from mission.formation import FORMATION_ORDER, custom_offsets, formation_offsets
+from mission.model import Trajectory
+from mission.obstacles import Obstacle
+from mission.separation import (
+    OUTDOOR_MIN_SEPARATION_M,
+    SeparationReport,
+    check_separation,
+)
+
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    """How to turn one drawing into a swarm plan.
+
+    formation: a name of `FORMATION_ORDER`, or "custom" with `custom_offsets_enu_m` (k, 3).
+    spacing_m: distance between neighbouring formation slots (copy sharing).
+    share: "copy" or "split" (see `mission.assignment`).
+    min_separation_m: the verified minimum distance between drones (1.5 outdoors, 0.3 indoors).
+    obstacle_clearance_m: the verified minimum distance to obstacles; None → min_separation_m / 2.
+    deconflict: gains and limits of the field; None → defaults scaled to min_separation_m.
+    """
+
+    formation: str = "grid"
+    spacing_m: float = 3.0
+    heading_deg: float = 0.0
+    custom_offsets_enu_m: np.ndarray | None = None
+    share: str = "copy"
+    min_separation_m: float = OUTDOOR_MIN_SEPARATION_M
+    obstacles: tuple[Obstacle, ...] = ()
+    obstacle_clearance_m: float | None = None
+    dt_s: float = 0.1
+    transit_speed_m_s: float = 2.0
+    landing_enu_m: np.ndarray | None = None
+    deconflict: DeconflictConfig | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.formation not in (*FORMATION_ORDER, "custom"):
+            raise PlanError(f"swarm: unknown formation {self.formation!r}")
+        if self.formation == "custom" and self.custom_offsets_enu_m is None:
+            raise PlanError("swarm: formation 'custom' needs custom_offsets_enu_m")
+        for name in ("spacing_m", "min_separation_m", "dt_s", "transit_speed_m_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise PlanError(f"swarm: {name} must be a finite number > 0, got {v!r}")
+        c = self.obstacle_clearance_m
+        if c is not None and not (math.isfinite(c) and c >= 0):
+            raise PlanError(f"swarm: obstacle_clearance_m must be >= 0, got {c!r}")
+
+    @property
+    def clearance_m(self) -> float:
+        c = self.obstacle_clearance_m
+        return self.min_separation_m / 2.0 if c is None else float(c)
+
+    def field_config(self) -> DeconflictConfig:
+        """The deconfliction config: given, or the defaults scaled to the minimum separation."""
+        if self.deconflict is not None:
+            return replace(self.deconflict, min_separation_m=self.min_separation_m,
+                           obstacle_clearance_m=self.clearance_m, seed=self.seed)
+        scale = self.min_separation_m / OUTDOOR_MIN_SEPARATION_M
+        base = DeconflictConfig()
+        return replace(base, min_separation_m=self.min_separation_m,
+                       buffer_m=base.buffer_m * scale, obstacle_clearance_m=self.clearance_m,
+                       stuck_deviation_m=base.stuck_deviation_m * scale, seed=self.seed)
+
+
+@dataclass(frozen=True)
+class SwarmPlan:
+    """A verified swarm plan. Index i ↔ vehicle id i + 1.
+
+    trajectories: what each drone flies (deconflicted); references: the undisturbed ones.
+    work_index: which work item (`share_work` order) each drone flies.
+    max_deviation_m: per drone, the largest distance between trajectory and reference.
+    """
+
+    trajectories: tuple[Trajectory, ...]
+    references: tuple[Trajectory, ...]
+    work_index: tuple[int, ...]
+    max_deviation_m: tuple[float, ...]
+    report: SeparationReport
+    min_separation_limit_m: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def min_separation_m(self) -> float:
+        return self.report.min_separation_m
+
+    @property
+    def worst_pair(self) -> tuple[int, int] | None:
+        return self.report.worst_pair
+
+    def summary(self) -> dict:
+        """JSON-ready figures for summary.json (ids 1..N; inf → None)."""
+        def fin(x: float | None) -> float | None:
+            return None if x is None or not math.isfinite(x) else round(float(x), 4)
+
+        r = self.report
+        return {
+            "min_separation_m": fin(r.min_separation_m),
+            "min_separation_limit_m": self.min_separation_limit_m,
+            "worst_pair": list(r.worst_pair) if r.worst_pair else None,
+            "worst_t_s": fin(r.worst_t_s),
+            "min_obstacle_clearance_m": fin(r.min_obstacle_clearance_m),
+            "worst_obstacle": list(r.worst_obstacle) if r.worst_obstacle else None,
+            "max_deviation_m": [fin(d) for d in self.max_deviation_m],
+        }
+
+
+def _with_transit(work: Trajectory, home: np.ndarray, land: np.ndarray, t_start: float,
+                  speed: float) -> Trajectory:
+    """Above-home → start (then hover) → work at t_start → landing spot, light off in transit."""
+    start, end = work.pos_enu_m[0], work.pos_enu_m[-1]
+    above_home = np.array([home[0], home[1], start[2]])
+    over_land = np.array([land[0], land[1], end[2]])
+    t_arrive = float(np.linalg.norm(start - above_home)) / speed
+    pre: list[tuple[float, np.ndarray]] = []
+    if t_arrive > 1e-9:
+        pre.append((0.0, above_home))
+        if t_arrive < t_start - 1e-9:
+            pre.append((t_arrive, start))
+    elif t_start > 1e-9:
+        pre.append((0.0, start))
+    t_work = work.t_s - work.t_s[0] + t_start
+    ts = [t for t, _ in pre] + list(t_work)
+    ps = [p for _, p in pre] + list(work.pos_enu_m)
+    lo = [False] * len(pre) + list(work.light_on)
+    if pre:
+        lo[len(pre)] = False
+    col = [work.color_rgb[0]] * len(pre) + list(work.color_rgb)
+    d_back = float(np.linalg.norm(over_land - end))
+    if d_back > 1e-9:
+        ts.append(float(t_work[-1]) + d_back / speed)
+        ps.append(over_land)
+        lo.append(False)
+        col.append(work.color_rgb[-1])
+    return Trajectory(np.asarray(ts), np.asarray(ps), np.asarray(lo), np.asarray(col))
+
+
+def _compose(ref: Trajectory, t_grid: np.ndarray, dev: np.ndarray) -> Trajectory:
+    """Reference + piecewise-linear grid deviation, exactly; `ref` itself where dev is all zero."""
+    nz = np.any(dev != 0, axis=1)
+    if not np.any(nz):
+        return ref
+    near = nz.copy()
+    near[1:] |= nz[:-1]
+    near[:-1] |= nz[1:]
+    tg = t_grid[near]
+    # drop grid times that (nearly) coincide with a reference sample: keep the reference's
+    j = np.clip(np.searchsorted(ref.t_s, tg), 1, max(len(ref) - 1, 1))
+    gap = np.minimum(np.abs(ref.t_s[j - 1] - tg), np.abs(ref.t_s[np.minimum(j, len(ref) - 1)] - tg))
+    tg = tg[gap > 1e-6]
+    t = np.union1d(ref.t_s, tg)
+    pos = np.column_stack([np.interp(t, ref.t_s, ref.pos_enu_m[:, d]) for d in range(3)])
+    pos += np.column_stack([np.interp(t, t_grid, dev[:, d]) for d in range(3)])
+    k = np.searchsorted(ref.t_s, t, side="left")
+    inside = (t >= ref.t_s[0]) & (k < len(ref))
+    kk = np.minimum(k, len(ref) - 1)
+    light = np.where(inside, ref.light_on[kk], False)
+    color = ref.color_rgb[kk]
+    return Trajectory(t, pos, light, color)
+
+
+def plan_swarm(
+    trajectories: list[Trajectory],
+    n_vehicles: int,
+    homes_enu_m: np.ndarray | None = None,
+    cfg: SwarmConfig | None = None,
+) -> SwarmPlan:
+    """Plan, deconflict and verify a swarm flight of `n_vehicles` (see the module docstring).
+
+    trajectories: the drawing's timed trajectories (ENU metres), in drawing order.
+    homes_enu_m: (n_vehicles, 3) home positions in ENU metres, or None for no transit legs.
+    Raises PlanError for bad input, SeparationError when the verified plan is below a limit.
+    """
+    cfg = cfg or SwarmConfig()
+    n = int(n_vehicles)
+    if n < 1:
+        raise PlanError(f"swarm: n_vehicles must be >= 1, got {n_vehicles!r}")
+    offsets = None
+    if cfg.share == "copy":
+        if cfg.formation == "custom":
+            offsets = custom_offsets(cfg.custom_offsets_enu_m, n, cfg.min_separation_m)
+        else:
+            offsets = formation_offsets(cfg.formation, n, cfg.spacing_m, cfg.heading_deg)
+    work = share_work(list(trajectories), n, cfg.share, offsets, cfg.transit_speed_m_s)
+
+    if homes_enu_m is None:
+        order = np.arange(n)
+        refs = list(work)
+    else:
+        homes = np.asarray(homes_enu_m, dtype=float)
+        if homes.shape != (n, 3) or not np.all(np.isfinite(homes)):
+            raise PlanError(f"swarm: homes_enu_m must be finite ({n}, 3), got {homes.shape}")
+        lands = homes if cfg.landing_enu_m is None else np.asarray(cfg.landing_enu_m, dtype=float)
+        if lands.ndim != 2 or lands.shape[1] != 3 or lands.shape[0] < n:
+            raise PlanError(f"swarm: landing_enu_m must be (>= {n}, 3), got {lands.shape}")
+        starts = np.array([w.pos_enu_m[0] for w in work])
+        order = optimal_assignment(homes, starts)
+        ends = np.array([work[order[v]].pos_enu_m[-1] for v in range(n)])
+        land_of = optimal_assignment(ends, lands)
+        t_start = max(
+            float(np.linalg.norm(starts[order[v]][:2] - homes[v][:2])) for v in range(n)
+        ) / cfg.transit_speed_m_s
+        t_start = math.ceil(t_start / cfg.dt_s - 1e-9) * cfg.dt_s
+        refs = [_with_transit(work[order[v]], homes[v], lands[land_of[v]], t_start,
+                              cfg.transit_speed_m_s) for v in range(n)]
+
+    t_end = max(float(r.t_s[-1]) for r in refs)
+    t_begin = min(float(r.t_s[0]) for r in refs)
+    steps = max(math.ceil((t_end - t_begin) / cfg.dt_s - 1e-9), 1)
+    t_grid = t_begin + cfg.dt_s * np.arange(steps + 1)
+    grid = np.empty((len(t_grid), n, 3))
+    for i, r in enumerate(refs):
+        for d in range(3):
+            grid[:, i, d] = np.interp(t_grid, r.t_s, r.pos_enu_m[:, d])
+
+    fcfg = cfg.field_config()
+    devs: Deviations = deconflict(t_grid, lambda k: grid[k], n, fcfg, cfg.obstacles)
+    dense = devs.dense()
+    finals = tuple(_compose(refs[i], t_grid, dense[:, i, :]) for i in range(n))
+    report = check_separation(finals, cfg.min_separation_m, cfg.obstacles, cfg.clearance_m,
+                              dt_s=cfg.dt_s)
+    return SwarmPlan(
+        trajectories=finals,
+        references=tuple(refs),
+        work_index=tuple(int(o) for o in order),
+        max_deviation_m=tuple(float(x) for x in devs.max_deviation_m),
+        report=report,
+        min_separation_limit_m=cfg.min_separation_m,
+        extra={"deviated_samples": devs.deviated_samples, "grid_steps": len(t_grid)},
+    )
