@@ -1,0 +1,128 @@
+"""`dronepaint plan`: a drawing JSON → per-vehicle QGC .plan and WPL files + summary.json.
+
+Everything is built in a temporary directory next to DIR and renamed into place at the end, so
+an error (bad input exit 2, a failed safety check) leaves nothing half-written: DIR either
+holds a complete previous result or the complete new one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from gcs_plugin.errors import UsageError
+from mission.config import (
+    FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT,
+    LightConfig,
+    PlanConfig,
+)
+from mission.files import plan_to_text, read_drawing, read_geofence, wpl_to_text
+from mission.model import GeoPoint
+from mission.pipeline import PlanResult, plan_drawing
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "plan", help="plan a drawing into PX4 missions (.plan, .waypoints, summary.json)",
+        description="Turn a drawing (JSON strokes in pixels) into checked, GPS-referenced PX4 "
+                    "missions: DIR/vehicle_<id>.plan, DIR/vehicle_<id>.waypoints and "
+                    "DIR/summary.json.")
+    p.add_argument("drawing", help="drawing JSON file")
+    p.add_argument("--origin", required=True, metavar="LAT,LON,ALT_AMSL",
+                   help="geodetic origin of the canvas (degrees, degrees, metres AMSL)")
+    p.add_argument("--home", metavar="LAT,LON,ALT_AMSL", help="home position (default: origin)")
+    p.add_argument("--heading", type=float, default=180.0, metavar="DEG",
+                   help="compass direction the drawing faces (default 180: seen from the south)")
+    p.add_argument("--canvas-width", type=float, default=6.0, metavar="M")
+    p.add_argument("--base-alt", type=float, default=5.0, metavar="M",
+                   help="height of the canvas bottom above the origin")
+    p.add_argument("--speed", type=float, default=1.0, metavar="M_S")
+    p.add_argument("--spacing", type=float, default=0.05, metavar="M",
+                   help="trajectory resampling spacing")
+    p.add_argument("--max-acc", type=float, default=1.5, metavar="M_S2")
+    p.add_argument("--acceptance-radius", type=float, default=0.3, metavar="M")
+    p.add_argument("--max-deviation", type=float, default=0.05, metavar="M",
+                   help="allowed distance between the trajectory and the waypoint polyline")
+    p.add_argument("--alt-frame", choices=("amsl", "relative"), default="amsl",
+                   help="mission altitude frame (default amsl: immune to PX4's home-altitude "
+                        "re-estimation)")
+    p.add_argument("--end", choices=("land", "rtl", "hold"), default="land")
+    p.add_argument("--no-takeoff", action="store_true", help="no NAV_TAKEOFF item")
+    p.add_argument("--servo", type=int, default=9, help="light servo output number")
+    p.add_argument("--pwm-on", type=int, default=1900)
+    p.add_argument("--pwm-off", type=int, default=1100)
+    p.add_argument("--geofence", metavar="FILE",
+                   help="geofence JSON ({polygon_latlon_deg, min/max_alt_rel_home_m}) or .plan")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.set_defaults(func=run)
+
+
+def parse_geopoint(text: str, what: str) -> GeoPoint:
+    parts = text.split(",")
+    try:
+        vals = [float(v) for v in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 3 or not all(abs(v) < float("inf") for v in vals):
+        raise UsageError(f"{what} must be LAT,LON,ALT_AMSL (three numbers), got {text!r}")
+    if not (-90 <= vals[0] <= 90 and -180 <= vals[1] <= 180):
+        raise UsageError(f"{what}: latitude/longitude out of range in {text!r}")
+    return GeoPoint(*vals)
+
+
+def config_from_args(args: argparse.Namespace) -> PlanConfig:
+    origin = parse_geopoint(args.origin, "--origin")
+    home = parse_geopoint(args.home, "--home") if args.home else None
+    fence = read_geofence(args.geofence) if args.geofence else None
+    return PlanConfig(
+        origin=origin, home=home, heading_deg=args.heading, canvas_width_m=args.canvas_width,
+        base_alt_m=args.base_alt, speed_m_s=args.speed, spacing_m=args.spacing,
+        max_acc_m_s2=args.max_acc, acceptance_radius_m=args.acceptance_radius,
+        max_deviation_m=args.max_deviation,
+        altitude_frame=FRAME_GLOBAL_INT if args.alt_frame == "amsl"
+        else FRAME_GLOBAL_RELATIVE_ALT_INT,
+        end_action=args.end, takeoff=not args.no_takeoff,
+        light=LightConfig(servo=args.servo, pwm_on_us=args.pwm_on, pwm_off_us=args.pwm_off),
+        geofence=fence)
+
+
+def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path) -> None:
+    """Write every file into a fresh temp dir beside `out`, then swap it into place."""
+    out = out.resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        fences = (cfg.geofence.polygon_latlon_deg,) if cfg.geofence is not None else ()
+        for vm in result.missions:
+            (tmp / f"vehicle_{vm.vehicle_id}.plan").write_text(plan_to_text(
+                vm.items, vm.home, vm.cruise_speed_m_s, vm.cruise_speed_m_s, fences))
+            (tmp / f"vehicle_{vm.vehicle_id}.waypoints").write_text(wpl_to_text(vm.items, vm.home))
+        (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+        old = None
+        if out.exists():
+            if not out.is_dir():
+                raise UsageError(f"--out {out} exists and is not a directory")
+            old = out.with_name(f".{out.name}.old.{os.getpid()}")
+            out.rename(old)
+        tmp.rename(out)
+        if old is not None:
+            shutil.rmtree(old)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args)
+    drawing = read_drawing(args.drawing)
+    result = plan_drawing(drawing, cfg)
+    write_outputs(result, cfg, Path(args.out))
+    for v in result.summary["vehicles"]:
+        print(f"vehicle {v['id']}: {v['items']} items, {v['length_m']:.2f} m, "
+              f"{v['duration_s']:.1f} s -> {args.out}/vehicle_{v['id']}.plan")
+    return 0

@@ -1,0 +1,156 @@
+"""PlanConfig: every knob of the single-vehicle pipeline, in one frozen dataclass.
+
+Defaults are chosen for light painting on PX4 multirotors (see DESIGN.md, "How PX4 follows a
+painted stroke"); each field names its unit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from mission.errors import PlanError
+from mission.model import GeoPoint
+
+#: MAV_FRAME_GLOBAL_INT: `z` is altitude above mean sea level.
+FRAME_GLOBAL_INT = 5
+#: MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: `z` is altitude above home.
+FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+
+END_ACTIONS = ("land", "rtl", "hold")
+PX4_DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)
+
+
+@dataclass(frozen=True)
+class LightConfig:
+    """How the light is switched with MAV_CMD_DO_SET_SERVO (183) items.
+
+    servo: servo/actuator output number (param1) of the on/off LED controller.
+    pwm_on_us / pwm_off_us: PWM (param2) for light on / off, microseconds.
+    rgb_servos: optional three outputs (red, green, blue); when set, pen-down sets each to a PWM
+        scaled from the stroke colour 0..255 onto pwm_off_us..pwm_on_us, pen-up sets them off.
+    """
+
+    servo: int = 9
+    pwm_on_us: int = 1900
+    pwm_off_us: int = 1100
+    rgb_servos: tuple[int, int, int] | None = None
+
+
+@dataclass(frozen=True)
+class Geofence:
+    """An inclusion polygon (lat, lon degrees, at least 3 vertices) and altitude limits.
+
+    Altitudes are metres relative to home, as PX4's GF_MAX_VER_DIST is.
+    """
+
+    polygon_latlon_deg: tuple[tuple[float, float], ...]
+    min_alt_rel_home_m: float = 0.0
+    max_alt_rel_home_m: float = 120.0
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Limits every plan must meet before anything is written or sent."""
+
+    max_speed_m_s: float = 5.0
+    max_acc_m_s2: float = 3.0
+    max_items: int = 10000
+    max_distance_from_home_m: float = 500.0
+    min_alt_rel_home_m: float = 1.0
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """Where and how a drawing is flown.
+
+    origin: geodetic origin of local ENU (0, 0, 0); the canvas's bottom-centre lies straight
+        above it at `base_alt_m`. Home defaults to the origin.
+    heading_deg: compass direction (clockwise from north) the drawing faces, i.e. where its
+        audience stands. 180: the audience is south looking north, canvas x runs east.
+    canvas_width_m: width of the image on the canvas; height follows the image aspect ratio.
+    base_alt_m: ENU up of the canvas bottom edge, metres above the origin.
+    speed_m_s: cruise speed along strokes; transition_speed_m_s: pen-up moves (None = same).
+    spacing_m: resampling spacing of the trajectory (equidistant along arc length).
+    max_acc_m_s2: acceleration the timing may use (along path and lateral, combined).
+    smoothing_alpha / smoothing_beta: g-h (alpha-beta) gains; alpha 0.7 as in the paper, beta by
+        default the Benedict-Bordner value alpha^2 / (2 - alpha).
+    depth_range_m: hand-to-camera distance range (near, far) mapped onto the canvas normal;
+    depth_span_m: extent along the canvas normal; near hand → away from the audience (−z).
+    acceptance_radius_m: per-waypoint param2 (PX4's default is metres; 0.3 m suits painting).
+    max_deviation_m: allowed distance between the trajectory and the waypoint polyline.
+    corner_angle_deg: turns sharper than this are corners and always get a waypoint.
+    altitude_frame: FRAME_GLOBAL_INT (5, AMSL, default) or FRAME_GLOBAL_RELATIVE_ALT_INT (6).
+        AMSL is the default because PX4 re-estimates the home altitude during the first ~120 s
+        after take-off on noisy GPS, which shifts every relative-altitude waypoint by up to
+        ±1.5 m (measured, DESIGN.md); absolute altitudes stay put. Relative frame remains
+        available for fields where the AMSL of the origin is not known accurately.
+    takeoff: start with NAV_TAKEOFF at home to the first waypoint's altitude.
+    end_action: "land" (NAV_LAND at the last point), "rtl" (RETURN_TO_LAUNCH) or "hold".
+    pen_hold_s: hold time (param1) at each stroke's first waypoint before painting.
+    """
+
+    origin: GeoPoint
+    home: GeoPoint | None = None
+    heading_deg: float = 180.0
+    canvas_width_m: float = 6.0
+    base_alt_m: float = 5.0
+    speed_m_s: float = 1.0
+    transition_speed_m_s: float | None = None
+    spacing_m: float = 0.05
+    max_acc_m_s2: float = 1.5
+    smoothing_alpha: float = 0.7
+    smoothing_beta: float | None = None
+    depth_range_m: tuple[float, float] = (0.3, 0.8)
+    depth_span_m: float = 1.0
+    acceptance_radius_m: float = 0.3
+    max_deviation_m: float = 0.05
+    max_simplify_deviation_m: float = 0.5
+    corner_angle_deg: float = 30.0
+    altitude_frame: int = FRAME_GLOBAL_INT
+    takeoff: bool = True
+    end_action: str = "land"
+    pen_hold_s: float = 0.0
+    light: LightConfig = field(default_factory=LightConfig)
+    geofence: Geofence | None = None
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
+
+    def __post_init__(self) -> None:
+        positive = ("canvas_width_m", "speed_m_s", "spacing_m", "max_acc_m_s2",
+                    "acceptance_radius_m", "max_deviation_m")
+        for name in positive:
+            v = getattr(self, name)
+            if not (v > 0 and v < float("inf")):
+                raise PlanError(f"PlanConfig.{name} must be a positive finite number, got {v!r}")
+        if self.transition_speed_m_s is not None and not self.transition_speed_m_s > 0:
+            raise PlanError(f"PlanConfig.transition_speed_m_s must be > 0, got "
+                            f"{self.transition_speed_m_s!r}")
+        if not 0 < self.smoothing_alpha <= 1:
+            raise PlanError(f"PlanConfig.smoothing_alpha must be in (0, 1], got "
+                            f"{self.smoothing_alpha!r}")
+        if self.altitude_frame not in (FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT):
+            raise PlanError(f"PlanConfig.altitude_frame must be 5 (AMSL) or 6 (relative), got "
+                            f"{self.altitude_frame!r}")
+        if self.end_action not in END_ACTIONS:
+            raise PlanError(f"PlanConfig.end_action must be one of {END_ACTIONS}, got "
+                            f"{self.end_action!r}")
+        near, far = self.depth_range_m
+        if not far > near:
+            raise PlanError(f"PlanConfig.depth_range_m must be (near, far) with far > near, got "
+                            f"{self.depth_range_m!r}")
+
+    @property
+    def home_point(self) -> GeoPoint:
+        return self.home if self.home is not None else self.origin
+
+    @property
+    def beta(self) -> float:
+        a = self.smoothing_alpha
+        return self.smoothing_beta if self.smoothing_beta is not None else a * a / (2.0 - a)
+
+    @property
+    def pen_up_speed_m_s(self) -> float:
+        return self.transition_speed_m_s or self.speed_m_s
+
+    def with_(self, **changes) -> PlanConfig:
+        """A copy with some fields changed (dataclasses.replace)."""
+        return replace(self, **changes)

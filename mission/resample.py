@@ -1,0 +1,53 @@
+"""Equidistant resampling of a polyline along its arc length.
+
+The polyline of length L is cut into n = ceil(L / spacing) equal pieces, so every spacing is
+exactly L / n ≤ `spacing_m`, both end points are kept and the arc length of the result never
+exceeds the input's (it equals it for straight runs; corners falling between samples are cut
+by at most spacing/2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mission.errors import DrawingError
+
+
+def arc_length(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length (N,) of a polyline (N, D), starting at 0."""
+    p = np.asarray(points, dtype=float)
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def resample_equidistant(points: np.ndarray, spacing_m: float,
+                         extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Resample `points` (N, D) at equal arc-length steps of at most `spacing_m`.
+
+    `extra` (N,) or (N, K) values riding along (e.g. depth) are interpolated at the same arc
+    lengths. Returns (points (M, D), extra (M, ...) or None). Raises DrawingError on a
+    polyline with zero length.
+    """
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or len(p) < 2:
+        raise DrawingError(f"resampling needs a polyline of at least 2 points, got {p.shape}")
+    if not spacing_m > 0:
+        raise DrawingError(f"spacing_m must be > 0, got {spacing_m!r}")
+    s = arc_length(p)
+    total = s[-1]
+    if not total > 0:
+        raise DrawingError("polyline has zero length (all points equal)")
+    # keep only points that advance, so that np.interp sees increasing abscissae
+    adv = np.concatenate([[True], np.diff(s) > 0])
+    s_u, p_u = s[adv], p[adv]
+    n = max(1, int(np.ceil(total / spacing_m - 1e-9)))
+    s_new = np.linspace(0.0, total, n + 1)
+    out = np.column_stack([np.interp(s_new, s_u, p_u[:, k]) for k in range(p.shape[1])])
+    ex = None
+    if extra is not None:
+        e = np.asarray(extra, dtype=float)[adv]
+        if e.ndim == 1:
+            ex = np.interp(s_new, s_u, e)
+        else:
+            ex = np.column_stack([np.interp(s_new, s_u, e[:, k]) for k in range(e.shape[1])])
+    return out, ex

@@ -1,0 +1,104 @@
+"""Time parametrization of a path: cruise speed, acceleration limit, curvature slow-down.
+
+Each piece of path (a stroke or a pen-up transition) starts and ends at rest. The speed at each
+sample is the largest that satisfies, in order:
+
+1. the cruise speed, and the curvature limit v ≤ sqrt(a_max / κ) (κ: turn angle over the mean
+   neighbouring spacing);
+2. the along-path acceleration limit v_{j}² ≤ v_i² + 2·a_max·|s_j − s_i| forward and backward
+   (computed in closed form with cumulative minima, no Python loop);
+3. the acceleration of the discrete trajectory itself (`discrete_kinematics`, the same definition
+   the safety checks use) ≤ a_max: where it is exceeded the local speed limit is lowered and the
+   profile recomputed; as a last resort the whole piece is slowed uniformly.
+
+Between samples the speed varies linearly in distance-squared terms (constant acceleration), so
+dt = 2·ds / (v_i + v_{i+1}) — the paper's "time follows from distance and speed".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mission.errors import PlanError
+
+_MAX_PASSES = 12
+
+
+def discrete_kinematics(t_s: np.ndarray, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Segment velocities (N−1, D) and sample accelerations (N, D) of a timed polyline.
+
+    Segment velocity u_i = Δp_i / Δt_i. Acceleration at an interior sample is
+    (u_i − u_{i−1}) / ((Δt_{i−1} + Δt_i) / 2); the first and last samples are treated as
+    reached from / left to rest. A trajectory that starts and ends at rest has accelerations of
+    the size a constant-acceleration profile would give.
+    """
+    t = np.asarray(t_s, dtype=float)
+    p = np.asarray(pos_m, dtype=float)
+    dt = np.diff(t)
+    u = np.diff(p, axis=0) / dt[:, None]
+    acc = np.zeros_like(p)
+    if len(t) < 2:
+        return u, acc
+    acc[1:-1] = (u[1:] - u[:-1]) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+    acc[0] = u[0] / (0.5 * dt[0])
+    acc[-1] = -u[-1] / (0.5 * dt[-1])
+    return u, acc
+
+
+def turn_curvature(pos_m: np.ndarray) -> np.ndarray:
+    """(N,) discrete curvature 1/m: turn angle at each interior sample / mean adjacent spacing."""
+    p = np.asarray(pos_m, dtype=float)
+    k = np.zeros(len(p))
+    if len(p) < 3:
+        return k
+    d = np.diff(p, axis=0)
+    ds = np.linalg.norm(d, axis=1)
+    a, b = d[:-1], d[1:]
+    cos = np.einsum("ij,ij->i", a, b) / np.maximum(ds[:-1] * ds[1:], 1e-300)
+    ang = np.arccos(np.clip(cos, -1.0, 1.0))
+    k[1:-1] = ang / np.maximum(0.5 * (ds[:-1] + ds[1:]), 1e-12)
+    return k
+
+
+def _profile(s: np.ndarray, vlim: np.ndarray, a: float) -> np.ndarray:
+    w = vlim**2
+    fwd = 2 * a * s + np.minimum.accumulate(w - 2 * a * s)
+    bwd = -2 * a * s + np.minimum.accumulate((w + 2 * a * s)[::-1])[::-1]
+    return np.sqrt(np.maximum(np.minimum(fwd, bwd), 0.0))
+
+
+def time_path(pos_m: np.ndarray, speed_m_s: float, max_acc_m_s2: float) -> np.ndarray:
+    """Times (N,) seconds from 0 for a polyline (N, D) flown rest-to-rest (see module doc)."""
+    p = np.asarray(pos_m, dtype=float)
+    if len(p) < 2:
+        raise PlanError(f"timing needs at least 2 points, got {len(p)}")
+    if not (speed_m_s > 0 and max_acc_m_s2 > 0):
+        raise PlanError(f"speed and acceleration must be > 0, got {speed_m_s}, {max_acc_m_s2}")
+    ds = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    if not (ds > 0).all():
+        raise PlanError("timing needs distinct consecutive points")
+    s = np.concatenate([[0.0], np.cumsum(ds)])
+    a = max_acc_m_s2
+    kappa = turn_curvature(p)
+    vlim = np.minimum(speed_m_s, np.sqrt(a / np.maximum(kappa, 1e-12)))
+    vlim[0] = vlim[-1] = 0.0
+    t = None
+    for _ in range(_MAX_PASSES):
+        v = _profile(s, vlim, a)
+        t = np.concatenate([[0.0], np.cumsum(2 * ds / (v[:-1] + v[1:]))])
+        _, acc = discrete_kinematics(t, p)
+        mag = np.linalg.norm(acc, axis=1)
+        over = mag > a * (1 + 1e-9)
+        if not over.any():
+            return t
+        factor = np.ones_like(v)
+        factor[over] = np.sqrt(a / mag[over]) * 0.97
+        # lower the sample and its neighbours: the discrete acceleration couples them
+        f = np.minimum(factor, np.minimum(np.roll(factor, 1), np.roll(factor, -1)))
+        vlim = np.minimum(vlim, np.maximum(v * f, 1e-6))
+        vlim[0] = vlim[-1] = 0.0
+    _, acc = discrete_kinematics(t, p)
+    worst = float(np.linalg.norm(acc, axis=1).max())
+    if worst > a:
+        t = t * np.sqrt(worst / a) * (1 + 1e-9)
+    return t
