@@ -31,6 +31,7 @@ from gcs_plugin.links.base import PositionSample, VehicleLink
 from mission.model import GeoPoint, MissionItem, Trajectory
 
 NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF = 16, 21, 22
+DO_CHANGE_SPEED, DO_SET_SERVO = 178, 183
 FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT = 5, 6
 
 
@@ -39,30 +40,48 @@ class OffboardAbortedError(LinkError):
 
 
 # ----------------------------------------------------------------------------- parameters
-@contextlib.asynccontextmanager
-async def tuned_params(link, params: Mapping[str, float],
-                       timeout_s: float = 10.0) -> AsyncIterator[dict[str, float]]:
-    """Set `params` on the vehicle for the duration of the block; restore the old values after.
+async def apply_params(link, params: Mapping[str, float],
+                       timeout_s: float = 10.0) -> dict[str, float]:
+    """Set `params` on the vehicle; return the values they had before (to restore later).
 
-    Yields the previous values. `link` needs `get_param`/`set_param` (PX4Link has them).
-    Restoring is best effort for every parameter; the first restore failure is raised after
-    all were tried (so one lost reply does not leave the others changed).
+    `link` needs `get_param`/`set_param` (PX4Link has them). On a failure part-way, the ones
+    already changed are restored before the error is raised.
     """
     previous: dict[str, float] = {}
     try:
         for name, value in params.items():
-            previous[name] = await link.get_param(name, timeout_s)
+            old = await link.get_param(name, timeout_s)
             await link.set_param(name, float(value), timeout_s)
+            previous[name] = old
+    except LinkError:
+        await restore_params(link, previous, timeout_s)
+        raise
+    return previous
+
+
+async def restore_params(link, previous: Mapping[str, float], timeout_s: float = 10.0) -> None:
+    """Put the previous values back. Every parameter is tried; the first failure is raised
+    after all were tried (so one lost reply does not leave the others changed)."""
+    first_error: LinkError | None = None
+    for name, value in previous.items():
+        try:
+            await link.set_param(name, value, timeout_s)
+        except LinkError as exc:
+            first_error = first_error or exc
+    if first_error is not None:
+        raise first_error
+
+
+@contextlib.asynccontextmanager
+async def tuned_params(link, params: Mapping[str, float],
+                       timeout_s: float = 10.0) -> AsyncIterator[dict[str, float]]:
+    """Set `params` for the duration of the block and restore the previous values after it,
+    also when the block fails. Yields the previous values."""
+    previous = await apply_params(link, params, timeout_s)
+    try:
         yield dict(previous)
     finally:
-        first_error: LinkError | None = None
-        for name, value in previous.items():
-            try:
-                await link.set_param(name, value, timeout_s)
-            except LinkError as exc:
-                first_error = first_error or exc
-        if first_error is not None:
-            raise first_error
+        await restore_params(link, previous, timeout_s)
 
 
 # ----------------------------------------------------------------------------- corridor
@@ -124,6 +143,47 @@ def trajectory_from_path(path_enu_m: np.ndarray, speed_m_s: float) -> Trajectory
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     t = np.concatenate([[0.0], np.cumsum(seg / max(speed_m_s, 1e-3))])
     return Trajectory(t_s=t, pos_enu_m=path, light_on=np.ones(len(t), dtype=bool))
+
+
+def waypoint_plan_from_items(items, origin: GeoPoint, home: GeoPoint | None = None,
+                             cruise_speed_m_s: float = 1.0, light_on_above_pwm: float = 1500.0,
+                             corner_angle_deg: float = 30.0):
+    """Rebuild a `mission.waypoints.WaypointPlan` from uploaded items (a .plan file).
+
+    Leg speeds follow DO_CHANGE_SPEED (param2; `cruise_speed_m_s` before the first), the light
+    follows DO_SET_SERVO (param2 PWM above `light_on_above_pwm` = on), corners are the first and
+    last waypoint and turns sharper than `corner_angle_deg`. `mission.px4_tuning.px4_params_for`
+    takes it to choose the PX4 parameters for the flight.
+    """
+    from mission.waypoints import WaypointPlan
+
+    speed, light = float(cruise_speed_m_s), False
+    speeds, lights = [], []
+    n_wp = 0
+    for it in items:
+        if it.command == DO_CHANGE_SPEED and it.param2 > 0:
+            speed = float(it.param2)
+        elif it.command == DO_SET_SERVO:
+            light = it.param2 > light_on_above_pwm
+        elif it.command == NAV_WAYPOINT:
+            if n_wp > 0:
+                speeds.append(speed)
+                lights.append(light)
+            n_wp += 1
+    pos = path_from_items(items, origin, home)
+    k = len(pos)
+    corner = np.zeros(k, dtype=bool)
+    if k:
+        corner[0] = corner[-1] = True
+    if k >= 3:
+        d1, d2 = np.diff(pos, axis=0)[:-1], np.diff(pos, axis=0)[1:]
+        n1, n2 = np.linalg.norm(d1, axis=1), np.linalg.norm(d2, axis=1)
+        cosang = np.einsum("ij,ij->i", d1, d2) / np.maximum(n1 * n2, 1e-12)
+        corner[1:-1] = cosang < np.cos(np.radians(corner_angle_deg))
+    return WaypointPlan(index=np.arange(k), pos_enu_m=pos,
+                        leg_speed_m_s=np.array(speeds, dtype=float),
+                        leg_light_on=np.array(lights, dtype=bool), corner=corner,
+                        hold_s=np.zeros(k), max_deviation_m=0.0)
 
 
 # ----------------------------------------------------------------------------- offboard

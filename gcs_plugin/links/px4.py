@@ -187,7 +187,9 @@ class PX4Link:
 
     # ----------------------------------------------------------------- connection
     async def connect(self, timeout_s: float = 20.0) -> None:
-        """Open the connection and wait for the vehicle's autopilot to appear."""
+        """Open the connection and wait for the vehicle's autopilot to appear (idempotent)."""
+        if self._system is not None:
+            return
         loop = asyncio.get_running_loop()
         try:
             if self._host is None:

@@ -1,0 +1,183 @@
+"""`dronepaint fly PLAN_DIR (--connect URL[,URL…] | --ports A-B) [--land-at-end] [--log DIR]
+[--mode mission|offboard]`: fly what `dronepaint plan` wrote.
+
+Reads `PLAN_DIR/vehicle_<id>.plan`, connects to every URL, matches vehicles to plans by system id
+when every connected vehicle's id has a plan, otherwise in order (sorted plan ids ↔ URLs), flies
+(see `gcs_plugin.flight`), shows rich progress bars, and writes `DIR/flight_<id>.csv` and
+`DIR/fly_summary.json` (DIR = --log, default PLAN_DIR). Exit 1 if any vehicle failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import re
+import sys
+from pathlib import Path
+
+from gcs_plugin.errors import UsageError
+from gcs_plugin.swarm import DropoutPolicy
+
+PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("fly", help="fly planned missions on PX4 vehicles (or simulated)",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("plan_dir", metavar="PLAN_DIR", type=Path)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--connect", metavar="URL[,URL...]",
+                   help="MAVSDK connection URLs, e.g. udpin://0.0.0.0:14540")
+    g.add_argument("--ports", metavar="A-B",
+                   help="UDP ports to listen on (udpin://0.0.0.0:P), e.g. 14540-14542")
+    p.add_argument("--mode", choices=("mission", "offboard"), default="mission",
+                   help="mission (default; survives link loss) or offboard (most precise)")
+    p.add_argument("--land-at-end", action="store_true", help="land every vehicle at the end")
+    p.add_argument("--log", metavar="DIR", type=Path, help="where to write logs (default PLAN_DIR)")
+    p.add_argument("--policy", default="hold_all",
+                   help="when a vehicle drops out: hold_all (default), return_all or continue")
+    p.add_argument("--corridor", type=float, default=1.0, metavar="M",
+                   help="hold a vehicle farther than M metres from its planned path (default 1)")
+    p.add_argument("--timeout", type=float, default=600.0, metavar="S",
+                   help="give up on a mission after S seconds (default 600)")
+    p.add_argument("--offboard-rate", type=float, default=20.0, metavar="HZ",
+                   help="offboard setpoint rate, 20..50 Hz (default 20)")
+    p.add_argument("--no-tune", action="store_true",
+                   help="mission mode: do not set (and restore) the PX4 parameters for the stroke")
+    p.add_argument("--shared-mavsdk", action="store_true",
+                   help="one MAVSDK instance for all vehicles (default: one per vehicle)")
+    p.set_defaults(func=run)
+
+
+def parse_urls(connect: str | None, ports: str | None) -> list[str]:
+    if connect:
+        urls = [u.strip() for u in connect.split(",") if u.strip()]
+        for u in urls:
+            if "://" not in u:
+                raise UsageError(f"--connect: {u!r} is not a URL like udpin://0.0.0.0:14540")
+        if not urls:
+            raise UsageError("--connect: no URL given")
+        return urls
+    m = re.fullmatch(r"(\d+)(?:-(\d+))?", (ports or "").strip())
+    if not m:
+        raise UsageError(f"--ports: expected A or A-B (e.g. 14540-14542), got {ports!r}")
+    a, b = int(m.group(1)), int(m.group(2) or m.group(1))
+    if not (0 < a <= b < 65536):
+        raise UsageError(f"--ports: {ports!r} is not an increasing range of UDP ports")
+    if b - a >= 256:
+        raise UsageError(f"--ports: {b - a + 1} ports is more than this tool flies (256)")
+    return [f"udpin://0.0.0.0:{p}" for p in range(a, b + 1)]
+
+
+def load_plans(plan_dir: Path):
+    """{vehicle id: VehiclePlan} from PLAN_DIR/vehicle_<id>.plan."""
+    from gcs_plugin.flight import VehiclePlan
+    from mission.files import read_plan
+    from mission.items import fence_items
+
+    if not plan_dir.is_dir():
+        raise UsageError(f"{plan_dir}: not a directory (expected the output of dronepaint plan)")
+    plans = {}
+    for f in sorted(plan_dir.iterdir()):
+        m = PLAN_RE.match(f.name)
+        if not m:
+            continue
+        pf = read_plan(f)
+        fence = ()
+        if pf.fence_polygons:
+            fence = fence_items(pf.fence_polygons[0])
+        plans[int(m.group(1))] = VehiclePlan(int(m.group(1)), tuple(pf.items), pf.home,
+                                             pf.cruise_speed_m_s or 1.0, tuple(fence))
+    if not plans:
+        raise UsageError(f"{plan_dir}: no vehicle_<id>.plan files")
+    return dict(sorted(plans.items()))
+
+
+def match_plans(plans: dict, system_ids: list[int]) -> list[int]:
+    """Plan id for each connected vehicle: by system id if all match, else in order."""
+    if len(system_ids) > len(plans):
+        raise UsageError(f"{len(system_ids)} vehicles but only {len(plans)} plans")
+    if len(set(system_ids)) == len(system_ids) and all(s in plans for s in system_ids):
+        return list(system_ids)
+    return list(plans)[: len(system_ids)]
+
+
+async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from gcs_plugin.flight import FlyOptions, fly_swarm
+    from gcs_plugin.links.px4 import MavsdkHost, PX4Link
+
+    host = MavsdkHost() if args.shared_mavsdk else None
+    console = Console(stderr=True)
+    try:
+        if host is not None:
+            # A shared instance tells vehicles apart by system id: take them from the plans.
+            ids = list(plans)[: len(urls)]
+            links = [PX4Link(u, system_id=i, host=host) for u, i in zip(urls, ids, strict=False)]
+            pairs = [(plans[i], link) for i, link in zip(ids, links, strict=False)]
+        else:
+            links = [PX4Link(u) for u in urls]
+            console.print(f"connecting to {len(links)} vehicle(s)…")
+            results = await asyncio.gather(*(link.connect(args.connect_timeout)
+                                             for link in links), return_exceptions=True)
+            for r in results:
+                if isinstance(r, BaseException) and not isinstance(r, Exception):
+                    raise r
+            bad = [(link, r) for link, r in zip(links, results, strict=True)
+                   if isinstance(r, Exception)]
+            for link, r in bad:
+                console.print(f"[red]{link.url}: {r}[/red]")
+            up = [link for link in links if link not in {b for b, _ in bad}]
+            ids = match_plans(plans, [link.system_id for link in up])
+            pairs = [(plans[i], link) for i, link in zip(ids, up, strict=True)]
+            # Vehicles that did not answer get the remaining plans (in order) and one more try
+            # inside fly_swarm, which reports them as failed if they stay silent.
+            spare = [i for i in plans if i not in ids]
+            pairs += [(plans[i], link) for i, (link, _) in zip(spare, bad, strict=False)]
+        opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
+                          policy=DropoutPolicy.parse(args.policy), corridor_m=args.corridor,
+                          timeout_s=args.timeout, offboard_rate_hz=args.offboard_rate,
+                          tune=not args.no_tune)
+        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.fields[state]}"), console=console) as progress:
+            bars = {link.name: progress.add_task(f"vehicle {plan.vehicle_id} ({link.name})",
+                                                 total=len(plan.items), state="")
+                    for plan, link in pairs}
+
+            def on_update(name, tr) -> None:
+                if name in bars:
+                    mode = tr.status.flight_mode if tr.status else ""
+                    progress.update(bars[name], completed=tr.items_reached,
+                                    state=f"{tr.state.value} {mode}")
+
+            summary = await fly_swarm(pairs, opts, log_dir=log_dir, on_update=on_update)
+        return summary
+    finally:
+        if host is not None:
+            host.close()
+
+
+def run(args) -> int:
+    urls = parse_urls(args.connect, args.ports)
+    if not 1.0 <= args.offboard_rate <= 50.0:
+        raise UsageError(f"--offboard-rate must be 1..50 Hz, got {args.offboard_rate}")
+    if args.corridor <= 0:
+        raise UsageError(f"--corridor must be > 0 m, got {args.corridor}")
+    DropoutPolicy.parse(args.policy)
+    plans = load_plans(args.plan_dir)
+    args.connect_timeout = getattr(args, "connect_timeout", 30.0)
+    log_dir = args.log or args.plan_dir
+    summary = asyncio.run(_fly(args, urls, plans, log_dir))
+    for v in summary["vehicles"]:
+        dev = v["deviation_mean_m"]
+        line = (f"vehicle {v['id']}: {v['state']}, items {v['items_reached']}/{v['items_total']}"
+                + (f", deviation mean {dev:.3f} m max {v['deviation_max_m']:.3f} m"
+                   if dev is not None else ""))
+        if not v["ok"]:
+            line += f" — FAILED: {v['reason']}"
+        print(line, file=sys.stderr if not v["ok"] else sys.stdout)
+    print(f"start spread {summary['start_spread_s']} s; summary in {log_dir / 'fly_summary.json'}")
+    return 1 if summary["failed"] else 0

@@ -1,0 +1,354 @@
+"""One flight of the swarm from planned missions to a summary: what `dronepaint fly` runs.
+
+Mission mode (default; survives link loss): set the PX4 parameters the stroke needs
+(`mission.px4_tuning`), upload (verified), arm, start all at one agreed instant, monitor with a
+corridor around each planned path, optionally land, restore the parameters.
+
+Offboard mode (most precise; needs the link): arm, take off to the first point's altitude, then
+stream each vehicle's feasible setpoint schedule (`mission.setpoints`) from one agreed instant,
+with the corridor watched by the streamer, hold at the end, optionally land.
+
+A vehicle that fails a step is left out of the following steps and reported with the reason;
+the others go on. Telemetry of every vehicle is recorded from connect to the end.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gcs_plugin.errors import DronePaintError, LinkError
+from gcs_plugin.execution import (
+    Corridor,
+    OffboardStreamer,
+    Schedule,
+    apply_params,
+    path_from_items,
+    restore_params,
+    trajectory_from_path,
+    waypoint_plan_from_items,
+)
+from gcs_plugin.flight_record import FlightRecorder, deviation_stats
+from gcs_plugin.links.base import VehicleLink
+from gcs_plugin.swarm import DropoutPolicy, FlightState, SwarmController, VehicleTrack
+from mission.model import GeoPoint, MissionItem
+
+NAV_WAYPOINT = 16
+
+
+@dataclass(frozen=True)
+class VehiclePlan:
+    """What one vehicle should fly, as read from `vehicle_<id>.plan`."""
+
+    vehicle_id: int
+    items: tuple[MissionItem, ...]
+    home: GeoPoint | None
+    cruise_speed_m_s: float
+    fence_items: tuple[MissionItem, ...] = ()
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    mode: str = "mission"                 # "mission" | "offboard"
+    land_at_end: bool = False
+    policy: DropoutPolicy = DropoutPolicy.HOLD_ALL
+    corridor_m: float = 1.0
+    timeout_s: float = 600.0
+    start_lead_s: float = 2.0
+    connect_timeout_s: float = 30.0
+    ready_timeout_s: float = 60.0
+    tune: bool = True                     # mission mode: set/restore PX4 params
+    offboard_rate_hz: float = 20.0
+    offboard_max_acc_m_s2: float = 2.0
+    drag_coeff: float = 0.0
+    dropout_after_s: float = 3.0
+
+
+@dataclass
+class _Vehicle:
+    plan: VehiclePlan
+    link: VehicleLink
+    origin: GeoPoint | None = None
+    path_enu_m: np.ndarray | None = None
+    recorder: FlightRecorder | None = None
+    error: str = ""
+    failed_step: str = ""
+    previous_params: dict[str, float] = field(default_factory=dict)
+    stream_start_s: float | None = None
+    stream_end_s: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        return not self.error
+
+
+def _fail(v: _Vehicle, step: str, res) -> None:
+    if not res.ok and not v.error:
+        v.error, v.failed_step = res.error or "failed", step
+
+
+async def fly_swarm(
+    pairs: Sequence[tuple[VehiclePlan, VehicleLink]],
+    opts: FlyOptions = FlyOptions(),
+    *,
+    log_dir: Path | None = None,
+    on_update: Callable[[str, VehicleTrack], None] | None = None,
+    clock: Callable[[], float] = time.time,
+) -> dict:
+    """Fly every (plan, link) pair; return the summary (also written to log_dir)."""
+    if opts.mode not in ("mission", "offboard"):
+        raise ValueError(f"mode must be 'mission' or 'offboard', not {opts.mode!r}")
+    vs = {link.name: _Vehicle(plan, link) for plan, link in pairs}
+    swarm = SwarmController([v.link for v in vs.values()], policy=opts.policy,
+                            dropout_after_s=opts.dropout_after_s, clock=clock)
+    t_begin = clock()
+    rec_tasks: list[asyncio.Task] = []
+    start_spread = math.nan
+    try:
+        for name, res in (await swarm.connect_all(opts.connect_timeout_s)).items():
+            _fail(vs[name], "connect", res)
+        names = [n for n, v in vs.items() if v.ok]
+        for name, res in (await swarm.wait_ready_all(opts.ready_timeout_s, names)).items():
+            _fail(vs[name], "wait_ready", res)
+        for v in vs.values():
+            if not v.ok:
+                continue
+            v.origin = v.plan.home or await v.link.home()
+            if hasattr(v.link, "enu_origin"):
+                v.link.enu_origin = v.origin
+            v.path_enu_m = path_from_items(list(v.plan.items), v.origin, v.origin)
+            v.recorder = FlightRecorder(v.link)
+            rec_tasks.append(asyncio.create_task(v.recorder.run()))
+        if opts.mode == "mission":
+            start_spread = await _fly_mission(swarm, vs, opts, on_update)
+        else:
+            start_spread = await _fly_offboard(swarm, vs, opts, clock)
+    finally:
+        for t in rec_tasks:
+            t.cancel()
+        for t in rec_tasks:
+            with contextlib.suppress(asyncio.CancelledError, DronePaintError):
+                await t
+        await swarm.close_all()
+    summary = _summary(swarm, vs, opts, start_spread, clock() - t_begin)
+    if log_dir is not None:
+        log_dir = Path(log_dir)
+        log_dir.mkdir(parents=True, exist_ok=True)
+        for v in vs.values():
+            if v.recorder is not None:
+                v.recorder.write_csv(log_dir / f"flight_{v.plan.vehicle_id}.csv")
+        tmp = log_dir / "fly_summary.json.tmp"
+        tmp.write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
+        tmp.replace(log_dir / "fly_summary.json")
+    return summary
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
+                       on_update) -> float:
+    names = [n for n, v in vs.items() if v.ok]
+    tuned: list[str] = []
+    try:
+        if opts.tune and names:
+            from mission.px4_tuning import px4_params_for
+
+            async def tune(link: VehicleLink) -> None:
+                v = vs[link.name]
+                wp = waypoint_plan_from_items(v.plan.items, v.origin, v.origin,
+                                              v.plan.cruise_speed_m_s)
+                v.previous_params = await apply_params(link, px4_params_for(wp))
+
+            for name, res in (await swarm.each(tune, names)).items():
+                _fail(vs[name], "set PX4 parameters", res)
+                if res.ok:
+                    tuned.append(name)
+            names = [n for n in names if vs[n].ok]
+        missions = {n: vs[n].plan.items for n in names}
+        for name, res in (await swarm.upload_all(missions)).items():
+            _fail(vs[name], "upload_mission", res)
+        fences = {n: vs[n].plan.fence_items for n in names if vs[n].ok and vs[n].plan.fence_items}
+        if fences:
+            for name, res in (await swarm.upload_geofence_all(fences)).items():
+                _fail(vs[name], "upload_geofence", res)
+        names = [n for n in names if vs[n].ok]
+        for name, res in (await swarm.arm_all(names)).items():
+            _fail(vs[name], "arm", res)
+        names = [n for n in names if vs[n].ok]
+        if not names:
+            return math.nan
+        report = await swarm.start_all(names, lead_s=opts.start_lead_s)
+        for name, res in report.results.items():
+            _fail(vs[name], "start_mission", res)
+        names = [n for n in names if vs[n].ok]
+        corridors = {n: Corridor(vs[n].path_enu_m, opts.corridor_m).check for n in names
+                     if vs[n].path_enu_m is not None and len(vs[n].path_enu_m)}
+        await swarm.monitor(names, timeout_s=opts.timeout_s, corridors=corridors,
+                            on_update=(lambda tr: on_update(tr.vehicle, tr)) if on_update else None)
+        if opts.land_at_end:
+            await _land(swarm, [n for n in names
+                                if swarm.tracks[n].state is FlightState.FINISHED])
+        return report.ack_spread_s
+    finally:
+        for n in tuned:
+            with contextlib.suppress(LinkError):
+                await restore_params(vs[n].link, vs[n].previous_params)
+
+
+async def _land(swarm: SwarmController, names: list[str], timeout_s: float = 60.0) -> None:
+    """Land the named vehicles (unless already landing) and wait until they are disarmed."""
+    todo = [n for n in names if (swarm.tracks[n].status is None
+                                 or swarm.tracks[n].status.flight_mode != "AUTO.LAND")]
+    await swarm.land_all(todo)
+
+    async def landed(name: str) -> None:
+        async for st in swarm.links[name].statuses():
+            if not st.armed and not st.in_air:
+                return
+
+    with contextlib.suppress(TimeoutError):
+        async with asyncio.timeout(timeout_s):
+            await asyncio.gather(*(landed(n) for n in names))
+
+
+async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
+                        clock) -> float:
+    from mission.setpoints import offboard_setpoints
+
+    names = [n for n, v in vs.items() if v.ok and v.path_enu_m is not None and len(v.path_enu_m)]
+    schedules: dict[str, Schedule] = {}
+    for n in names:
+        v = vs[n]
+        traj = trajectory_from_path(v.path_enu_m, v.plan.cruise_speed_m_s)
+        schedules[n] = Schedule.of(offboard_setpoints(
+            traj, rate_hz=opts.offboard_rate_hz, max_acc_m_s2=opts.offboard_max_acc_m_s2,
+            drag_coeff=opts.drag_coeff))
+    for name, res in (await swarm.arm_all(names)).items():
+        _fail(vs[name], "arm", res)
+    names = [n for n in names if vs[n].ok]
+
+    async def takeoff(link: VehicleLink) -> None:
+        v = vs[link.name]
+        first_up = float(schedules[link.name].pos_enu_m[0][2])
+        home = await link.home()
+        alt_rel = first_up + (v.origin.alt_amsl_m - home.alt_amsl_m)
+        await link.takeoff(max(alt_rel, 1.0))
+        try:
+            async with asyncio.timeout(60.0):
+                async for p in link.positions():
+                    if p.alt_rel_home_m is not None and p.alt_rel_home_m > 0.9 * alt_rel:
+                        break
+        except TimeoutError:
+            raise LinkError(link.name, "takeoff", f"did not reach {alt_rel:.1f} m") from None
+
+    for name, res in (await swarm.each(takeoff, names)).items():
+        _fail(vs[name], "takeoff", res)
+    names = [n for n in names if vs[n].ok]
+    at = clock() + opts.start_lead_s + 1.0  # after the pre-stream
+
+    async def stream(link: VehicleLink) -> None:
+        v = vs[link.name]
+        streamer = OffboardStreamer(link, rate_hz=opts.offboard_rate_hz,
+                                    corridor=Corridor(v.path_enu_m, opts.corridor_m), clock=clock)
+        swarm.tracks.setdefault(link.name, VehicleTrack(link.name))
+        rep = await streamer.fly(schedules[link.name], start_at_unix_s=at)
+        v.stream_start_s, v.stream_end_s = rep.started_unix_s, rep.finished_unix_s
+        tr = swarm.tracks[link.name]
+        tr.state, tr.started_s, tr.finished_s = FlightState.FINISHED, rep.started_unix_s, \
+            rep.finished_unix_s
+
+    for name, res in (await swarm.each(stream, names)).items():
+        _fail(vs[name], "offboard", res)
+        if not res.ok:
+            tr = swarm.tracks.setdefault(name, VehicleTrack(name))
+            tr.state, tr.reason = FlightState.CORRIDOR if "corridor" in (res.error or "") \
+                else FlightState.FAILED, res.error or ""
+    if opts.land_at_end:
+        await _land(swarm, [n for n in names if vs[n].ok])
+    starts = [vs[n].stream_start_s for n in names if vs[n].stream_start_s is not None]
+    return (max(starts) - min(starts)) if len(starts) >= 2 else 0.0
+
+
+def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
+             start_spread_s: float, total_s: float) -> dict:
+    out = []
+    for name, v in vs.items():
+        tr = swarm.tracks.get(name)
+        entry: dict = {"id": v.plan.vehicle_id, "vehicle": name, "mode": opts.mode,
+                       "items_total": len(v.plan.items)}
+        state = tr.state.value if tr else "not started"
+        ok = v.ok and tr is not None and tr.state is FlightState.FINISHED
+        reason = (v.error and f"{v.failed_step}: {v.error}") or (tr.reason if tr else "")
+        if tr is not None and tr.state is not FlightState.FINISHED and not reason:
+            reason = tr.state.value
+        entry.update(ok=ok, state=state if v.ok else "failed", reason=reason)
+        entry["items_reached"] = tr.items_reached if tr else 0
+        t0 = tr.started_s if tr else None
+        t1 = tr.finished_s if tr else None
+        entry["duration_s"] = _r(t1 - t0) if (t0 and t1) else None
+        # The painted part: from the first waypoint reached to the last one.
+        p0, p1 = _painted_window(v, tr)
+        planned_len = _path_length(v.path_enu_m)
+        planned_s = planned_len / v.plan.cruise_speed_m_s if v.plan.cruise_speed_m_s > 0 else None
+        entry["planned_path_m"] = _r(planned_len)
+        entry["planned_duration_s"] = _r(planned_s)
+        flown_s = (p1 - p0) if (p0 is not None and p1 is not None) else None
+        entry["painted_duration_s"] = _r(flown_s)
+        entry["time_vs_plan"] = _r(flown_s / planned_s) if (flown_s and planned_s) else None
+        dev = None
+        if v.recorder is not None and v.path_enu_m is not None and len(v.path_enu_m):
+            flown = v.recorder.enu_between(p0, p1) if p0 is not None else np.empty((0, 3))
+            if len(flown):
+                dev = deviation_stats(flown, v.path_enu_m)
+        entry["deviation_mean_m"] = _r(dev.mean_m) if dev else None
+        entry["deviation_max_m"] = _r(dev.max_m) if dev else None
+        entry["deviation_rmse_m"] = _r(dev.rmse_m) if dev else None
+        entry["deviation_samples"] = dev.n_samples if dev else 0
+        entry["reconnects"] = tr.reconnects if tr else 0
+        entry["events"] = list(tr.events) if tr else []
+        out.append(entry)
+    return {"mode": opts.mode, "policy": opts.policy.value, "corridor_m": opts.corridor_m,
+            "start_spread_s": _r(start_spread_s, 4),
+            "total_s": _r(total_s), "vehicles": out,
+            "failed": [e["vehicle"] for e in out if not e["ok"]]}
+
+
+def _painted_window(v: _Vehicle, tr: VehicleTrack | None) -> tuple[float | None, float | None]:
+    if tr is None:
+        return None, None
+    if v.stream_start_s is not None:
+        return v.stream_start_s, v.stream_end_s
+    wp = [it.seq for it in v.plan.items if it.command == NAV_WAYPOINT]
+    if not wp:
+        return None, None
+    times = tr.progress_times
+    after_first = [t for k, t in times.items() if k > wp[0]]
+    after_last = [t for k, t in times.items() if k > wp[-1]]
+    t0 = min(after_first) if after_first else None
+    t1 = min(after_last) if after_last else (tr.finished_s if t0 is not None else None)
+    return t0, t1
+
+
+def _path_length(path: np.ndarray | None) -> float:
+    if path is None or len(path) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def _r(x, nd: int = 3):
+    if x is None:
+        return None
+    x = float(x)
+    return round(x, nd) if math.isfinite(x) else None
