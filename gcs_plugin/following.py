@@ -54,12 +54,15 @@ class FenceENU:
         lo, hi = self.min_up_m + self.margin_m, self.max_up_m - self.margin_m
         p[2] = min(max(p[2], lo), hi)
         poly = np.asarray(self.polygon_en_m, dtype=float)
-        xy = p[:2]
-        if _inside(xy, poly) and _edge_distance(xy, poly)[0] >= self.margin_m:
-            return p
-        # Nearest boundary point, moved inward by margin along the polygon's inward side.
-        _d, q, inward = _edge_distance(xy, poly)
-        p[:2] = q + inward * self.margin_m
+        xy = p[:2].copy()
+        # Project onto the nearest edge and step inward by the margin; near a vertex one step
+        # can land on the neighbouring edge, so repeat (a few steps suffice for a convex fence).
+        for _ in range(8):
+            d, q, inward = _edge_distance(xy, poly)
+            if _inside(xy, poly) and d >= self.margin_m - 1e-9:
+                break
+            xy = q + inward * self.margin_m
+        p[:2] = xy
         return p
 
 
