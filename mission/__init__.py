@@ -31,6 +31,7 @@ from mission.pipeline import (
     trajectory_from_paths,
 )
 from mission.px4_tuning import px4_params_for
+from mission.setpoints import SetpointSchedule, offboard_setpoints
 from mission.waypoints import WaypointPlan, choose_waypoints
 
 __all__ = [
@@ -44,6 +45,7 @@ __all__ = [
     "PlanConfig",
     "PlanResult",
     "SafetyLimits",
+    "SetpointSchedule",
     "Stroke",
     "StrokePath",
     "Trajectory",
@@ -52,6 +54,7 @@ __all__ = [
     "choose_waypoints",
     "erase",
     "missions_for_trajectories",
+    "offboard_setpoints",
     "plan_drawing",
     "plan_missions",
     "px4_params_for",

@@ -1,0 +1,187 @@
+"""Feasible offboard setpoint schedules (position + velocity + acceleration) from a Trajectory.
+
+PX4 follows streamed position setpoints with a lag (1.2 m at 1 m/s measured) unless it gets
+velocity and acceleration feed-forward from a schedule it can actually fly. Two profiles:
+
+- ``"rest_to_rest"`` (default): the path is cut at corners (turns sharper than
+  `corner_angle_deg` over ±`corner_window_m`), pen changes and holds; each piece is flown from
+  rest to rest at its own speed V (the trajectory's top speed on it, lowered so that the
+  centripetal acceleration V²·κ stays within `max_acc_m_s2`) with raised-cosine ramps:
+  v(t) = V/2·(1 − cos(π t / T)), T = π V / (2 a_max), so the along-path acceleration peaks at
+  exactly a_max and is continuous (zero at both ends of a ramp). A piece too short to reach V
+  gets V = sqrt(2 a_max L / π). (This is the profile of the measured 4.9/18 cm PX4 flight:
+  a 6 m side at 1 m/s with a_max 2 m/s² takes 6 + π/4 s.)
+- ``"curvature"``: the trajectory's own time law (curvature-limited, no stops at corners),
+  resampled at the stream rate; velocity and acceleration by central differences.
+
+Velocity feed-forward is the path tangent × speed; acceleration is tangent × along-path
+acceleration + path curvature × speed². `drag_coeff` adds a drag feed-forward:
+acc += drag_coeff · vel (PX4 SIH needed 1.0 s⁻¹). Frames: ENU metres from the plan origin
+(the link converts to NED).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission.errors import PlanError
+from mission.model import Trajectory
+from mission.resample import arc_length
+from mission.timing import discrete_kinematics
+from mission.waypoints import corner_indices
+
+PROFILES = ("rest_to_rest", "curvature")
+
+
+@dataclass(frozen=True)
+class SetpointSchedule:
+    """Setpoints at `t_s` (N,) seconds from the trajectory's first sample, ENU.
+
+    pos_enu_m / vel_enu_m_s / acc_enu_m_s2: (N, 3). light_on: (N,) light state at each setpoint.
+    """
+
+    t_s: np.ndarray
+    pos_enu_m: np.ndarray
+    vel_enu_m_s: np.ndarray
+    acc_enu_m_s2: np.ndarray
+    light_on: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+    @property
+    def rate_hz(self) -> float:
+        return float(1.0 / np.median(np.diff(self.t_s))) if len(self) > 1 else 0.0
+
+
+def _grid(t0: float, t1: float, rate_hz: float) -> np.ndarray:
+    n = int(np.floor((t1 - t0) * rate_hz + 1e-9))
+    t = t0 + np.arange(n + 1) / rate_hz
+    return t if t[-1] >= t1 - 1e-9 else np.concatenate([t, [t1]])
+
+
+def _path_derivatives(pos: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangent and d(tangent)/ds at each vertex (central differences in arc length)."""
+    if len(pos) < 3:
+        d = (pos[-1] - pos[0]) / max(s[-1] - s[0], 1e-12)
+        return np.tile(d, (len(pos), 1)), np.zeros_like(pos)
+    tan = np.gradient(pos, s, axis=0)
+    tan /= np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-12)
+    return tan, np.gradient(tan, s, axis=0)
+
+
+def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_deg: float,
+                  corner_window_m: float) -> tuple[np.ndarray, ...]:
+    pos, light = traj.pos_enu_m, traj.light_on
+    n = len(pos)
+    seg_len = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+    still = np.flatnonzero(seg_len == 0)
+    change = np.flatnonzero(light[1:-1] != light[2:]) + 1 if n > 2 else np.zeros(0, np.int64)
+    cuts = [np.array([0, n - 1]), change, still, still + 1]
+    moving = np.concatenate([[True], seg_len > 0])
+    idx = np.flatnonzero(moving)
+    if len(idx) >= 3:
+        cuts.append(idx[corner_indices(pos[idx], corner_window_m, corner_angle_deg)])
+    cuts_i = np.unique(np.concatenate(cuts)).astype(np.int64)
+    u, _ = discrete_kinematics(traj.t_s, pos)
+    speed = np.linalg.norm(u, axis=1)
+    pieces = []  # (a, b, L, V, Tr, Tc, duration)
+    for a, b in itertools.pairwise(cuts_i.tolist()):
+        L = float(seg_len[a:b].sum())
+        if L == 0:
+            pieces.append((a, b, 0.0, 0.0, 0.0, 0.0, float(traj.t_s[b] - traj.t_s[a])))
+            continue
+        sub = pos[a:b + 1][np.concatenate([[True], seg_len[a:b] > 0])]
+        s_sub = arc_length(sub)
+        _, dtan = _path_derivatives(sub, s_sub)
+        kappa = float(np.linalg.norm(dtan[1:-1], axis=1).max()) if len(sub) > 2 else 0.0
+        V = float(speed[a:b].max())
+        if kappa > 0:
+            V = min(V, float(np.sqrt(a_max / kappa)))
+        Tr = np.pi * V / (2 * a_max)
+        if V * Tr > L:
+            V = float(np.sqrt(2 * a_max * L / np.pi))
+            Tr = np.pi * V / (2 * a_max)
+        Tc = (L - V * Tr) / V
+        pieces.append((a, b, L, V, Tr, Tc, 2 * Tr + Tc))
+    starts = np.concatenate([[0.0], np.cumsum([p[6] for p in pieces])])
+    t = _grid(0.0, float(starts[-1]), rate_hz)
+    j = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
+    P = np.array([p[:6] for p in pieces], dtype=float)
+    _, _, L, V, Tr, Tc = (P[j, k] for k in range(6))
+    tau = np.clip(t - starts[j], 0.0, np.array([p[6] for p in pieces])[j])
+    Trs = np.where(Tr > 0, Tr, 1.0)
+
+    def ramp(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        w = np.pi * x / Trs
+        return (V / 2 * (x - Trs / np.pi * np.sin(w)), V / 2 * (1 - np.cos(w)),
+                V * np.pi / (2 * Trs) * np.sin(w))
+
+    s1, v1, a1 = ramp(np.minimum(tau, Tr))
+    s_loc, v, at = s1.copy(), v1.copy(), a1.copy()
+    cru = (tau > Tr) & (tau <= Tr + Tc)
+    s_loc[cru] = (V * Tr / 2 + V * (tau - Tr))[cru]
+    v[cru], at[cru] = V[cru], 0.0
+    dec = tau > Tr + Tc
+    s3, v3, a3 = ramp(np.clip(2 * Tr + Tc - tau, 0.0, None))
+    s_loc[dec], v[dec], at[dec] = (L - s3)[dec], v3[dec], -a3[dec]
+    s_loc = np.clip(s_loc, 0.0, L)
+    # path geometry per piece, so that tangents and curvature never smear across a corner
+    out_p, out_t, out_k = (np.zeros((len(t), 3)) for _ in range(3))
+    for jj, (a, b, Lj, *_rest) in enumerate(pieces):
+        sel = j == jj
+        if not sel.any():
+            continue
+        sub = pos[a:b + 1][np.concatenate([[True], seg_len[a:b] > 0])]
+        if Lj == 0:
+            out_p[sel] = sub[0]
+            continue
+        s_sub = arc_length(sub)
+        tan, dtan = _path_derivatives(sub, s_sub)
+        q = s_loc[sel]
+        out_p[sel] = np.column_stack([np.interp(q, s_sub, sub[:, k]) for k in range(3)])
+        out_t[sel] = np.column_stack([np.interp(q, s_sub, tan[:, k]) for k in range(3)])
+        out_k[sel] = np.column_stack([np.interp(q, s_sub, dtan[:, k]) for k in range(3)])
+    out_t /= np.maximum(np.linalg.norm(out_t, axis=1, keepdims=True), 1e-12)
+    vel = out_t * v[:, None]
+    acc = out_t * at[:, None] + out_k * (v * v)[:, None]
+    b_idx = np.array([p[1] for p in pieces])[j]
+    return t, out_p, vel, acc, light[b_idx]
+
+
+def _curvature(traj: Trajectory, rate_hz: float) -> tuple[np.ndarray, ...]:
+    t0, t1 = float(traj.t_s[0]), float(traj.t_s[-1])
+    t = _grid(t0, t1, rate_hz)
+    pos = np.column_stack([np.interp(t, traj.t_s, traj.pos_enu_m[:, k]) for k in range(3)])
+    vel = np.gradient(pos, t, axis=0) if len(t) > 2 else np.zeros_like(pos)
+    acc = np.gradient(vel, t, axis=0) if len(t) > 2 else np.zeros_like(pos)
+    vel[0] = vel[-1] = 0.0
+    idx = np.clip(np.searchsorted(traj.t_s, t, side="left"), 0, len(traj) - 1)
+    return t - t0, pos, vel, acc, traj.light_on[idx]
+
+
+def offboard_setpoints(traj: Trajectory, rate_hz: float = 20.0, profile: str = "rest_to_rest",
+                       max_acc_m_s2: float = 2.0, drag_coeff: float = 0.0,
+                       corner_angle_deg: float = 30.0, corner_window_m: float = 0.3
+                       ) -> SetpointSchedule:
+    """A setpoint schedule for streaming `traj` at `rate_hz` (see module doc)."""
+    if not 1.0 <= rate_hz <= 200.0:
+        raise PlanError(f"rate_hz must be within 1..200 Hz (PX4 needs > 2 Hz), got {rate_hz!r}")
+    if profile not in PROFILES:
+        raise PlanError(f"profile must be one of {PROFILES}, got {profile!r}")
+    if not max_acc_m_s2 > 0 or not drag_coeff >= 0:
+        raise PlanError(f"max_acc_m_s2 must be > 0 and drag_coeff ≥ 0, got {max_acc_m_s2!r}, "
+                        f"{drag_coeff!r}")
+    if len(traj) < 2:
+        raise PlanError(f"a schedule needs a trajectory of at least 2 samples, got {len(traj)}")
+    if profile == "rest_to_rest":
+        t, p, v, a, lo = _rest_to_rest(traj, rate_hz, max_acc_m_s2, corner_angle_deg,
+                                       corner_window_m)
+    else:
+        t, p, v, a, lo = _curvature(traj, rate_hz)
+    a = a + drag_coeff * v
+    return SetpointSchedule(t_s=t, pos_enu_m=p, vel_enu_m_s=v, acc_enu_m_s2=a,
+                            light_on=np.asarray(lo, dtype=bool))
