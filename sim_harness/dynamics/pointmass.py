@@ -1,0 +1,100 @@
+"""Point-mass multirotor: thrust vector with a first-order attitude/thrust lag, linear drag
+relative to the air, gravity, flat ground.
+
+Calibrated against PX4's SIH quadrotor (the simulator behind the traces in
+/work/shared/data/px4_sitl): linear drag 1.0 (N per m/s on 1 kg, SIH_KDV / SIH_MASS), a
+thrust-vector lag standing in for the attitude loop plus motor time constant.
+Plain floats; ~ a few microseconds per step.
+"""
+
+from __future__ import annotations
+
+import math
+
+G_M_S2 = 9.80665
+
+
+class PointMass:
+    """See module docstring. `drag_per_s`: linear drag coefficient / mass (1/s)."""
+
+    def __init__(
+        self,
+        *,
+        drag_per_s: float = 1.0,
+        tilt_tau_s: float = 0.10,
+        max_specific_thrust_m_s2: float = 2.0 * G_M_S2,
+        yaw_rate_max_rad_s: float = 1.0,
+    ) -> None:
+        self.drag_per_s = drag_per_s
+        self.tilt_tau_s = tilt_tau_s
+        self.max_thrust = max_specific_thrust_m_s2
+        self.yaw_rate_max = yaw_rate_max_rad_s
+        self.pn = self.pe = self.pd = 0.0
+        self.vn = self.ve = self.vd = 0.0
+        self.roll = self.pitch = self.yaw = 0.0
+        self.rollspeed = self.pitchspeed = self.yawspeed = 0.0
+        self.on_ground = True
+        self._tn = self._te = 0.0
+        self._td = 0.0  # actual specific thrust (NED), 0 when motors off
+        self._wn = self._we = self._wd = 0.0
+
+    def set_wind(self, wind_ned_m_s: tuple[float, float, float]) -> None:
+        self._wn, self._we, self._wd = (float(w) for w in wind_ned_m_s)
+
+    def step(
+        self,
+        dt_s: float,
+        thrust_cmd_ned_m_s2: tuple[float, float, float],
+        yaw_cmd_rad: float,
+        motors_on: bool,
+    ) -> None:
+        if dt_s <= 0.0:
+            return
+        cn, ce, cd = thrust_cmd_ned_m_s2 if motors_on else (0.0, 0.0, 0.0)
+        mag = math.sqrt(cn * cn + ce * ce + cd * cd)
+        if mag > self.max_thrust:
+            s = self.max_thrust / mag
+            cn, ce, cd = cn * s, ce * s, cd * s
+        k = 1.0 - math.exp(-dt_s / self.tilt_tau_s)
+        self._tn += k * (cn - self._tn)
+        self._te += k * (ce - self._te)
+        self._td += k * (cd - self._td)
+        # yaw: rate-limited towards the command
+        dyaw = (yaw_cmd_rad - self.yaw + math.pi) % (2.0 * math.pi) - math.pi
+        lim = self.yaw_rate_max * dt_s
+        dyaw = max(-lim, min(lim, dyaw))
+        self.yaw = (self.yaw + dyaw + math.pi) % (2.0 * math.pi) - math.pi
+        self.yawspeed = dyaw / dt_s
+        # accelerations
+        kd = self.drag_per_s
+        an = self._tn - kd * (self.vn - self._wn)
+        ae = self._te - kd * (self.ve - self._we)
+        ad = self._td + G_M_S2 - kd * (self.vd - self._wd)
+        if self.on_ground and ad >= 0.0:
+            self.vn = self.ve = self.vd = 0.0
+            self.pd = 0.0
+        else:
+            self.on_ground = False
+            self.vn += an * dt_s
+            self.ve += ae * dt_s
+            self.vd += ad * dt_s
+            self.pn += self.vn * dt_s
+            self.pe += self.ve * dt_s
+            self.pd += self.vd * dt_s
+            if self.pd >= 0.0:
+                self.pd = 0.0
+                if self.vd > 0.0:
+                    self.vd = 0.0
+                if ad >= 0.0:
+                    self.on_ground = True
+                    self.vn = self.ve = 0.0
+        # attitude from the thrust direction and yaw
+        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
+        fx = cy * self._tn + sy * self._te
+        fy = -sy * self._tn + cy * self._te
+        up = max(-self._td, 1e-6)
+        roll = math.atan2(fy, math.hypot(fx, up))
+        pitch = math.atan2(-fx, up)
+        self.rollspeed = (roll - self.roll) / dt_s
+        self.pitchspeed = (pitch - self.pitch) / dt_s
+        self.roll, self.pitch = roll, pitch
