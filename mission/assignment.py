@@ -8,8 +8,8 @@ per drone, each starting at t = 0:
 - ``split``: the drones draw together, each a part, so the drawing is done sooner. With at least
   as many strokes as drones, whole strokes are balanced by length over the drones (longest first
   to the least loaded one, the LPT rule, within 4/3 of the optimum); with fewer strokes than
-  drones, each stroke is cut along its arc length into equal pieces, the number of pieces per
-  stroke proportional to its length (largest remainder), at least one each.
+  drones, each stroke is cut along its arc length into equal pieces, at least one per stroke, the
+  further pieces given where they shorten the longest piece most.
 
 Assignment (`optimal_assignment`) is scipy's `linear_sum_assignment` on the Euclidean distance
 matrix: it minimizes the total distance flown from home positions to the work starts, and again
@@ -173,19 +173,22 @@ def balance_by_length(lengths_m: list[float], n_bins: int) -> list[list[int]]:
 
 
 def pieces_per_stroke(lengths_m: list[float], n_pieces: int) -> list[int]:
-    """How many pieces each stroke is cut into: proportional to length, >= 1 each, sum n_pieces."""
+    """How many pieces each stroke is cut into: >= 1 each, `n_pieces` in all.
+
+    Each further piece goes to the stroke whose pieces are currently the longest, which makes the
+    longest piece (the slowest drone) as short as possible.
+    """
     k = len(lengths_m)
     if n_pieces < k:
         raise PlanError(f"split: {n_pieces} pieces for {k} strokes")
-    lengths = np.maximum(np.asarray(lengths_m, dtype=float), 1e-9)
-    extra = n_pieces - k
-    quota = lengths / lengths.sum() * extra
-    base = np.floor(quota).astype(int)
-    rest = extra - int(base.sum())
-    order = sorted(range(k), key=lambda i: (-(quota[i] - base[i]), i))
-    for i in order[:rest]:
-        base[i] += 1
-    return [int(b) + 1 for b in base]
+    counts = [1] * k
+    heap = [(-float(length), i) for i, length in enumerate(lengths_m)]
+    heapq.heapify(heap)
+    for _ in range(n_pieces - k):
+        _, i = heapq.heappop(heap)
+        counts[i] += 1
+        heapq.heappush(heap, (-float(lengths_m[i]) / counts[i], i))
+    return counts
 
 
 def share_work(

@@ -248,11 +248,15 @@ def deconflict(
     cfg: DeconflictConfig,
     obstacles: tuple[Obstacle, ...] = (),
     pairs_fn: PairsFn = kdtree_pairs,
+    settle_s: float = 0.0,
 ) -> Deviations:
     """Run the potential field over the grid `t_s` (T,), strictly increasing seconds.
 
     reference_at(k) returns the (n_vehicles, 3) reference positions (ENU metres) at t_s[k]; it is
     called once per k, in order, so it may compute them on the fly.
+    settle_s: after the last step, keep stepping (the drones holding their last reference point,
+    as PX4 holds at mission end) for up to this long until every deviation is back to zero; the
+    result's `t_s` then extends past the input grid by those steps.
     """
     t = np.asarray(t_s, dtype=float)
     if t.ndim != 1 or len(t) < 1 or not np.all(np.diff(t) > 0):
@@ -265,9 +269,21 @@ def deconflict(
     empty = (np.empty(0, dtype=np.int32), np.empty((0, 3)))
     steps: list[tuple[np.ndarray, np.ndarray]] = [empty]
     r_next = _ref(reference_at, 0, n)
-    for k in range(len(t) - 1):
-        r0, r_next = r_next, _ref(reference_at, k + 1, n)
-        dt = t[k + 1] - t[k]
+    dt_last = float(t[-1] - t[-2]) if len(t) > 1 else 0.1
+    n_settle = math.ceil(settle_s / dt_last - 1e-9) if settle_s > 0 else 0
+    times = list(t)
+    k = -1
+    while True:
+        k += 1
+        if k < len(t) - 1:
+            r0, r_next = r_next, _ref(reference_at, k + 1, n)
+            dt = t[k + 1] - t[k]
+        elif k < len(t) - 1 + n_settle and np.any(delta != 0):
+            r0 = r_next
+            dt = dt_last
+            times.append(times[-1] + dt)
+        else:
+            break
         h = dt / cfg.substeps
         vref = (r_next - r0) / dt
         for s in range(cfg.substeps):
@@ -296,7 +312,7 @@ def deconflict(
             maxdev[nz] = np.maximum(maxdev[nz], np.linalg.norm(dev, axis=1))
         steps.append((nz.astype(np.int32), dev))
     maxdev.setflags(write=False)
-    return Deviations(t, n, tuple(steps), maxdev)
+    return Deviations(np.asarray(times), n, tuple(steps), maxdev)
 
 
 def _ref(reference_at: Callable[[int], np.ndarray], k: int, n: int) -> np.ndarray:

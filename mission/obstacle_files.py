@@ -24,14 +24,14 @@ from pathlib import Path
 import numpy as np
 
 from mission.errors import MissionFileError, PlanError
-from mission.obstacles import Box, Geofence, Ground, Obstacle, Sphere, VerticalCylinder
+from mission.obstacles import Box, GeofenceWalls, Ground, Obstacle, Sphere, VerticalCylinder
 
 _KINDS: dict[str, tuple[type, frozenset[str]]] = {
     "sphere": (Sphere, frozenset({"center_enu_m", "radius_m"})),
     "cylinder": (VerticalCylinder, frozenset({"center_en_m", "radius_m", "z_min_m", "z_max_m"})),
     "box": (Box, frozenset({"min_enu_m", "max_enu_m"})),
     "ground": (Ground, frozenset({"z_m"})),
-    "geofence": (Geofence, frozenset({"polygon_en_m", "z_min_m", "z_max_m"})),
+    "geofence": (GeofenceWalls, frozenset({"polygon_en_m", "z_min_m", "z_max_m"})),
 }
 
 

@@ -11,8 +11,8 @@ checker relies on that to bound `d` between two samples: along a segment of leng
 values d0, d1 the minimum is at least (d0 + d1 - L) / 2.
 
 Shapes: `Sphere`, `VerticalCylinder` (capped, z_min..z_max), `Box` (axis-aligned), `Ground`
-(the plane up = z_m, free space above) and `Geofence` (a polygon's vertical walls with a floor and
-a ceiling, free space inside). The JSON file format is read by `mission.obstacle_files`.
+(the plane up = z_m, free space above) and `GeofenceWalls` (a polygon's vertical walls with a
+floor and a ceiling, free space inside). The JSON file format is read by `mission.obstacle_files`.
 """
 
 from __future__ import annotations
@@ -219,7 +219,7 @@ def _signed_polygon_distance(xy: np.ndarray, poly: np.ndarray) -> tuple[np.ndarr
 
 
 @dataclass(frozen=True)
-class Geofence:
+class GeofenceWalls:
     """The allowed flight volume: a polygon (E, N metres, ≥ 3 vertices) from z_min_m to z_max_m.
 
     As an obstacle its walls, floor and ceiling repel; the signed distance is positive inside.

@@ -50,6 +50,8 @@ class SwarmConfig:
     min_separation_m: the verified minimum distance between drones (1.5 outdoors, 0.3 indoors).
     obstacle_clearance_m: the verified minimum distance to obstacles; None → min_separation_m / 2.
     deconflict: gains and limits of the field; None → defaults scaled to min_separation_m.
+    settle_s: how long a drone deviated at the end of its trajectory may hover to get back onto
+    its last point exactly (the trajectory is extended by that time, light off).
     """
 
     formation: str = "grid"
@@ -64,6 +66,7 @@ class SwarmConfig:
     transit_speed_m_s: float = 2.0
     landing_enu_m: np.ndarray | None = None
     deconflict: DeconflictConfig | None = None
+    settle_s: float = 20.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -247,9 +250,10 @@ def plan_swarm(
             grid[:, i, d] = np.interp(t_grid, r.t_s, r.pos_enu_m[:, d])
 
     fcfg = cfg.field_config()
-    devs: Deviations = deconflict(t_grid, lambda k: grid[k], n, fcfg, cfg.obstacles)
+    devs: Deviations = deconflict(t_grid, lambda k: grid[k], n, fcfg, cfg.obstacles,
+                                  settle_s=cfg.settle_s)
     dense = devs.dense()
-    finals = tuple(_compose(refs[i], t_grid, dense[:, i, :]) for i in range(n))
+    finals = tuple(_compose(refs[i], devs.t_s, dense[:, i, :]) for i in range(n))
     report = check_separation(finals, cfg.min_separation_m, cfg.obstacles, cfg.clearance_m,
                               dt_s=cfg.dt_s)
     return SwarmPlan(
