@@ -78,6 +78,11 @@ def _rint(x: float) -> int:
     return math.floor(x + 0.5)
 
 
+def _int(x: float, default: int = 0) -> int:
+    """Command parameter as int; NaN / inf (MAVSDK leaves unused params NaN) -> default."""
+    return int(x) if _finite(x) else default
+
+
 def _finite(x: float) -> bool:
     return x is not None and math.isfinite(x)
 
@@ -159,6 +164,7 @@ class VehicleEndpoint:
         self.messages_received = 0
         self.gcs_heartbeats = 0
         self.command_log: list[tuple[int, int]] = []  # (command, result), for inspection
+        self._after_ack: list[int] = []
 
     # --- output --------------------------------------------------------------------------
     def _send(self, msg: Any) -> None:
@@ -204,7 +210,7 @@ class VehicleEndpoint:
         elif kind == "current_changed":
             self._last_current_seq = self.ap.mission_current_seq
             self.send_now(M.MAVLINK_MSG_ID_MISSION_CURRENT)
-        elif kind in ("statustext", "failsafe") and ev.text:
+        elif kind == "statustext" and ev.text:
             self.statustext(ev.text, ev.severity)
         elif kind in ("mode_changed", "armed", "disarmed"):
             self.send_now(M.MAVLINK_MSG_ID_HEARTBEAT)
@@ -269,6 +275,7 @@ class VehicleEndpoint:
         else:
             frame = M.MAV_FRAME_GLOBAL
             lat, lon, alt = msg.param5, msg.param6, msg.param7
+        self._after_ack: list[int] = []
         try:
             result = self._dispatch(cmd, p, lat, lon, alt, frame)
         except (ValueError, TypeError, OverflowError):
@@ -277,6 +284,8 @@ class VehicleEndpoint:
         self._send(self.mav.command_ack_encode(
             cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
         ))
+        for msg_id in self._after_ack:  # requested messages follow their ACK, as on PX4
+            self.send_now(msg_id)
 
     def _alt_amsl(self, alt: float, frame: int) -> float:
         if frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
@@ -288,7 +297,7 @@ class VehicleEndpoint:
     ) -> int:
         ap = self.ap
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            return ap.arm(p[0] > 0.5, force=int(p[1]) == _FORCE_ARM_MAGIC)
+            return ap.arm(p[0] > 0.5, force=_int(p[1]) == _FORCE_ARM_MAGIC)
         if cmd == M.MAV_CMD_NAV_TAKEOFF:
             if _finite(alt):
                 return ap.takeoff(self._alt_amsl(alt, frame) - ap.home[2])
@@ -298,13 +307,13 @@ class VehicleEndpoint:
         if cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return ap.return_to_launch()
         if cmd == M.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            if not _int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return M.MAV_RESULT_DENIED
-            return ap.set_mode(int(p[1]), int(p[2]) if _finite(p[2]) else 0)
+            return ap.set_mode(_int(p[1]), _int(p[2]))
         if cmd == M.MAV_CMD_MISSION_START:
-            return ap.start_mission(int(p[0]) if _finite(p[0]) else 0)
+            return ap.start_mission(_int(p[0]))
         if cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
-            return ap.set_mission_current(int(p[0]))
+            return ap.set_mission_current(_int(p[0], -1))
         if cmd == M.MAV_CMD_DO_REPOSITION:
             cur = (ap.lat_deg, ap.lon_deg, ap.alt_amsl_m)
             tgt_lat = lat if _finite(lat) else cur[0]
@@ -315,18 +324,22 @@ class VehicleEndpoint:
         if cmd == M.MAV_CMD_DO_CHANGE_SPEED:
             return ap.change_speed(p[1]) if _finite(p[1]) and p[1] > 0 else M.MAV_RESULT_DENIED
         if cmd == M.MAV_CMD_DO_SET_SERVO:
-            return ap.set_servo(int(p[0]), int(p[1]))
+            return ap.set_servo(_int(p[0]), _int(p[1]))
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            return self._set_interval(int(p[0]), p[1])
+            return self._set_interval(_int(p[0], -1), p[1] if _finite(p[1]) else 0.0)
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
-            return _ACCEPTED if self.send_now(int(p[0])) else _UNSUPPORTED
+            return self._request(_int(p[0], -1))
         if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            self.send_now(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            return _ACCEPTED
+            return self._request(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         if cmd == M.MAV_CMD_GET_HOME_POSITION:
-            self.send_now(M.MAVLINK_MSG_ID_HOME_POSITION)
-            return _ACCEPTED
+            return self._request(M.MAVLINK_MSG_ID_HOME_POSITION)
         return _UNSUPPORTED
+
+    def _request(self, msg_id: int) -> int:
+        if msg_id not in self._builders:
+            return _UNSUPPORTED
+        self._after_ack.append(msg_id)
+        return _ACCEPTED
 
     def _set_interval(self, msg_id: int, interval_us: float) -> int:
         if msg_id not in self._builders:
@@ -508,7 +521,7 @@ class VehicleEndpoint:
         in_mission = ap.mode.name == "AUTO_MISSION"
         if total == 0:
             state = M.MISSION_STATE_NO_MISSION
-        elif seq >= total:
+        elif seq >= total or getattr(ap, "mission_finished", False):
             state = M.MISSION_STATE_COMPLETE
         elif in_mission:
             state = M.MISSION_STATE_ACTIVE
