@@ -19,6 +19,9 @@ States and transitions (command or feedback → new state)::
     any airborne      land / land_all / return_all → landing; hold_all → airborne (show paused)
     landing           landed → landed
 
+The recognizer opens a stroke with "draw" or "erase" and then sends "pen" samples until
+"pen_up": a "pen" sample draws or erases according to the command that opened the stroke.
+
 A command that is not valid in the current state is *refused*: nothing changes, a `Refusal` with
 a reason for the operator is recorded (`last_refusal`) and journaled. Pen samples refused for the
 same reason in a row are journaled once (a held pen sends 30 of them per second).
@@ -272,6 +275,7 @@ class Session:
         self.formation_index = 0
         self.strokes: list[Stroke] = []
         self._pen: _StrokeBuffer | None = None
+        self._pen_mode: str | None = None  # what "pen" samples do: "draw", "erase" or None
         self.last_refusal: Refusal | None = None
         self.last_command: OperatorCommand | None = None
         self.flown: list[Drawing] = []
@@ -353,10 +357,14 @@ class Session:
         return [TakeOff()]
 
     def _on_pen(self, c: OperatorCommand) -> list[Effect]:
+        """A stroke sample: it draws or erases, whichever the last "draw"/"erase" opened."""
+        if self._pen_mode == "erase" and self.state is not SessionState.FOLLOWING:
+            return self._on_erase(c)
         return self._on_draw(c)
 
     def _on_draw(self, c: OperatorCommand) -> list[Effect]:
         assert c.pen_px is not None
+        self._pen_mode = "draw"
         if self.state is SessionState.FOLLOWING:
             return [FollowTarget(c.t_s, c.pen_px, c.depth_m)]
         if self.state in ON_GROUND:
@@ -392,6 +400,7 @@ class Session:
                   t0_s=float(stroke.t_s[0]), t1_s=float(stroke.t_s[-1]), points=len(stroke))
 
     def _on_pen_up(self, c: OperatorCommand) -> list[Effect]:
+        self._pen_mode = None
         if self._pen is None:
             return []  # pen already up: "five" held is the resting pose, nothing to refuse
         self._end_stroke(c.t_s, "pen_up")
@@ -399,6 +408,7 @@ class Session:
 
     def _on_erase(self, c: OperatorCommand) -> list[Effect]:
         assert c.pen_px is not None
+        self._pen_mode = "erase"
         if self.state in ON_GROUND:
             return self._refuse(c, "cannot erase: take off first")
         if self.state not in EDITABLE:
@@ -496,6 +506,7 @@ class Session:
         return [FormationChanged(self.formation)]
 
     def _on_hand_lost(self, c: OperatorCommand) -> list[Effect]:
+        self._pen_mode = None
         self._end_stroke(c.t_s, "hand_lost")
         if self.state is SessionState.FOLLOWING:
             return [Hold()]

@@ -249,3 +249,21 @@ def test_bad_constructor_arguments():
         Session((0, 480))
     with pytest.raises(SessionError, match="erase_radius_px"):
         Session((640, 480), erase_radius_px=0)
+
+
+def test_pen_samples_follow_the_stroke_kind_the_recognizer_opened():
+    """The recognizer sends "erase" then "pen" samples: those erase, they do not draw."""
+    s = airborne()
+    s.handle(cmd("draw", 1.0, (100, 100)))
+    for i in range(1, 31):
+        s.handle(cmd("pen", 1.0 + i / 30, (100 + 10 * i, 100)))
+    s.handle(cmd("pen_up", 2.1))
+    assert len(s.strokes) == 1 and len(s.strokes[0]) == 31
+    s.handle(cmd("erase", 3.0, (100, 100)))
+    s.handle(cmd("pen", 3.1, (140, 100)))
+    s.handle(cmd("pen", 3.2, (180, 100)))
+    assert s.state is S.ERASING and not s.pen_down
+    assert s.strokes[0].points_px[:, 0].min() > 205  # erased from 100 up to 180 + 25 px
+    s.handle(cmd("pen_up", 3.3))
+    s.handle(cmd("pen", 3.4, (50, 300)))  # a sample without an open stroke draws
+    assert s.pen_down and s.state is S.DRAWING
