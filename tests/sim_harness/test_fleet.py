@@ -1,0 +1,99 @@
+"""Fleet: grid homes, ports and system ids, flight logs, and configuration errors."""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import math
+from pathlib import Path
+
+import pymap3d
+import pytest
+
+from sim_harness.errors import SimConfigError
+from sim_harness.fleet import DEFAULT_ORIGIN, Fleet, grid_homes
+from sim_harness.flight_log import COLUMNS, read_flight_log
+from tests.conftest import free_udp_ports
+from tests.sim_harness.endpoint_helpers import MavutilGcs
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def test_grid_homes_are_spacing_apart_east_then_north() -> None:
+    homes = grid_homes(5, DEFAULT_ORIGIN, 4.0)  # 3 columns: 0 1 2 / 3 4
+    assert homes[0] == pytest.approx(DEFAULT_ORIGIN)
+    for i, (col, row) in enumerate([(0, 0), (1, 0), (2, 0), (0, 1), (1, 1)]):
+        e, n, u = pymap3d.geodetic2enu(*homes[i], *DEFAULT_ORIGIN)
+        assert (e, n, u) == pytest.approx((4.0 * col, 4.0 * row, 0.0), abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"n_vehicles": 0}, "at least one"),
+        ({"n_vehicles": 2, "ports": [1]}, "2 vehicles"),
+        ({"n_vehicles": 1, "speedup": 0}, "speedup"),
+        ({"n_vehicles": 1, "spacing_m": -1}, "spacing"),
+        ({"n_vehicles": 2, "faults": "3:loss=5"}, "fleet has 1..2"),
+        ({"n_vehicles": 1, "faults": "1:nonsense=1"}, "unknown fault"),
+        ({"n_vehicles": 1, "dt_s": 0.5}, "dt_s"),
+    ],
+)
+def test_bad_fleet_configuration_is_a_typed_error(kwargs: dict, needle: str) -> None:
+    n = kwargs.pop("n_vehicles")
+    with pytest.raises(SimConfigError, match=needle):
+        Fleet(n, **kwargs)
+
+
+def test_each_vehicle_sends_to_its_port_and_all_to_the_gcs_port(tmp_path: Path) -> None:
+    *ports, gcs_port = free_udp_ports(4)
+    clients = [MavutilGcs(p) for p in ports]
+    gcs = MavutilGcs(gcs_port)
+
+    async def body() -> None:
+        async with Fleet(3, ports=ports, gcs_port=gcs_port, speedup=4.0, log_dir=tmp_path,
+                         spacing_m=3.0) as fleet:
+            for i, c in enumerate(clients):
+                hb = await asyncio.to_thread(c.wait_heartbeat)
+                assert hb.get_srcSystem() == i + 1
+            seen: set[int] = set()
+            for _ in range(30):
+                hb = await asyncio.to_thread(gcs.recv, "HEARTBEAT", 3.0)
+                seen.add(hb.get_srcSystem())
+                if seen == {1, 2, 3}:
+                    break
+            assert seen == {1, 2, 3}
+            await fleet.run_until(lambda: fleet.t_s > 2.0, 20.0)
+        assert fleet.t_s > 2.0
+
+    try:
+        asyncio.run(body())
+    finally:
+        for c in [*clients, gcs]:
+            c.close()
+    for sysid in (1, 2, 3):
+        rows = read_flight_log(tmp_path / f"vehicle_{sysid}.csv")
+        assert tuple(rows[0].keys()) == COLUMNS
+        ts = [float(r["t_s"]) for r in rows]
+        assert ts == sorted(ts) and ts[-1] >= 1.9
+        assert all(math.isclose(b - a, 0.05, abs_tol=0.005) for a, b in itertools.pairwise(ts))
+        assert {r["armed"] for r in rows} == {"0"}
+        # ENU of the log is from the vehicle's own home: on the ground at the origin.
+        assert abs(float(rows[-1]["east_m"])) < 0.05 and abs(float(rows[-1]["up_m"])) < 0.05
+    lon1 = float(read_flight_log(tmp_path / "vehicle_1.csv")[0]["lon_deg"])
+    lon2 = float(read_flight_log(tmp_path / "vehicle_2.csv")[0]["lon_deg"])
+    e, _, _ = pymap3d.geodetic2enu(DEFAULT_ORIGIN[0], lon2, DEFAULT_ORIGIN[2],
+                                   DEFAULT_ORIGIN[0], lon1, DEFAULT_ORIGIN[2])
+    assert e == pytest.approx(3.0, abs=0.01)
+
+
+def test_as_fast_as_possible_runs_ahead_of_wall_time() -> None:
+    async def body() -> float:
+        loop = asyncio.get_running_loop()
+        async with Fleet(2, ports=free_udp_ports(2), speedup=math.inf) as fleet:
+            w0 = loop.time()
+            assert await fleet.run_until(lambda: fleet.t_s >= 20.0, 30.0)
+            return fleet.t_s / (loop.time() - w0)
+
+    # Vehicle time outruns wall time (a property, not a timing bound: any factor > 1).
+    assert asyncio.run(body()) > 1.0
