@@ -15,7 +15,8 @@ Services (port/channel as in the firmware):
 - localization (6): external position (ch 0), external pose, emergency stop, emergency-stop
   watchdog (ch 1, generic).
 - commander (3): a legacy setpoint with zero thrust stops the motors (cflib sends one when it
-  closes the link — as on the real drone, closing the link in flight drops it).
+  closes the link — as on the real drone, closing the link in flight drops it); generic
+  commander (7): stop and position setpoints.
 High-level commands that need flight (go_to, trajectories) are ignored on the ground; every
 accepted or ignored command is recorded in `events`.
 """
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import errno
 import struct
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -103,6 +105,8 @@ class SimCrazyflie:
         self.last_extpose: tuple[float, ...] | None = None
         self._watchdog_s: float | None = None
         self.ring_history: list[tuple[float, tuple[int, int, int] | None]] = [(0.0, None)]
+        # (t_s, x, y, z) true position at every step while the motors run
+        self.track: deque[tuple[float, float, float, float]] = deque(maxlen=200_000)
         self._handlers = {
             crtp.PORT_LINKCTRL: self._linkctrl,
             crtp.PORT_PLATFORM: self._platform,
@@ -155,6 +159,8 @@ class SimCrazyflie:
         if self.motors_on and self.plan is not None:
             sp = self.plan.at(self.t_s)
         self.body.step(dt_s, self.motors_on, sp)
+        if self.motors_on:
+            self.track.append((self.t_s, *map(float, self.body.pos_m)))
         plan_done = self.plan is not None and self.plan.finished(self.t_s)
         if self._landing and plan_done and self.body.pos_m[2] < 0.05:
             self._landing = False
@@ -492,8 +498,15 @@ class SimCrazyflie:
         return []
 
     def _commander_generic(self, pk):
-        if pk.channel == 0 and pk.data[0] == 0 and self.motors_on:  # stop setpoint
+        if pk.channel != 0:
+            return []  # channel 1: meta commands (notify setpoint stop): the plan just continues
+        kind = pk.data[0]
+        if kind == 0 and self.motors_on:  # stop setpoint
             self.motors_on = False
             self.plan = None
             self._event("motors_off", reason="stop setpoint")
+        elif kind == 7 and self.motors_on and not self.locked:  # position setpoint (yaw in deg)
+            x, y, z, yaw_deg = struct.unpack_from("<ffff", pk.data, 1)
+            self.plan = Hover(np.array([x, y, z]), float(np.radians(yaw_deg)))
+            self._landing = False
         return []

@@ -1,0 +1,563 @@
+"""Crazyflies through cflib: `CrazyflieLink` implements `VehicleLink` for the indoor setup.
+
+URIs: `radio://0/80/2M/E7E7E7E7E7` (Crazyradio) and `udp://HOST:PORT` (the simulated Crazyflies of
+`sim_harness.crazyflie`, served by `crazyflie_udp.CrtpUdpDriver`). cflib is threaded: its
+callbacks are posted to the asyncio loop, blocking calls run in the default executor, and every
+wait has a timeout raising `LinkTimeout` (other failures `LinkError`/`CommandDenied`) naming the
+vehicle (`name`, "cf:<uri tail>") and the step.
+
+Frame: the motion-capture world frame, metres, x/y horizontal, z up (reported as `pos_enu_m`);
+there is no GPS, so `home()`, `goto(GeoPoint)` and MAVLink missions are refused (`CommandDenied`) —
+use `goto_m`, `upload_trajectory` / `fly_trajectory`.
+
+Flying a drawing: `upload_trajectory(plan)` writes the first two chunks of a
+`mission.crazyflie_trajectory.CrazyflieTrajectoryPlan` into the two halves of the 4 KB trajectory
+memory (15 poly4d pieces each) and defines them as trajectories 1 and 2. `start_mission(at_unix_s)`
+then starts chunk 0 at that time (or `mark_started(at_unix_s)` when a broadcast already started
+it, see `CrazyflieBroadcaster`), starts every later chunk when the previous one ends (uploading
+chunk k+1 into the half chunk k-1 used, while chunk k flies), and drives the LED ring from the
+plan's light events: colour on (`ring.solidRed/Green/Blue`, then `ring.effect` = 7 solid) while
+drawing, `ring.effect` = 0 between strokes. `light_lead_s` sends each change that much earlier to
+cover the parameter write latency.
+
+Telemetry: log blocks `stateEstimate.x/y/z/vx/vy/vz` every `telemetry_period_ms` and
+`pm.vbat`, `pm.batteryLevel`, `supervisor.info` every 500 ms; link quality is cflib's link
+statistics (latency of its echo pings, radio link quality when on a radio) in `link_quality`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import AsyncIterator, Callable, Sequence
+from dataclasses import dataclass
+
+from cflib.crazyflie import Crazyflie
+from cflib.crazyflie.log import LogConfig
+from cflib.crazyflie.mem import MemoryElement
+from cflib.crazyflie.mem.trajectory_memory import Poly4D
+
+from gcs_plugin.errors import CommandDenied, LinkError, LinkTimeout
+from gcs_plugin.links import crazyflie_udp
+from gcs_plugin.links.base import (
+    BatterySample,
+    MissionProgress,
+    PositionSample,
+    VehicleStatus,
+    VelocitySample,
+)
+from gcs_plugin.links.mavsdk_bridge import Broadcast, _post
+from mission.crazyflie_trajectory import (
+    DEFAULT_PIECES_PER_CHUNK,
+    POLY4D_BYTES,
+    CrazyflieTrajectoryPlan,
+    PolyTrajectory,
+    plan_crazyflie_trajectory,
+)
+from mission.model import GeoPoint, MissionItem, Trajectory
+
+SOLID_EFFECT = 7
+_SUP_IS_FLYING = 1 << 4
+_SUP_IS_LOCKED = 1 << 6
+
+
+@dataclass(frozen=True)
+class LinkQualitySample:
+    """`latency_ms` of cflib's echo pings; `quality_percent` only on a radio link (else None)."""
+
+    t_s: float
+    latency_ms: float | None
+    quality_percent: float | None
+
+
+def _uri_name(uri: str) -> str:
+    tail = uri.rstrip("/").split("/")[-1]
+    return f"cf:{tail}"
+
+
+class CrazyflieLink:
+    def __init__(
+        self,
+        uri: str,
+        *,
+        name: str | None = None,
+        system_id: int = 0,
+        group_mask: int = 0,
+        telemetry_period_ms: int = 50,
+        takeoff_speed_m_s: float = 0.5,
+        land_speed_m_s: float = 0.3,
+        light_lead_s: float = 0.0,
+        clock: Callable[[], float] = time.time,
+        crazyflie_factory: Callable[[], Crazyflie] | None = None,
+    ) -> None:
+        self.uri = uri
+        self.name = name or _uri_name(uri)
+        self.system_id = system_id
+        self.group_mask = group_mask
+        self._period_ms = telemetry_period_ms
+        self._takeoff_speed = takeoff_speed_m_s
+        self._land_speed = land_speed_m_s
+        self.light_lead_s = light_lead_s
+        self._clock = clock
+        self._factory = crazyflie_factory or (lambda: Crazyflie(rw_cache=None))
+        self.cf: Crazyflie | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._connected = False
+        self._plan: CrazyflieTrajectoryPlan | None = None
+        self._uploaded: dict[int, int] = {}  # chunk index -> memory half
+        self._runner: asyncio.Task | None = None
+        self._flying = False
+        self._locked = False
+        self._light_on = False
+        self._mode = "IDLE"
+        self._logs: list[LogConfig] = []
+
+    # ----- connection -----
+    async def connect(self, timeout_s: float = 20.0) -> None:
+        crazyflie_udp.register()
+        loop = self._loop = asyncio.get_running_loop()
+        self.position_hub: Broadcast[PositionSample] = Broadcast(loop)
+        self.velocity_hub: Broadcast[VelocitySample] = Broadcast(loop)
+        self.battery_hub: Broadcast[BatterySample] = Broadcast(loop)
+        self.status_hub: Broadcast[VehicleStatus] = Broadcast(loop)
+        self.progress_hub: Broadcast[MissionProgress] = Broadcast(loop)
+        self.link_quality_hub: Broadcast[LinkQualitySample] = Broadcast(loop)
+        done: asyncio.Future = loop.create_future()
+
+        def settle(ok: bool, msg: str) -> None:
+            if not done.done():
+                done.set_result((ok, msg))
+
+        cf = self.cf = self._factory()
+        cf.fully_connected.add_callback(lambda uri: _post(loop, settle, True, ""))
+        cf.connection_failed.add_callback(lambda uri, msg: _post(loop, settle, False, str(msg)))
+        cf.connection_lost.add_callback(lambda uri, msg: _post(loop, self._on_lost, str(msg)))
+        cf.link_statistics.latency_updated.add_callback(
+            lambda ms: _post(loop, self._on_latency, float(ms))
+        )
+        cf.link_statistics.link_quality_updated.add_callback(
+            lambda q: _post(loop, self._on_quality, float(q))
+        )
+        await loop.run_in_executor(None, cf.open_link, self.uri)
+        try:
+            ok, msg = await asyncio.wait_for(done, timeout_s)
+        except TimeoutError:
+            await self._abort_open()
+            raise LinkTimeout(self.name, "connect", timeout_s) from None
+        if not ok:
+            await self._abort_open()
+            raise LinkError(self.name, "connect", msg.splitlines()[0] if msg else "failed")
+        self._connected = True
+        cf.high_level_commander.set_group_mask(self.group_mask)
+        self._start_logs()
+
+    async def _abort_open(self) -> None:
+        cf, self.cf = self.cf, None
+        if cf is not None:
+            await asyncio.get_running_loop().run_in_executor(None, cf.close_link)
+
+    def _start_logs(self) -> None:
+        cf = self.cf
+        assert cf is not None
+        toc = cf.log.toc
+
+        def have(name: str) -> bool:
+            return toc.get_element_by_complete_name(name) is not None
+
+        pos = LogConfig(name="dp_state", period_in_ms=self._period_ms)
+        for v in ("x", "y", "z", "vx", "vy", "vz"):
+            pos.add_variable(f"stateEstimate.{v}", "float")
+        stat = LogConfig(name="dp_status", period_in_ms=500)
+        stat.add_variable("pm.vbat", "float")
+        for var, kind in (("pm.batteryLevel", "uint8_t"), ("supervisor.info", "uint16_t")):
+            if have(var):
+                stat.add_variable(var, kind)
+        loop = self._loop
+        for lc, cb in ((pos, self._on_state), (stat, self._on_status)):
+            lc.data_received_cb.add_callback(lambda ts, d, _lc, cb=cb: _post(loop, cb, d))
+            try:
+                cf.log.add_config(lc)
+            except (KeyError, AttributeError) as exc:
+                raise LinkError(self.name, "telemetry", f"log block {lc.name}: {exc}") from exc
+            lc.start()
+            self._logs.append(lc)
+
+    def _on_state(self, d: dict) -> None:
+        t = self._clock()
+        p = (d["stateEstimate.x"], d["stateEstimate.y"], d["stateEstimate.z"])
+        self.position_hub.publish(PositionSample(t, None, None, None, p[2], p))
+        v = (d["stateEstimate.vx"], d["stateEstimate.vy"], d["stateEstimate.vz"])
+        self.velocity_hub.publish(VelocitySample(t, v))
+
+    def _on_status(self, d: dict) -> None:
+        t = self._clock()
+        level = d.get("pm.batteryLevel")
+        frac = None if level is None else level / 100.0
+        self.battery_hub.publish(BatterySample(t, float(d["pm.vbat"]), frac))
+        info = d.get("supervisor.info")
+        if info is not None:
+            self._flying = bool(info & _SUP_IS_FLYING)
+            self._locked = bool(info & _SUP_IS_LOCKED)
+        self._publish_status()
+
+    def _publish_status(self) -> None:
+        mode = "EMERGENCY" if self._locked else self._mode
+        self.status_hub.publish(
+            VehicleStatus(self._clock(), mode, not self._locked, self._flying, self._light_on)
+        )
+
+    def _on_latency(self, ms: float) -> None:
+        last = self.link_quality_hub.latest
+        q = last.quality_percent if last else None
+        self.link_quality_hub.publish(LinkQualitySample(self._clock(), ms, q))
+
+    def _on_quality(self, q: float) -> None:
+        last = self.link_quality_hub.latest
+        ms = last.latency_ms if last else None
+        self.link_quality_hub.publish(LinkQualitySample(self._clock(), ms, q))
+
+    def _on_lost(self, msg: str) -> None:
+        self._connected = False
+        self._mode = "LINK_LOST"
+        self._publish_status()
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+    def _require(self, step: str) -> Crazyflie:
+        if self.cf is None or not self._connected:
+            raise LinkError(self.name, step, "not connected")
+        return self.cf
+
+    async def wait_ready(self, timeout_s: float = 30.0) -> None:
+        self._require("wait_ready")
+        try:
+            await self.position_hub.wait_for(lambda p: True, timeout_s)
+            await self.battery_hub.wait_for(lambda b: True, timeout_s)
+        except TimeoutError:
+            raise LinkTimeout(self.name, "wait_ready", timeout_s) from None
+
+    async def close(self) -> None:
+        if self._runner is not None:
+            self._runner.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await self._runner
+        cf, self.cf = self.cf, None
+        self._connected = False
+        if cf is not None:
+            for lc in self._logs:
+                with contextlib.suppress(Exception):
+                    lc.delete()
+            await asyncio.get_running_loop().run_in_executor(None, cf.close_link)
+
+    # ----- telemetry -----
+    def positions(self) -> AsyncIterator[PositionSample]:
+        return self.position_hub.stream()
+
+    def velocities(self) -> AsyncIterator[VelocitySample]:
+        return self.velocity_hub.stream()
+
+    def batteries(self) -> AsyncIterator[BatterySample]:
+        return self.battery_hub.stream()
+
+    def statuses(self) -> AsyncIterator[VehicleStatus]:
+        return self.status_hub.stream()
+
+    def mission_progress(self) -> AsyncIterator[MissionProgress]:
+        return self.progress_hub.stream()
+
+    def link_quality(self) -> AsyncIterator[LinkQualitySample]:
+        return self.link_quality_hub.stream()
+
+    def position_m(self) -> tuple[float, float, float] | None:
+        p = self.position_hub.latest if self.cf is not None else None
+        return None if p is None else p.pos_enu_m
+
+    # ----- things a Crazyflie has not -----
+    async def home(self) -> GeoPoint:
+        raise CommandDenied(self.name, "home", "indoor Crazyflie: no geodetic home (mocap frame)")
+
+    async def upload_mission(self, items: Sequence[MissionItem], timeout_s: float = 60.0) -> None:
+        raise CommandDenied(self.name, "upload_mission", "Crazyflie flies trajectories, not "
+                            "MAVLink missions: use upload_trajectory")  # fmt: skip
+
+    async def upload_geofence(self, items: Sequence[MissionItem], timeout_s: float = 30.0) -> None:
+        raise CommandDenied(self.name, "upload_geofence", "indoor box is checked at planning "
+                            "(mission.indoor); the Crazyflie has no fence")  # fmt: skip
+
+    async def goto(self, target: GeoPoint, yaw_deg: float = 0.0, timeout_s: float = 10.0) -> None:
+        raise CommandDenied(self.name, "goto", "no GPS indoors: use goto_m")
+
+    async def resume(self, timeout_s: float = 10.0) -> None:
+        raise CommandDenied(self.name, "resume", "a held Crazyflie trajectory cannot resume")
+
+    # ----- commands -----
+    async def arm(self, timeout_s: float = 10.0) -> None:
+        self._require("arm").platform.send_arming_request(True)
+
+    def send_extpose(self, pos_m: Sequence[float], quat_xyzw: Sequence[float]) -> None:
+        """External pose (mocap frame; quaternion x, y, z, w) for the drone's estimator."""
+        cf = self._require("send_extpose")
+        cf.extpos.send_extpose(*(float(v) for v in pos_m), *(float(v) for v in quat_xyzw))
+
+    async def emergency_stop(self) -> None:
+        """Cut the motors now (the drone falls; the firmware stays locked until rebooted)."""
+        cf = self._require("emergency_stop")
+        self._cancel_runner()
+        cf.loc.send_emergency_stop()
+        self._mode = "EMERGENCY"
+        self._publish_status()
+
+    async def takeoff(self, alt_rel_home_m: float, timeout_s: float = 30.0) -> None:
+        cf = self._require("takeoff")
+        if alt_rel_home_m <= 0:
+            raise CommandDenied(self.name, "takeoff", f"height {alt_rel_home_m} m must be > 0")
+        z0 = (self.position_m() or (0.0, 0.0, 0.0))[2]
+        duration = max(abs(alt_rel_home_m - z0) / self._takeoff_speed, 1.0)
+        cf.high_level_commander.takeoff(alt_rel_home_m, duration)
+        self._mode = "TAKEOFF"
+        await self._wait_position("takeoff", lambda p: abs(p[2] - alt_rel_home_m) < 0.05,
+                                  max(timeout_s, duration + 2.0))  # fmt: skip
+        self._mode = "HOVER"
+        self._publish_status()
+
+    async def _wait_position(self, step: str, pred, timeout_s: float) -> None:
+        try:
+            await self.position_hub.wait_for(lambda s: pred(s.pos_enu_m), timeout_s)
+        except TimeoutError:
+            raise LinkTimeout(self.name, step, timeout_s) from None
+
+    async def goto_m(self, pos_m: Sequence[float], duration_s: float, yaw_rad: float = 0.0,
+                     wait: bool = True, tolerance_m: float = 0.05) -> None:  # fmt: skip
+        """Fly to `pos_m` (mocap frame) in `duration_s` with the high-level commander."""
+        cf = self._require("goto_m")
+        x, y, z = (float(v) for v in pos_m)
+        cf.high_level_commander.go_to(x, y, z, yaw_rad, duration_s)
+        self._mode = "GOTO"
+        if wait:
+            target = (x, y, z)
+            await self._wait_position(
+                "goto_m", lambda p: sum((a - b) ** 2 for a, b in zip(p, target, strict=True))
+                ** 0.5 < tolerance_m, duration_s + 5.0)  # fmt: skip
+            self._mode = "HOVER"
+
+    async def hold(self, timeout_s: float = 10.0) -> None:
+        """Stop the trajectory and hover where the drone is."""
+        cf = self._require("hold")
+        self._cancel_runner()
+        p = self.position_m()
+        if p is None:
+            raise CommandDenied(self.name, "hold", "position unknown")
+        cf.high_level_commander.go_to(p[0], p[1], p[2], 0.0, 1.0)
+        self._mode = "HOVER"
+        await self._set_light(None)
+
+    async def land(self, timeout_s: float = 10.0) -> None:
+        cf = self._require("land")
+        self._cancel_runner()
+        z = (self.position_m() or (0.0, 0.0, 1.0))[2]
+        cf.high_level_commander.land(0.0, max(z / self._land_speed, 1.0))
+        self._mode = "LAND"
+        await self._set_light(None)
+        self._publish_status()
+
+    async def return_to_launch(self, timeout_s: float = 10.0) -> None:
+        """Indoors: land where the drone is (there is no recorded launch point to return to)."""
+        await self.land(timeout_s)
+
+    async def set_position_setpoint(self, pos_enu_m, vel_enu_m_s=None, acc_enu_m_s2=None) -> None:
+        cf = self._require("set_position_setpoint")
+        cf.commander.send_position_setpoint(*(float(v) for v in pos_enu_m), 0.0)
+
+    async def start_offboard(self, timeout_s: float = 10.0) -> None:
+        self._require("start_offboard")
+        self._mode = "OFFBOARD"
+
+    async def stop_offboard(self, timeout_s: float = 10.0) -> None:
+        self._require("stop_offboard").commander.send_notify_setpoint_stop()
+        self._mode = "HOVER"
+
+    # ----- trajectories -----
+    async def upload_trajectory(
+        self, plan: CrazyflieTrajectoryPlan, timeout_s: float = 30.0
+    ) -> None:
+        """Upload chunks 0 and 1 into the memory halves and define them (ids 1 and 2)."""
+        self._require("upload_trajectory")
+        if any(len(c.pieces) > DEFAULT_PIECES_PER_CHUNK for c in plan.chunks):
+            why = f"chunks must hold ≤ {DEFAULT_PIECES_PER_CHUNK} pieces"
+            raise CommandDenied(self.name, "upload_trajectory", why)
+        self._cancel_runner()
+        self._plan = plan
+        self._uploaded = {}
+        for k in range(min(2, len(plan.chunks))):
+            await self._upload_chunk(k, timeout_s)
+
+    async def _upload_chunk(self, k: int, timeout_s: float) -> None:
+        cf = self._require("upload_trajectory")
+        assert self._plan is not None
+        chunk: PolyTrajectory = self._plan.chunks[k]
+        mems = cf.mem.get_mems(MemoryElement.TYPE_TRAJ)
+        if not mems:
+            raise CommandDenied(self.name, "upload_trajectory", "no trajectory memory")
+        mem = mems[0]
+        half = k % 2
+        offset = half * DEFAULT_PIECES_PER_CHUNK * POLY4D_BYTES
+        mem.trajectory = [
+            Poly4D(p.duration_s, *(Poly4D.Poly([float(v) for v in row]) for row in p.coeffs))
+            for p in chunk.pieces
+        ]
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future = loop.create_future()
+
+        def settle(ok: bool) -> None:
+            if not fut.done():
+                fut.set_result(ok)
+
+        mem.write_data(lambda *_: _post(loop, settle, True), lambda *_: _post(loop, settle, False),
+                       start_addr=offset)  # fmt: skip
+        try:
+            ok = await asyncio.wait_for(fut, timeout_s)
+        except TimeoutError:
+            raise LinkTimeout(self.name, f"upload_trajectory chunk {k}", timeout_s) from None
+        if not ok:
+            raise LinkError(self.name, f"upload_trajectory chunk {k}", "memory write failed")
+        cf.high_level_commander.define_trajectory(1 + half, offset, len(chunk.pieces))
+        self._uploaded[k] = half
+
+    async def start_mission(self, at_unix_s: float | None = None, timeout_s: float = 10.0) -> None:
+        """Start the uploaded trajectory at `at_unix_s` (now if None) and follow it to its end."""
+        self._start(at_unix_s, send_first=True)
+
+    def mark_started(self, at_unix_s: float) -> None:
+        """Chunk 0 was started by a broadcast at `at_unix_s`: run the rest (chunks, light)."""
+        self._start(at_unix_s, send_first=False)
+
+    def _start(self, at_unix_s: float | None, send_first: bool) -> None:
+        self._require("start_mission")
+        if self._plan is None or 0 not in self._uploaded:
+            raise CommandDenied(self.name, "start_mission", "no trajectory uploaded")
+        self._cancel_runner()
+        t0 = self._clock() if at_unix_s is None else at_unix_s
+        self._runner = asyncio.get_running_loop().create_task(self._run_plan(t0, send_first))
+
+    async def wait_finished(self, timeout_s: float) -> None:
+        if self._runner is None:
+            return
+        try:
+            await asyncio.wait_for(asyncio.shield(self._runner), timeout_s)
+        except TimeoutError:
+            raise LinkTimeout(self.name, "trajectory", timeout_s) from None
+
+    def _cancel_runner(self) -> None:
+        if self._runner is not None and not self._runner.done():
+            self._runner.cancel()
+        self._runner = None
+
+    async def _sleep_until(self, t_unix_s: float) -> None:
+        delay = t_unix_s - self._clock()
+        if delay > 0:
+            await asyncio.sleep(delay)
+
+    async def _run_plan(self, t0_unix_s: float, send_first: bool) -> None:
+        plan = self._plan
+        assert plan is not None
+        lights = asyncio.get_running_loop().create_task(self._run_lights(plan, t0_unix_s))
+        try:
+            done_pieces = 0
+            for k, chunk in enumerate(plan.chunks):
+                await self._sleep_until(t0_unix_s + chunk.t0_s - plan.t0_s)
+                if k > 0 or send_first:
+                    if k not in self._uploaded:
+                        raise LinkError(self.name, "trajectory", f"chunk {k} not uploaded in time")
+                    cf = self._require("trajectory")
+                    cf.high_level_commander.start_trajectory(1 + self._uploaded[k], 1.0, False,
+                                                             group_mask=0)  # fmt: skip
+                self._mode = "TRAJECTORY"
+                progress = MissionProgress(self._clock(), done_pieces, plan.n_pieces)
+                self.progress_hub.publish(progress)
+                done_pieces += len(chunk.pieces)
+                if k + 1 < len(plan.chunks) and k + 1 not in self._uploaded:
+                    self._uploaded.pop(k - 1, None)
+                    await self._upload_chunk(k + 1, max(chunk.duration_s - 0.1, 0.5))
+            await self._sleep_until(t0_unix_s + plan.duration_s)
+            self.progress_hub.publish(MissionProgress(self._clock(), plan.n_pieces, plan.n_pieces))
+            self._mode = "HOVER"
+            await lights
+        finally:
+            lights.cancel()
+
+    async def _run_lights(self, plan: CrazyflieTrajectoryPlan, t0_unix_s: float) -> None:
+        for ev in plan.light_events:
+            await self._sleep_until(t0_unix_s + ev.t_s - plan.t0_s - self.light_lead_s)
+            await self._set_light(ev.color_rgb)
+
+    async def _set_light(self, rgb: tuple[int, int, int] | None) -> None:
+        """Colour on (solid effect) or off; the writes queue in cflib's parameter thread."""
+        cf = self.cf
+        if cf is None or not self._connected:
+            return
+        loop = asyncio.get_running_loop()
+
+        def write() -> None:
+            if rgb is None:
+                cf.param.set_value("ring.effect", 0)
+            else:
+                for ch, v in zip(("Red", "Green", "Blue"), rgb, strict=True):
+                    cf.param.set_value(f"ring.solid{ch}", int(v))
+                cf.param.set_value("ring.effect", SOLID_EFFECT)
+
+        try:
+            await loop.run_in_executor(None, write)
+        except (KeyError, AttributeError) as exc:
+            raise LinkError(self.name, "light", f"LED ring parameters: {exc}") from exc
+        self._light_on = rgb is not None
+        self._publish_status()
+
+    async def fly_trajectory(self, trajectory: Trajectory, timeout_s: float = 30.0) -> None:
+        """Fit, upload and start `trajectory` now (the drone should hover at its start)."""
+        plan = plan_crazyflie_trajectory(trajectory, vehicle=self.name)
+        await self.upload_trajectory(plan, timeout_s)
+        await self.start_mission()
+
+
+class CrazyflieBroadcaster:
+    """Unanswered high-level commands to all Crazyflies at once (the radio's broadcast address,
+    or the simulator's broadcast port for `udp://`): a synchronized start costs one packet.
+
+    For `radio://` URIs cflib 0.1.28 has no broadcast sender; use per-link starts then.
+    """
+
+    def __init__(self, uri: str) -> None:
+        if not uri.startswith("udp://"):
+            raise CommandDenied("cf:broadcast", "open", f"broadcast needs a udp:// URI, got {uri}")
+        self.uri = uri
+        self._driver: crazyflie_udp.CrtpUdpDriver | None = None
+
+    def open(self) -> None:
+        crazyflie_udp.register()
+        d = crazyflie_udp.CrtpUdpDriver()
+        try:
+            d.connect(self.uri, None, None)
+        except OSError as exc:
+            raise LinkError("cf:broadcast", "open", str(exc)) from exc
+        self._driver = d
+
+    def start_trajectory(self, trajectory_id: int, group_mask: int = 0, time_scale: float = 1.0,
+                         relative: bool = False) -> None:  # fmt: skip
+        from cflib.crtp.crtpstack import CRTPPacket, CRTPPort
+
+        if self._driver is None:
+            raise LinkError("cf:broadcast", "start_trajectory", "not open")
+        import struct
+
+        pk = CRTPPacket()
+        pk.port = CRTPPort.SETPOINT_HL
+        pk.data = struct.pack("<BBBBBf", 5, group_mask, relative, False, trajectory_id, time_scale)
+        self._driver.send_packet(pk)
+
+    def close(self) -> None:
+        if self._driver is not None:
+            self._driver.close()
+            self._driver = None

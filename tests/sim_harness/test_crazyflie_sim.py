@@ -1,0 +1,171 @@
+"""Real cflib against the simulated Crazyflies over UDP (free ports)."""
+
+import errno
+import itertools
+import struct
+import threading
+import time
+
+import pytest
+from cflib.crazyflie import Crazyflie
+from cflib.crazyflie.log import LogConfig
+from cflib.crazyflie.mem import MemoryElement
+from cflib.crazyflie.mem.trajectory_memory import Poly4D
+
+from gcs_plugin.links import crazyflie_udp
+from sim_harness.crazyflie import crtp
+from sim_harness.crazyflie.server import CrazyflieSimServer
+from sim_harness.crazyflie.vehicle import SimCrazyflie
+from tests.conftest import free_udp_ports
+
+
+@pytest.fixture
+def server():
+    srv = CrazyflieSimServer(free_udp_ports(2), start_positions_m=[(0, 0, 0), (1, 0, 0)])
+    with srv:
+        yield srv
+    assert srv.error is None
+
+
+def open_cf(uri: str) -> Crazyflie:
+    crazyflie_udp.register()
+    cf = Crazyflie(rw_cache=None)
+    ready = threading.Event()
+    cf.fully_connected.add_callback(lambda _uri: ready.set())
+    cf.open_link(uri)
+    assert ready.wait(10), f"no full connection to {uri}"
+    return cf
+
+
+def test_connect_params_and_ring(server):
+    cf = open_cf(server.uris[0])
+    try:
+        assert cf.platform.get_protocol_version() == 7
+        assert cf.param.get_value("ring.effect") == "0"
+        assert cf.param.get_value("deck.bcLedRing") == "1"
+        with pytest.raises(AttributeError):
+            cf.param.set_value("deck.bcLedRing", 0)  # read-only in the TOC
+        updated = threading.Event()
+        cf.param.add_update_callback(group="ring", name="effect", cb=lambda n, v: updated.set())
+        for name, v in (("ring.solidRed", 10), ("ring.solidGreen", 20), ("ring.solidBlue", 30)):
+            cf.param.set_value(name, v)
+        cf.param.set_value("ring.effect", 7)
+        assert updated.wait(5)
+        v = server.vehicles[0]
+        assert server.wait_until(lambda: v.ring_color() == (10, 20, 30), 5)
+        assert server.vehicles[1].ring_color() is None  # the other drone is untouched
+        cf.param.set_value("locSrv.extQuatStdDev", 0.25)
+        assert server.wait_until(lambda: abs(v.params["locSrv.extQuatStdDev"] - 0.25) < 1e-6, 5)
+    finally:
+        cf.close_link()
+
+
+def test_log_blocks_stream_state(server):
+    cf = open_cf(server.uris[1])
+    try:
+        lc = LogConfig("t", 20)
+        for a in ("x", "y", "z"):
+            lc.add_variable(f"stateEstimate.{a}", "float")
+        lc.add_variable("pm.vbat", "float")
+        lc.add_variable("pm.batteryLevel", "uint8_t")
+        got, enough = [], threading.Event()
+
+        def on_data(ts, data, _lc):
+            got.append((ts, data))
+            if len(got) >= 20:
+                enough.set()
+
+        lc.data_received_cb.add_callback(on_data)
+        cf.log.add_config(lc)
+        lc.start()
+        assert enough.wait(5)
+        _ts, data = got[-1]
+        assert data["stateEstimate.x"] == pytest.approx(1.0)
+        assert 4.0 < data["pm.vbat"] <= 4.2 and data["pm.batteryLevel"] >= 95
+        dts = [b[0] - a[0] for a, b in itertools.pairwise(got)]
+        assert sorted(dts)[len(dts) // 2] == 20  # firmware timestamps in ms at the 20 ms period
+        v = SimCrazyflie("raw")  # the firmware-side limit: 7 floats = 28 bytes > 26
+        items = b"".join(bytes([0x77, i, 0]) for i in range(7))
+        (reply,) = v.handle(crtp.Packet(crtp.PORT_LOGGING, 1, bytes([6, 9]) + items))
+        assert reply.data == bytes([6, 9, errno.E2BIG])
+    finally:
+        cf.close_link()
+
+
+def test_trajectory_memory_and_high_level_flight(server):
+    cf = open_cf(server.uris[0])
+    v = server.vehicles[0]
+    try:
+        mem = cf.mem.get_mems(MemoryElement.TYPE_TRAJ)[0]
+        assert mem.size == 4096
+        # one piece: x(t) = 0.25 t over 2 s at z = 0.5 (constant)
+        mem.trajectory = [Poly4D(2.0, Poly4D.Poly([0, 0.25] + [0] * 6), Poly4D.Poly([0.0] * 8),
+                                 Poly4D.Poly([0.5] + [0] * 7), Poly4D.Poly([0.0] * 8))]  # fmt: skip
+        assert mem.write_data_sync(start_addr=132)
+        assert struct.unpack_from("<f", v.memory, 132 + 4)[0] == pytest.approx(0.25)
+        hlc = cf.high_level_commander
+        hlc.define_trajectory(3, 132, 1)
+        hlc.start_trajectory(3)  # on the ground: ignored
+        assert server.wait_until(lambda: any(e.kind == "ignored" for e in v.events), 5)
+        hlc.takeoff(0.5, 1.0)
+        assert server.wait_until(lambda: abs(v.pos_m[2] - 0.5) < 0.01 and v.flying, 5)
+        hlc.start_trajectory(3)
+        assert server.wait_until(lambda: v.pos_m[0] > 0.49, 5)
+        assert v.pos_m[2] == pytest.approx(0.5, abs=0.02)
+        hlc.go_to(0.0, 0.0, 0.8, 0.0, 1.0)
+        assert server.wait_until(lambda: abs(v.pos_m[0]) < 0.01 and abs(v.pos_m[2] - 0.8) < 0.01, 5)
+        hlc.land(0.0, 1.5)
+        assert server.wait_until(lambda: not v.motors_on, 6)
+        assert [e.kind for e in v.events if e.kind in ("takeoff", "start_trajectory", "go_to",
+                                                       "land", "landed")] == [
+            "takeoff", "start_trajectory", "go_to", "land", "landed"]  # fmt: skip
+    finally:
+        cf.close_link()
+
+
+def test_group_mask_and_emergency_stop():
+    v = SimCrazyflie("cf9")
+    hl = crtp.PORT_SETPOINT_HL
+    v.handle(crtp.Packet(hl, 0, struct.pack("<BB", 0, 0b10)))  # group mask 2
+    v.handle(crtp.Packet(hl, 0, struct.pack("<BBff?f", 7, 0b01, 1.0, 0.0, True, 1.0)))
+    assert not v.motors_on  # takeoff for group 1 only
+    v.handle(crtp.Packet(hl, 0, struct.pack("<BBff?f", 7, 0b10, 1.0, 0.0, True, 1.0)))
+    for _ in range(150):
+        v.step(0.01)
+    assert v.pos_m[2] == pytest.approx(1.0, abs=0.01)
+    v.handle(crtp.Packet(crtp.PORT_LOCALIZATION, 1, bytes([3])))  # emergency stop
+    for _ in range(100):
+        v.step(0.01)
+    assert v.locked and not v.motors_on and v.pos_m[2] == 0.0
+    v.handle(crtp.Packet(hl, 0, struct.pack("<BBff?f", 7, 0, 1.0, 0.0, True, 1.0)))
+    assert not v.motors_on  # locked until rebooted
+
+
+def test_v1_toc_and_framing():
+    v = SimCrazyflie("cf1")
+    (info,) = v.handle(crtp.Packet(crtp.PORT_PARAM, 0, bytes([1])))
+    n, crc = struct.unpack("<BI", info.data[1:6])
+    assert n == len(v.param_toc.entries) and crc == v.param_toc.crc
+    (item,) = v.handle(crtp.Packet(crtp.PORT_LOGGING, 0, bytes([0, 0])))
+    assert item.data[1] == 0 and item.data[3:].split(b"\0")[:2] == [b"stateEstimate", b"x"]
+    raw = crtp.encode(crtp.Packet(2, 1, b"\x05\x00"))
+    assert raw[0] == 0x2D and crtp.decode(raw) == crtp.Packet(2, 1, b"\x05\x00")
+    assert crtp.decode(raw[:-1] + bytes([(raw[-1] + 1) % 256])) is None
+    assert crtp.control_message(b"\xc3\xbf\x01\x01\x01") == "connect"
+
+
+def test_server_rejects_duplicate_ports():
+    from sim_harness.errors import SimConfigError
+
+    p = free_udp_ports(1)[0]
+    with pytest.raises(SimConfigError):
+        CrazyflieSimServer([p, p])
+    with pytest.raises(SimConfigError):
+        CrazyflieSimServer([p], broadcast_port=p)
+
+
+def test_server_steps_in_real_time(server):
+    t0 = server.vehicles[0].t_s
+    w0 = time.monotonic()
+    assert server.wait_until(lambda: server.vehicles[0].t_s - t0 >= 0.5, 5)
+    assert time.monotonic() - w0 >= 0.45
