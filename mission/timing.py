@@ -8,8 +8,9 @@ sample is the largest that satisfies, in order:
 2. the along-path acceleration limit v_{j}² ≤ v_i² + 2·a_max·|s_j − s_i| forward and backward
    (computed in closed form with cumulative minima, no Python loop);
 3. the acceleration of the discrete trajectory itself (`discrete_kinematics`, the same definition
-   the safety checks use) ≤ a_max: where it is exceeded the local speed limit is lowered and the
-   profile recomputed; as a last resort the whole piece is slowed uniformly.
+   the safety checks use) ≤ a_max: where it is exceeded the along-path budget is shared with the
+   centripetal acceleration and the local speed limit lowered, and the profile recomputed; as a
+   last resort the whole piece is slowed uniformly (never needed in the tests).
 
 Between samples the speed varies linearly in distance-squared terms (constant acceleration), so
 dt = 2·ds / (v_i + v_{i+1}) — the paper's "time follows from distance and speed".
@@ -60,15 +61,25 @@ def turn_curvature(pos_m: np.ndarray) -> np.ndarray:
     return k
 
 
-def _profile(s: np.ndarray, vlim: np.ndarray, a: float) -> np.ndarray:
+def _profile(work: np.ndarray, vlim: np.ndarray) -> np.ndarray:
+    """Fastest speeds under vlim with v_j² ≤ v_i² + 2·|work_j − work_i| (work = ∫ a_tan ds)."""
     w = vlim**2
-    fwd = 2 * a * s + np.minimum.accumulate(w - 2 * a * s)
-    bwd = -2 * a * s + np.minimum.accumulate((w + 2 * a * s)[::-1])[::-1]
+    fwd = 2 * work + np.minimum.accumulate(w - 2 * work)
+    bwd = -2 * work + np.minimum.accumulate((w + 2 * work)[::-1])[::-1]
     return np.sqrt(np.maximum(np.minimum(fwd, bwd), 0.0))
 
 
+def _times(ds: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(2 * ds / (v[:-1] + v[1:]))])
+
+
 def time_path(pos_m: np.ndarray, speed_m_s: float, max_acc_m_s2: float) -> np.ndarray:
-    """Times (N,) seconds from 0 for a polyline (N, D) flown rest-to-rest (see module doc)."""
+    """Times (N,) seconds from 0 for a polyline (N, D) flown rest-to-rest (see module doc).
+
+    The along-path acceleration shares the budget with the centripetal one (friction circle):
+    a_tan ≤ sqrt(a_max² − (v²κ)²), evaluated with the previous pass's speeds (which only
+    decrease from pass to pass, so the budget stays conservative), floored at 5 % of a_max.
+    """
     p = np.asarray(pos_m, dtype=float)
     if len(p) < 2:
         raise PlanError(f"timing needs at least 2 points, got {len(p)}")
@@ -77,25 +88,26 @@ def time_path(pos_m: np.ndarray, speed_m_s: float, max_acc_m_s2: float) -> np.nd
     ds = np.linalg.norm(np.diff(p, axis=0), axis=1)
     if not (ds > 0).all():
         raise PlanError("timing needs distinct consecutive points")
-    s = np.concatenate([[0.0], np.cumsum(ds)])
     a = max_acc_m_s2
     kappa = turn_curvature(p)
     vlim = np.minimum(speed_m_s, np.sqrt(a / np.maximum(kappa, 1e-12)))
     vlim[0] = vlim[-1] = 0.0
+    a_seg = np.full(len(ds), a)
     t = None
     for _ in range(_MAX_PASSES):
-        v = _profile(s, vlim, a)
-        t = np.concatenate([[0.0], np.cumsum(2 * ds / (v[:-1] + v[1:]))])
+        v = _profile(np.concatenate([[0.0], np.cumsum(a_seg * ds)]), vlim)
+        t = _times(ds, v)
         _, acc = discrete_kinematics(t, p)
         mag = np.linalg.norm(acc, axis=1)
         over = mag > a * (1 + 1e-9)
         if not over.any():
             return t
+        lat = np.minimum(v**2 * kappa, a)
+        a_node = np.sqrt(np.maximum(a * a - lat * lat, (0.05 * a) ** 2))
+        a_seg = np.minimum(a_seg, np.minimum(a_node[:-1], a_node[1:]))
         factor = np.ones_like(v)
-        factor[over] = np.sqrt(a / mag[over]) * 0.97
-        # lower the sample and its neighbours: the discrete acceleration couples them
-        f = np.minimum(factor, np.minimum(np.roll(factor, 1), np.roll(factor, -1)))
-        vlim = np.minimum(vlim, np.maximum(v * f, 1e-6))
+        factor[over] = np.sqrt(a / mag[over]) * 0.995
+        vlim = np.minimum(vlim, np.maximum(v * factor, 1e-6))
         vlim[0] = vlim[-1] = 0.0
     _, acc = discrete_kinematics(t, p)
     worst = float(np.linalg.norm(acc, axis=1).max())
