@@ -14,9 +14,13 @@ no handedness, labels are swapped for unmirrored images, and in a 2-D projection
 from the back *is* a left hand seen from the front, so a label could not decide it anyway. None of
 the 8 gestures depends on which side of the hand faces the camera.
 
-Features (FEATURE_VERSION "v1", FEATURE_DIM 304): normalized x, y (42); normalized z (21, zero if
+Features (FEATURE_VERSION "v2", FEATURE_DIM 312): normalized x, y (42); normalized z (21, zero if
 unknown); all 210 pairwise 2-D distances; 15 finger-joint bend cosines in 2-D; the same 15 in 3-D
-(zero if unknown); a has-z flag. The 2-D part alone is enough to classify, so 2-D-only input works.
+(zero if unknown); a has-z flag; and 8 *orientation* features — the image-frame unit directions
+(after the chirality mirror, before the rotation) of the palm axis, the thumb (2 -> 4), the index
+finger (5 -> 8) and wrist -> thumb tip. Without them thumbs-up and thumbs-down (a negative) are the
+same hand rotated by 180 degrees. The 2-D part alone is enough to classify, so 2-D-only input
+works.
 """
 
 from __future__ import annotations
@@ -26,20 +30,22 @@ import numpy as np
 from gesture.errors import LandmarkError
 from gesture.hand import HandLandmarks
 
-FEATURE_VERSION = "v1"
+FEATURE_VERSION = "v2"
 _MCPS = np.array([5, 9, 13, 17])
 _CHAINS = [(0, 1, 2, 3, 4), (0, 5, 6, 7, 8), (0, 9, 10, 11, 12), (0, 13, 14, 15, 16),
            (0, 17, 18, 19, 20)]
 # joint j bends between bone (a -> j) and bone (j -> b)
 _JOINTS = np.array([(c[i - 1], c[i], c[i + 1]) for c in _CHAINS for i in range(1, 4)])
 _IU, _JU = np.triu_indices(21, k=1)
-FEATURE_DIM = 42 + 21 + len(_IU) + 2 * len(_JOINTS) + 1
+_ORIENT = np.array([(2, 4), (5, 8), (0, 4)])
+FEATURE_DIM = 42 + 21 + len(_IU) + 2 * len(_JOINTS) + 1 + 2 + 2 * len(_ORIENT)
 _EPS = 1e-9
 
 
-def canonical_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Normalized (N, 21, 3) points (y up, palm axis up, palm size 1, canonical chirality) and
-    the (N,) boolean has-z mask. Accepts (21, 2|3) or (N, 21, 2|3)."""
+def canonical_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalized (N, 21, 3) points (y up, palm axis up, palm size 1, canonical chirality), the
+    (N,) boolean has-z mask and the (N, 8) image-frame orientation features (see module).
+    Accepts (21, 2|3) or (N, 21, 2|3)."""
     p = np.asarray(points, dtype=np.float64)
     if p.ndim == 2:
         p = p[None]
@@ -55,6 +61,7 @@ def canonical_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     p[..., 1] *= -1.0  # v down -> y up
     p[~has_z, :, 2] = 0.0
     axis = p[:, _MCPS, :2].mean(axis=1)
+    p0 = p[..., :2].copy()
     ang = np.arctan2(axis[:, 0], axis[:, 1])  # rotate so that axis -> +y
     c, s = np.cos(ang), np.sin(ang)
     x = c[:, None] * p[..., 0] - s[:, None] * p[..., 1]
@@ -69,7 +76,12 @@ def canonical_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     p = p / size[:, None, None]
     flip = p[:, 5, 0] > p[:, 17, 0]
     p[flip, :, 0] *= -1.0
-    return p, has_z
+    # orientation in the image frame (y up): unrotated vectors, mirrored like the points
+    vecs = np.concatenate([axis[:, None], p0[:, _ORIENT[:, 1]] - p0[:, _ORIENT[:, 0]]], axis=1)
+    vecs[flip, :, 0] *= -1.0
+    vecs /= np.maximum(np.linalg.norm(vecs, axis=2, keepdims=True), _EPS)
+    orient = vecs.reshape(p.shape[0], -1)
+    return p, has_z, orient
 
 
 def _bend_cos(p: np.ndarray) -> np.ndarray:
@@ -82,14 +94,14 @@ def _bend_cos(p: np.ndarray) -> np.ndarray:
 
 def features_from_points(points: np.ndarray) -> np.ndarray:
     """(N, FEATURE_DIM) float32 features from (N, 21, 2|3) isotropic image points (see module)."""
-    p, has_z = canonical_points(points)
+    p, has_z, orient = canonical_points(points)
     n = p.shape[0]
     xy = p[..., :2]
     d = np.linalg.norm(xy[:, _IU] - xy[:, _JU], axis=2)
     cos2 = _bend_cos(xy)
     cos3 = _bend_cos(p) * has_z[:, None]
     out = np.concatenate([xy.reshape(n, 42), p[..., 2], d, cos2, cos3,
-                          has_z[:, None].astype(np.float64)], axis=1)
+                          has_z[:, None].astype(np.float64), orient], axis=1)
     return out.astype(np.float32)
 
 

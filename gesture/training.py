@@ -9,9 +9,10 @@ Validation split (by person where the data allows it):
   recordings are sequential, so this is a later, contiguous stretch of each recording session.
 
 Augmentation (fresh each epoch, on the points before features): small out-of-plane 3-D rotation
-(rows with z), in-plane rotation and scale (the features remove them; kept so the numerics see
-them), anisotropic aspect (wide for rows whose image size is unknown), landmark jitter, random
-mirroring, dropping z. The loss weights every (source, label) cell equally so that no source's
+(rows with z); in-plane rotation by any angle, except at most `small_rot_deg` for thumbs up and
+`none` (thumbs up and thumbs down, a `none`, differ only by their orientation); scale; anisotropic
+aspect (wide for rows whose image size is unknown); landmark jitter; random mirroring; dropping z.
+The loss weights every (source, label) cell equally so that no source's
 largest class dominates. Temperature scaling is fitted on the validation split (min NLL).
 """
 
@@ -32,17 +33,20 @@ from gesture.features import features_from_points
 @dataclass(frozen=True)
 class TrainConfig:
     seed: int = 0
-    epochs: int = 60
+    epochs: int = 80
     batch_size: int = 256
     lr: float = 2e-3
-    weight_decay: float = 1e-4
-    hidden: tuple[int, int] = (128, 64)
-    dropout: float = 0.1
-    jitter_palm: float = 0.02        # landmark noise, std as a fraction of the palm size
+    weight_decay: float = 1e-3
+    hidden: tuple[int, int] = (256, 128)
+    dropout: float = 0.3
+    jitter_palm: float = 0.04        # landmark noise, std as a fraction of the palm size
     tilt_deg: float = 20.0           # out-of-plane rotation range (rows with z)
     aspect_known: float = 0.08       # +- log-aspect range, rows with a known image size
     aspect_unknown: float = 0.30     # +- log-aspect range, rows with unknown image size
     drop_z_p: float = 0.3
+    small_rot_deg: float = 25.0      # in-plane rotation range for orientation-bound classes
+    orientation_bound: tuple[str, ...] = ("thumbs up", "none")  # labels ...
+    orientation_bound_orig: tuple[str, ...] = ()                # ... and source labels
     threads: int = 1
 
 
@@ -66,8 +70,9 @@ def validation_mask(data: LandmarkSet, rng: np.random.Generator) -> np.ndarray:
 
 
 def augment(points: np.ndarray, aspect_known: np.ndarray, cfg: TrainConfig,
-            rng: np.random.Generator) -> np.ndarray:
-    """A randomly perturbed copy of (N, 21, 3) isotropic points (z may be NaN)."""
+            rng: np.random.Generator, small_rot: np.ndarray | None = None) -> np.ndarray:
+    """A randomly perturbed copy of (N, 21, 3) isotropic points (z may be NaN). Rows flagged in
+    `small_rot` are rotated in-plane by at most `cfg.small_rot_deg`, the others by any angle."""
     p = points - points[:, :1]
     n = p.shape[0]
     has_z = np.all(np.isfinite(p[..., 2]), axis=1)
@@ -85,6 +90,9 @@ def augment(points: np.ndarray, aspect_known: np.ndarray, cfg: TrainConfig,
     p[..., 1] *= a[:, None]
     # in-plane rotation, scale, mirror
     th = rng.uniform(-np.pi, np.pi, n)
+    if small_rot is not None:
+        lim = np.deg2rad(cfg.small_rot_deg)
+        th = np.where(small_rot, rng.uniform(-lim, lim, n), th)
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]
     x, y = c * p[..., 0] - s * p[..., 1], s * p[..., 0] + c * p[..., 1]
     sc = np.exp(rng.uniform(-0.5, 0.5, n))[:, None]
@@ -126,6 +134,8 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
     tr = data.subset(~val)
     y_tr = torch.from_numpy(tr.label_idx())
     w_tr = torch.from_numpy(sample_weights(tr)).float()
+    small_rot = np.isin(tr.labels, cfg.orientation_bound) | np.isin(tr.orig_label,
+                                                                    cfg.orientation_bound_orig)
     f0 = features_from_points(tr.points)
     net = GestureNet(hidden=cfg.hidden, dropout=cfg.dropout)
     net.mean.copy_(torch.from_numpy(f0.mean(axis=0)))
@@ -136,7 +146,8 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
     loss_fn = nn.CrossEntropyLoss(reduction="none")
     t0 = time.perf_counter()
     for epoch in range(cfg.epochs):
-        x = torch.from_numpy(features_from_points(augment(tr.points, tr.aspect_known, cfg, rng)))
+        aug = augment(tr.points, tr.aspect_known, cfg, rng, small_rot)
+        x = torch.from_numpy(features_from_points(aug))
         perm = torch.from_numpy(rng.permutation(len(tr)))
         net.train()
         total = 0.0

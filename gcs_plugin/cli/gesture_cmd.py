@@ -20,7 +20,7 @@ def register(subparsers) -> None:
     t.add_argument("--data", required=True, help="folder with the three shared gesture CSVs")
     t.add_argument("--out", required=True, help="model path (.pt); metadata next to it (.json)")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--epochs", type=int, default=60)
+    t.add_argument("--epochs", type=int, default=80)
     t.add_argument("--threads", type=int, default=1, choices=(1, 2))
     t.set_defaults(func=run_train)
 
