@@ -94,3 +94,26 @@ class Broadcast(Generic[T]):
                 await self.updated.wait()
 
         return await asyncio.wait_for(_wait(), timeout_s)
+
+
+def route_mavsdk_log(min_level: str = "WARN") -> None:
+    """Send MAVSDK's own log lines to Python logging (logger "mavsdk") instead of stdout.
+
+    Lines below `min_level` (DEBUG, INFO, WARN, ERROR) are dropped. Process-wide (MAVSDK has one
+    log sink); the CLI and benchmarks call it, library code does not.
+    """
+    import logging
+
+    from mavsdk.logging import LogLevel, log_subscribe
+
+    threshold = LogLevel[min_level.upper()]
+    logger = logging.getLogger("mavsdk")
+    py_level = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.INFO,
+                LogLevel.WARN: logging.WARNING, LogLevel.ERROR: logging.ERROR}
+
+    def handler(level, message, file, line) -> bool:
+        if level >= threshold:
+            logger.log(py_level[level], "%s (%s:%s)", message, file, line)
+        return True  # suppress MAVSDK's default printing
+
+    log_subscribe(handler)

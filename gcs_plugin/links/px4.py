@@ -501,16 +501,16 @@ class PX4Link:
         raise LinkError(self.name, step, result.name)
 
     async def arm(self, timeout_s: float = 10.0) -> None:
-        await self._action("arm", self._act.arm_async, timeout_s)
+        await self._action("arm", lambda cb: self._act.arm_async(cb), timeout_s)
 
     async def disarm(self, timeout_s: float = 10.0) -> None:
-        await self._action("disarm", self._act.disarm_async, timeout_s)
+        await self._action("disarm", lambda cb: self._act.disarm_async(cb), timeout_s)
 
     async def takeoff(self, alt_rel_home_m: float, timeout_s: float = 30.0) -> None:
         await self._action("takeoff (set altitude)",
                            lambda cb: self._act.set_takeoff_altitude_async(alt_rel_home_m, cb),
                            timeout_s)
-        await self._action("takeoff", self._act.takeoff_async, timeout_s)
+        await self._action("takeoff", lambda cb: self._act.takeoff_async(cb), timeout_s)
 
     async def start_mission(self, at_unix_s: float | None = None, timeout_s: float = 10.0) -> None:
         """Start the uploaded mission; with `at_unix_s`, send the command at that wall-clock time.
@@ -533,17 +533,18 @@ class PX4Link:
             raise LinkError(self.name, "start_mission", result.name)
 
     async def hold(self, timeout_s: float = 10.0) -> None:
-        await self._action("hold", self._act.hold_async, timeout_s)
+        await self._action("hold", lambda cb: self._act.hold_async(cb), timeout_s)
 
     async def resume(self, timeout_s: float = 10.0) -> None:
         """Continue the mission from the current item (MISSION_START from current)."""
         await self.start_mission(None, timeout_s)
 
     async def land(self, timeout_s: float = 10.0) -> None:
-        await self._action("land", self._act.land_async, timeout_s)
+        await self._action("land", lambda cb: self._act.land_async(cb), timeout_s)
 
     async def return_to_launch(self, timeout_s: float = 10.0) -> None:
-        await self._action("return_to_launch", self._act.return_to_launch_async, timeout_s)
+        await self._action("return_to_launch",
+                           lambda cb: self._act.return_to_launch_async(cb), timeout_s)
 
     async def goto(self, target: GeoPoint, yaw_deg: float = 0.0, timeout_s: float = 10.0) -> None:
         await self._action(
