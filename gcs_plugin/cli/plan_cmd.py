@@ -21,6 +21,7 @@ from mission.config import (
     LightConfig,
     PlanConfig,
 )
+from mission.errors import PlanError
 from mission.files import plan_to_text, read_drawing, read_geofence, wpl_to_text
 from mission.model import GeoPoint
 from mission.pipeline import PlanResult, plan_drawing
@@ -118,9 +119,14 @@ def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = config_from_args(args)
-    drawing = read_drawing(args.drawing)
-    result = plan_drawing(drawing, cfg)
+    try:
+        cfg = config_from_args(args)
+        drawing = read_drawing(args.drawing)
+        result = plan_drawing(drawing, cfg)
+    except PlanError as exc:
+        # PlanError is only a *virtual* subclass of DronePaintError, and `except` ignores
+        # virtual subclasses: re-raise as a real GcsError so `main` maps it to exit 2.
+        raise UsageError(str(exc)) from exc
     write_outputs(result, cfg, Path(args.out))
     for v in result.summary["vehicles"]:
         print(f"vehicle {v['id']}: {v['items']} items, {v['length_m']:.2f} m, "
