@@ -26,16 +26,25 @@ from __future__ import annotations
 import math
 
 _EPS = 1.1920929e-07  # float32 epsilon, as PX4
+_Z_DEADBAND_M = 1e-3
 
 
 def max_speed_from_distance(
-    jerk_m_s3: float, accel_m_s2: float, distance_m: float, final_speed_m_s: float
+    jerk_m_s3: float,
+    accel_m_s2: float,
+    distance_m: float,
+    final_speed_m_s: float,
+    keep_final: bool = True,
 ) -> float:
-    """Largest speed that can still brake to `final_speed_m_s` within `distance_m`."""
+    """Largest speed that can still brake to `final_speed_m_s` within `distance_m`.
+
+    With `keep_final` the result is never below `final_speed_m_s` (a waypoint is passed at the
+    speed planned through it: fast, with overshoot when the next one needs a stop).
+    """
     b = 4.0 * accel_m_s2 * accel_m_s2 / jerk_m_s3
     c = -2.0 * accel_m_s2 * max(distance_m, 0.0) - final_speed_m_s * final_speed_m_s
     v = 0.5 * (-b + math.sqrt(b * b - 4.0 * c))
-    return max(v, final_speed_m_s)
+    return max(v, final_speed_m_s) if keep_final else v
 
 
 def max_speed_in_turn(alpha_rad: float, accel_m_s2: float, accept_radius_m: float) -> float:
@@ -119,13 +128,20 @@ def z_speed_to_target(
     target: tuple[float, float, float],
     nxt: tuple[float, float, float],
     *,
+    vertical_leg: bool = True,
     alt_accept_radius_m: float,
     max_acc_m_s2: float,
     max_jerk_m_s3: float,
     max_speed_m_s: float,
 ) -> float:
     """Vertical speed limit: arrive at the target altitude at the turn speed (0 if the next
-    waypoint is level with it), in the (horizontal distance from origin, down) plane as PX4."""
+    waypoint is level with it), in the (horizontal distance from origin, down) plane as PX4.
+
+    The speed planned through the target is kept as a floor only on a `vertical_leg` (one
+    that climbs or descends more than it moves sideways): that is how PX4 climbs a dense
+    vertical stroke at MPC_Z_V_AUTO_UP and overshoots its top, while a level leg towards a
+    climbing corner holds its altitude (as the recorded flights show) instead of chattering.
+    """
     arrival = 0.0
     if abs(target[2] - nxt[2]) > 0.001:
         s_xy = math.hypot(pos[0], pos[1])
@@ -134,7 +150,9 @@ def z_speed_to_target(
         alpha = _angle_between(t_xy - s_xy, target[2] - pos[2], t_xy - n_xy, target[2] - nxt[2])
         alpha = min(max(alpha, 0.0), math.pi - _EPS)
         arrival = min(max_speed_in_turn(alpha, max_acc_m_s2, alt_accept_radius_m), max_speed_m_s)
-    v = max_speed_from_distance(max_jerk_m_s3, max_acc_m_s2, abs(target[2] - pos[2]), arrival)
+    v = max_speed_from_distance(
+        max_jerk_m_s3, max_acc_m_s2, abs(target[2] - pos[2]), arrival, keep_final=vertical_leg
+    )
     return min(max_speed_m_s, v)
 
 
@@ -409,10 +427,14 @@ class PositionSmoother:
             cruise_speed_m_s=self.cruise_speed_m_s,
             turn_acc_scale=self.turn_acc_scale,
         )
+        vertical_leg = abs(target[2] - prev[2]) > math.hypot(
+            target[0] - prev[0], target[1] - prev[1]
+        )
         z_speed = z_speed_to_target(
             p,
             target,
             nxt,
+            vertical_leg=vertical_leg,
             alt_accept_radius_m=self.alt_accept_radius_m,
             max_acc_m_s2=d.max_accel,
             max_jerk_m_s3=d.max_jerk,
@@ -425,7 +447,10 @@ class PositionSmoother:
         dx, dy, dz = cross[0] - p[0], cross[1] - p[1], cross[2] - p[2]
         nxy = math.hypot(dx, dy)
         ux, uy = (dx / nxy, dy / nxy) if nxy > _EPS else (0.0, 0.0)
-        zs = 1.0 if dz > 0.0 else (-1.0 if dz < 0.0 else 0.0)
+        # PX4 computes in float32: once the trajectory has settled on the target altitude the
+        # difference is exactly 0 and no vertical speed is commanded; float64 needs a deadband
+        # (otherwise a level leg towards a climbing corner would bang-bang in altitude).
+        zs = 1.0 if dz > _Z_DEADBAND_M else (-1.0 if dz < -_Z_DEADBAND_M else 0.0)
         return (ux * xy_speed, uy * xy_speed, zs * z_speed)
 
     def update(
