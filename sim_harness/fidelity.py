@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,7 @@ def polyline_distance(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     """3-D distance of each point (N, 3) to the polyline through `vertices` (M, 3)."""
     pts = np.asarray(points, dtype=float)
     best = np.full(len(pts), np.inf)
-    for a, b in zip(vertices[:-1], vertices[1:], strict=True):
+    for a, b in pairwise(vertices):
         ab = b - a
         den = float(ab @ ab)
         t = np.zeros(len(pts)) if den == 0.0 else np.clip((pts - a) @ ab / den, 0.0, 1.0)
@@ -54,7 +55,7 @@ def polyline_distance(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
 def densify(corners_ned: np.ndarray, step_m: float) -> np.ndarray:
     """Points every `step_m` along the polyline, corners included."""
     out = [corners_ned[0]]
-    for a, b in zip(corners_ned[:-1], corners_ned[1:], strict=True):
+    for a, b in pairwise(corners_ned):
         n = max(1, round(float(np.linalg.norm(b - a)) / step_m))
         for k in range(1, n + 1):
             out.append(a + (b - a) * k / n)
@@ -72,6 +73,7 @@ class StrokeResult:
     planned_time_s: float
     t_s: np.ndarray
     pos_ned_m: np.ndarray
+    lag_m: float = math.nan
 
     @property
     def time_ratio(self) -> float:
@@ -89,8 +91,8 @@ def _item(seq: int, lat: float, lon: float, alt_rel_m: float, hold_s: float, acc
         accept_m,
         0.0,
         math.nan,
-        int(round(lat * 1e7)),
-        int(round(lon * 1e7)),
+        round(lat * 1e7),
+        round(lon * 1e7),
         alt_rel_m,
     )
 
@@ -205,7 +207,7 @@ def offboard_schedule(
     """
     dt = 1.0 / rate_hz
     segs = []
-    for a, b in zip(corners_ned[:-1], corners_ned[1:], strict=True):
+    for a, b in pairwise(corners_ned):
         length = float(np.linalg.norm(b - a))
         u = (b - a) / length
         if profile == "const":
@@ -330,7 +332,8 @@ def fly_offboard(
     t = np.array(rec_t)
     p = np.array(rec_p).reshape(-1, 3)
     stroke_time = (arrived if arrived is not None else ap.t_s) - t_start
-    return _measure(t, p, t_start, end, stroke_time, float(ts[-1]), corners_ned)
+    res = _measure(t, p, t_start, end, stroke_time, float(ts[-1]), corners_ned)
+    return replace(res, lag_m=schedule_lag(t, p, t_start, ts, pos))
 
 
 # ----------------------------------------------------------------------------- recordings
@@ -376,3 +379,39 @@ def measure_recorded(rec: Recorded) -> StrokeResult:
         stroke = arrive - rec.t0_s
         planned = float(rec.setup.get("planned_T", 24.0))
     return _measure(rec.t_s, rec.pos_ned_m, rec.t0_s, rec.t1_s, stroke, planned, corners)
+
+
+def schedule_lag(
+    t_s: np.ndarray,
+    pos_ned_m: np.ndarray,
+    t_start_s: float,
+    sched_t_s: np.ndarray,
+    sched_pos_ned_m: np.ndarray,
+) -> float:
+    """Median distance between the scheduled position and the vehicle over the schedule."""
+    m = (t_s >= t_start_s) & (t_s <= t_start_s + sched_t_s[-1])
+    if not np.any(m):
+        return math.nan
+    k = np.clip(np.searchsorted(sched_t_s, t_s[m] - t_start_s), 0, len(sched_t_s) - 1)
+    return float(np.median(np.linalg.norm(pos_ned_m[m] - sched_pos_ned_m[k], axis=1)))
+
+
+def trace_distance(pos_a_ned_m: np.ndarray, pos_b_ned_m: np.ndarray) -> tuple[float, float]:
+    """(mean, max) distance from each point of path a to the nearest point of path b (m)."""
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(np.asarray(pos_b_ned_m)).query(np.asarray(pos_a_ned_m))
+    return float(np.mean(d)), float(np.max(d))
+
+
+def recorded_offboard_lag(rec: Recorded) -> float:
+    """`schedule_lag` of a recorded offboard flight (its schedule rebuilt from the setup)."""
+    st = rec.setup
+    ts, pos, _, _ = offboard_schedule(
+        square_ned(),
+        st["speed"],
+        profile=st["profile"],
+        amax_m_s2=st.get("amax", 2.0),
+        rate_hz=st["rate_hz"],
+    )
+    return schedule_lag(rec.t_s, rec.pos_ned_m, rec.t0_s, ts, pos)
