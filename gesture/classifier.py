@@ -9,6 +9,7 @@ The committed default lives in `gesture/models/`. Inference is one tiny forward 
 from __future__ import annotations
 
 import json
+import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -80,7 +81,7 @@ class GestureClassifier:
             raise ModelError(f"{meta_path}: classes {meta.get('classes')} != {list(CLASSES)}")
         try:
             state = torch.load(path, map_location="cpu", weights_only=True)
-        except (OSError, RuntimeError) as exc:
+        except (OSError, RuntimeError, pickle.UnpicklingError, EOFError) as exc:
             raise ModelError(f"cannot load model weights {path}: {exc}") from exc
         net = GestureNet(hidden=tuple(meta.get("hidden", (128, 64))))
         try:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs_plugin.errors import UsageError
+from gesture.errors import ConfigError, GestureError, LandmarkError, SourceError
 
 
 def register(subparsers) -> None:
@@ -22,19 +23,34 @@ def register(subparsers) -> None:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--epochs", type=int, default=80)
     t.add_argument("--threads", type=int, default=1, choices=(1, 2))
-    t.set_defaults(func=run_train)
+    t.set_defaults(func=_guarded(run_train))
 
     e = sub.add_parser("eval", help="accuracy, per-class precision/recall, confusion matrix")
     e.add_argument("--landmarks", nargs="+", required=True, metavar="FILE.csv")
     e.add_argument("--model", default=None, help="model .pt (default: the committed one)")
-    e.set_defaults(func=run_eval)
+    e.set_defaults(func=_guarded(run_eval))
 
     c = sub.add_parser("classify", help="one JSON line per image or CSV row")
     c.add_argument("images", nargs="*", metavar="IMAGE")
     c.add_argument("--landmarks", default=None, metavar="FILE.csv")
     c.add_argument("--model", default=None, help="model .pt (default: the committed one)")
     c.add_argument("--mirrored", action="store_true", help="images are selfie (mirrored) views")
-    c.set_defaults(func=run_classify)
+    c.set_defaults(func=_guarded(run_classify))
+
+
+def _guarded(fn):
+    """Map gesture errors to exit codes here: `except DronePaintError` in cli.main does not catch
+    them, because an `except` clause ignores ABC-registered (virtual) subclasses."""
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return fn(args)
+        except GestureError as exc:
+            print(f"dronepaint gesture: error: {exc}", file=sys.stderr)
+            return 2 if isinstance(exc, (SourceError, LandmarkError, ConfigError)) else 1
+
+    run.__name__ = fn.__name__
+    return run
 
 
 def _load(model: str | None):

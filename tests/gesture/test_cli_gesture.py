@@ -1,0 +1,77 @@
+import json
+
+import pytest
+
+from gcs_plugin.cli.main import main
+from tests.gesture.helpers import GESTURE_DATA, PHOTOS
+
+
+def _subset_csv(src, dst, n):
+    lines = src.read_text().splitlines()
+    dst.write_text("\n".join(lines[: n + 1]) + "\n")
+
+
+def test_eval_prints_report_and_json_last_line(capsys):
+    assert main(["gesture", "eval", "--landmarks",
+                 str(GESTURE_DATA / "hagrid512_landmarks_trainval.csv")]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[0].startswith("accuracy")
+    assert any(line.startswith("confusion") for line in out)
+    rep = json.loads(out[-1])
+    assert rep["n"] == 748 and rep["accuracy"] > 0.98
+    assert set(rep["per_class"]) >= {"none", "one", "three", "four", "thumbs up"}
+    assert rep["per_class"]["three"]["support"] == 153
+    assert sum(map(sum, rep["confusion"])) == 748
+
+
+def test_eval_2d_wrist_relative_rows(tmp_path, capsys):
+    p = tmp_path / "kz.csv"
+    _subset_csv(GESTURE_DATA / "kazuhito_format_keypoints.csv", p, 50)
+    assert main(["gesture", "eval", "--landmarks", str(p)]) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rep["n"] == 50 and rep["accuracy"] > 0.9
+
+
+def test_classify_landmarks_one_json_line_per_row(tmp_path, capsys):
+    p = tmp_path / "h.csv"
+    _subset_csv(GESTURE_DATA / "hagrid512_landmarks_trainval.csv", p, 5)
+    assert main(["gesture", "classify", "--landmarks", str(p)]) == 0
+    lines = [json.loads(s) for s in capsys.readouterr().out.strip().splitlines()]
+    assert len(lines) == 5
+    assert all(set(r) >= {"input", "hand_found", "gesture", "confidence"} for r in lines)
+
+
+def test_classify_images(capsys):
+    names = ["rock.png", "like.png"]
+    assert main(["gesture", "classify", *[str(GESTURE_DATA / "images" / n) for n in names]]) == 0
+    lines = [json.loads(s) for s in capsys.readouterr().out.strip().splitlines()]
+    assert [r["gesture"] for r in lines] == [PHOTOS[n] for n in names]
+    assert all(r["hand_found"] and 0 < r["confidence"] <= 1 for r in lines)
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["gesture", "classify"], "give IMAGE"),
+    (["gesture", "classify", "missing.png"], "image not found"),
+    (["gesture", "eval", "--landmarks", "missing.csv"], "cannot open"),
+])
+def test_bad_input_exits_2(argv, msg, capsys):
+    assert main(argv) == 2
+    assert msg in capsys.readouterr().err
+
+
+def test_eval_wrong_columns_exits_2(tmp_path, capsys):
+    p = tmp_path / "bad.csv"
+    p.write_text("label8,x0,y0\none,0,0\n")
+    assert main(["gesture", "eval", "--landmarks", str(p)]) == 2
+    assert "missing column" in capsys.readouterr().err
+
+
+def test_train_writes_model_and_metadata(tmp_path, capsys):
+    out = tmp_path / "m.pt"
+    assert main(["gesture", "train", "--data", str(GESTURE_DATA), "--out", str(out),
+                 "--epochs", "3"]) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert len(meta["data_files"]) == 3 and meta["config"]["epochs"] == 3
+    assert meta["metrics_validation"]["accuracy"] > 0.8
+    assert main(["gesture", "eval", "--model", str(out), "--landmarks",
+                 str(GESTURE_DATA / "hagrid512_landmarks_trainval.csv")]) == 0

@@ -1,0 +1,95 @@
+"""The committed model: metadata, accuracy on the validation split of the shared data, errors."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from gesture.classifier import DEFAULT_MODEL, GestureClassifier
+from gesture.datasets import CLASSES, read_shared_data, sha256_file
+from gesture.errors import ModelError
+from gesture.features import FEATURE_VERSION
+from gesture.training import TrainConfig, validation_mask
+from tests.gesture.helpers import GESTURE_DATA
+
+KZ = "kazuhito_format_keypoints.csv"
+
+
+@pytest.fixture(scope="module")
+def clf():
+    return GestureClassifier.load_default()
+
+
+@pytest.fixture(scope="module")
+def data_val():
+    data, _ = read_shared_data(GESTURE_DATA)
+    return data, validation_mask(data, np.random.default_rng(TrainConfig().seed))
+
+
+@pytest.fixture(scope="module")
+def probs(clf, data_val):
+    return clf.probs_from_points(data_val[0].points)
+
+
+def test_metadata_describes_the_model_and_its_data(clf):
+    m = clf.metadata
+    assert m["classes"] == list(CLASSES) and m["feature_version"] == FEATURE_VERSION
+    for f in m["data_files"]:
+        assert sha256_file(GESTURE_DATA / f["name"]) == f["sha256"], f["name"]
+    assert 0.2 < clf.temperature < 10
+    assert DEFAULT_MODEL.stat().st_size < 1_000_000
+
+
+def _acc(probs, data, mask):
+    return float(np.mean(np.argmax(probs[mask], axis=1) == data.label_idx()[mask]))
+
+
+def test_validation_accuracy_per_source(probs, data_val):
+    """Held-out rows (see gesture.training): what the committed model reaches, per source."""
+    data, val = data_val
+    hg512 = val & (data.source == "hagrid512_landmarks_trainval.csv")  # held-out people
+    assert hg512.sum() == 84 and _acc(probs, data, hg512) >= 83 / 84
+    assert _acc(probs, data, val & (data.source == "hagrid_landmarks_train.csv")) >= 0.98
+    for author in ("0xSamantha", "CharlesCai7 (caiysh)", "Federico Ribaldi",
+                   "Nikita Kiselov (kinivi)"):
+        assert _acc(probs, data, val & (data.group == author)) >= 0.97, author
+    # Kazuhito's last 20 % per class: new poses and label noise (see README); measured 0.89
+    assert _acc(probs, data, val & (data.group == "Kazuhito Takahashi")) >= 0.87
+
+
+def test_every_webcam_authors_rows_including_rotated_hands(probs, data_val):
+    """All rows of each author (80 % of them were trained on). Kazuhito's held-out 20 % holds
+    pointers aimed at the camera that look like fists in 2-D, and mislabelled runs: 0.973."""
+    data, _ = data_val
+    for author in np.unique(data.group[data.source == KZ]):
+        need = 0.97 if author == "Kazuhito Takahashi" else 0.99
+        assert _acc(probs, data, data.group == author) >= need, author
+
+
+def test_confidence_is_calibrated_on_validation(probs, data_val):
+    data, val = data_val
+    p = probs[val]
+    conf, ok = p.max(axis=1), np.argmax(p, axis=1) == data.label_idx()[val]
+    bins = np.minimum((conf * 10).astype(int), 9)
+    ece = sum(abs(conf[bins == b].mean() - ok[bins == b].mean()) * (bins == b).mean()
+              for b in range(10) if np.any(bins == b))
+    assert ece < 0.05
+    assert conf[ok].mean() > conf[~ok].mean() + 0.1
+
+
+def test_model_file_errors(tmp_path):
+    with pytest.raises(ModelError, match="metadata missing"):
+        GestureClassifier.load(tmp_path / "none.pt")
+    shutil.copy(DEFAULT_MODEL, tmp_path / "m.pt")
+    meta = json.loads(DEFAULT_MODEL.with_suffix(".json").read_text())
+    (tmp_path / "m.json").write_text(json.dumps(dict(meta, feature_version="v0")))
+    with pytest.raises(ModelError, match="feature version"):
+        GestureClassifier.load(tmp_path / "m.pt")
+    (tmp_path / "m.json").write_text(json.dumps(dict(meta, hidden=[32, 16])))
+    with pytest.raises(ModelError, match="do not fit"):
+        GestureClassifier.load(tmp_path / "m.pt")
+    (tmp_path / "m.json").write_text(json.dumps(meta))
+    (tmp_path / "m.pt").write_bytes(b"garbage")
+    with pytest.raises(ModelError, match="cannot load"):
+        GestureClassifier.load(tmp_path / "m.pt")
