@@ -1,0 +1,122 @@
+"""CrazyflieLink (real cflib) against simulated Crazyflies over UDP on free ports."""
+
+import asyncio
+import time
+
+import numpy as np
+import pytest
+
+from gcs_plugin.errors import CommandDenied, LinkTimeout
+from gcs_plugin.links.base import VehicleLink
+from gcs_plugin.links.crazyflie import CrazyflieBroadcaster, CrazyflieLink
+from mission.crazyflie_trajectory import plan_crazyflie_trajectory
+from mission.model import GeoPoint
+from sim_harness.crazyflie.server import CrazyflieSimServer
+from tests.conftest import free_udp_ports
+from tests.mission.test_crazyflie_trajectory import polyline_trajectory
+
+
+def square(x0, pen):
+    c = [[x0, 0, 1.0], [x0 + 0.6, 0, 1.0], [x0 + 0.6, 0, 1.6], [x0, 0, 1.6], [x0, 0, 1.0]]
+    return polyline_trajectory(c, 0.6, light=pen)
+
+
+def path_distance_m(points, polyline):
+    """Distance of each point to the polyline (time-independent path deviation)."""
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    d = []
+    for p in points:
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum((ab**2).sum(1), 1e-12), 0, 1)
+        d.append(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
+    return np.array(d)
+
+
+def test_synchronized_flight_follows_stroke_with_led_ring():
+    ports = free_udp_ports(3)
+    srv = CrazyflieSimServer(ports[:2], broadcast_port=ports[2],
+                             start_positions_m=[(0, 0, 0), (1, 0, 0)])  # fmt: skip
+    pen = [True, False, True, True]  # pen up on the right side
+    trajs = [square(0.0, pen), square(1.0, pen)]
+
+    async def fly():
+        links = [CrazyflieLink(u) for u in srv.uris]
+        await asyncio.gather(*(link.connect(10) for link in links))
+        try:
+            await asyncio.gather(*(link.wait_ready(10) for link in links))
+            batt = links[0].battery_hub.latest
+            assert 4.0 < batt.voltage_v <= 4.2 and batt.remaining_frac > 0.9
+            await asyncio.gather(*(link.takeoff(1.0) for link in links))
+            plans = [plan_crazyflie_trajectory(t) for t in trajs]
+            for link, plan in zip(links, plans, strict=True):
+                await link.upload_trajectory(plan)
+            bc = CrazyflieBroadcaster(srv.broadcast_uri)
+            bc.open()
+            t0 = time.time() + 0.2
+            await asyncio.sleep(t0 - time.time())
+            bc.start_trajectory(1)  # one packet starts both
+            bc.close()
+            for link in links:
+                link.mark_started(t0)
+            await asyncio.gather(*(link.wait_finished(20) for link in links))
+            lq = links[0].link_quality_hub.latest
+            assert lq is not None and lq.latency_ms is not None and lq.latency_ms < 100
+            await asyncio.gather(*(link.land() for link in links))
+            assert await asyncio.to_thread(
+                srv.wait_until, lambda: not any(v.motors_on for v in srv.vehicles), 10
+            )
+        finally:
+            await asyncio.gather(*(link.close() for link in links))
+
+    with srv:
+        asyncio.run(fly())
+    assert srv.error is None
+    starts = []
+    for v, traj in zip(srv.vehicles, trajs, strict=True):
+        (start,) = [e.t_s for e in v.events if e.kind == "start_trajectory"]
+        starts.append(start)
+        tr = np.array(v.track)
+        sel = (tr[:, 0] >= start) & (tr[:, 0] <= start + traj.duration_s)
+        flown = tr[sel]
+        ref = np.column_stack([np.interp(flown[:, 0] - start, traj.t_s, traj.pos_enu_m[:, k])
+                               for k in range(3)])  # fmt: skip
+        timed_err = np.linalg.norm(flown[:, 1:] - ref, axis=1)
+        assert timed_err.mean() < 0.02 and timed_err.max() < 0.06
+        assert path_distance_m(flown[:, 1:], traj.pos_enu_m).max() < 0.04
+        # LED ring: on, off at pen-up, on again, off at the end; each within 0.2 s of the plan
+        changes = [(t - start, c is not None) for t, c in v.ring_history if t >= start - 0.5]
+        assert [on for _, on in changes] == [True, False, True, False]
+        expected = [0.0, 1.0, 2.0, 4.0]  # 0.6 m sides at 0.6 m/s
+        assert np.allclose([t for t, _ in changes], expected, atol=0.2)
+    assert abs(starts[0] - starts[1]) <= 0.011  # the same broadcast packet, same physics step
+
+
+def test_link_refusals_and_connect_timeout():
+    (port,) = free_udp_ports(1)
+
+    async def run():
+        link = CrazyflieLink(f"udp://127.0.0.1:{port}", name="cf:dead")
+        assert isinstance(link, VehicleLink)
+        with pytest.raises(LinkTimeout, match="cf:dead"):
+            await link.connect(timeout_s=1.0)
+        with CrazyflieSimServer([port]) as srv:
+            link = CrazyflieLink(srv.uris[0])
+            await link.connect(10)
+            try:
+                with pytest.raises(CommandDenied, match="trajectories"):
+                    await link.upload_mission([])
+                with pytest.raises(CommandDenied):
+                    await link.goto(GeoPoint(47.0, 8.0, 500.0))
+                with pytest.raises(CommandDenied, match="no trajectory"):
+                    await link.start_mission()
+                await link.wait_ready(5)
+                await link.takeoff(0.5)
+                await link.emergency_stop()
+                assert await asyncio.to_thread(srv.wait_until, lambda: srv.vehicles[0].locked, 5)
+                assert await asyncio.to_thread(
+                    srv.wait_until, lambda: srv.vehicles[0].pos_m[2] == 0.0, 5
+                )
+            finally:
+                await link.close()
+
+    asyncio.run(run())
