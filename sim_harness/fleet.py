@@ -10,16 +10,19 @@ Vehicle i (0-based) has system id i + 1 and sends to 127.0.0.1:ports[i] (default
 127.0.0.1:gcs_port. Homes lie on a square grid, `spacing_m` apart, east then north of `origin`
 (lat, lon, alt AMSL; default PX4's 47.397742, 8.545594, 488 m).
 
-Time. One task steps every vehicle with a fixed physics step `dt_s` (default 1/250 s) on a
-shared virtual clock that runs `speedup` times wall time (`math.inf`: as fast as the CPU allows,
-yielding to the loop between batches). After each step the endpoint emits the messages that fell
-due. There is no thread per vehicle: datagrams arrive through asyncio DatagramProtocols and are
-handled in the loop between steps. MAVSDK's asyncio binding runs its blocking calls in executor
+Time. One task steps every vehicle with a fixed physics step `dt_s` (default 1/100 s: PX4's
+position loop runs at 50-100 Hz, and the autopilot sub-steps itself) on a shared virtual clock
+that runs `speedup` times wall time (`math.inf`: as fast as the CPU allows, yielding to the loop
+between batches). After each step the endpoint emits the messages that fell due, so a 100 Hz
+telemetry request is met exactly and a faster one at most once per step. There is no thread
+per vehicle: datagrams arrive through asyncio DatagramProtocols and are handled in the loop
+between steps. MAVSDK's asyncio binding runs its blocking calls in executor
 threads or native callbacks, so a test can run MAVSDK and the fleet in the same loop.
 
 With speedup K a ground station's 1 Hz heartbeat reaches the vehicle every K s of vehicle time.
-The data-link-loss failsafe (COM_DL_LOSS_T, vehicle time) would then fire at K > COM_DL_LOSS_T/1 s;
-`Fleet` therefore raises COM_DL_LOSS_T to at least 3·K s unless the caller sets it in `params`.
+The data-link-loss failsafe (COM_DL_LOSS_T, vehicle time) would then fire once K exceeds
+COM_DL_LOSS_T / 1 s; `Fleet` therefore raises COM_DL_LOSS_T to at least 3·K s (at most 300)
+unless the caller sets it in `params`.
 
 Faults (see sim_harness.faults) apply per vehicle: link faults in the transport, GPS loss and
 battery drops at their vehicle times through the autopilot, mission rejection in the mission
@@ -107,7 +110,7 @@ class Fleet:
         gcs_port: int | None = None,
         host: str = "127.0.0.1",
         speedup: float = 1.0,
-        dt_s: float = 1.0 / 250.0,
+        dt_s: float = 1.0 / 100.0,
         dynamics: str = "pointmass",
         faults: str | dict[int | str, VehicleFaults] | None = None,
         log_dir: Path | str | None = None,
@@ -234,6 +237,7 @@ class Fleet:
                 v.transport.close()
                 v.transport = None
             if v.log is not None:
+                v.log.sample(v.autopilot, force=True)  # the state at shutdown
                 v.log.close()
 
     async def __aenter__(self) -> Fleet:

@@ -35,17 +35,22 @@ class FlightLog:
         self._flush_rows = flush_rows
         self._rows: list[list[Any]] = []
         self._next_t_s = 0.0
+        self._last_t_s: float | None = None
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh: TextIO | None = self.path.open("w", newline="", encoding="utf-8")
         self._writer = csv.writer(self._fh)
         self._writer.writerow(COLUMNS)
         self.rows_written = 0
 
-    def sample(self, ap: Any) -> None:
-        """Record `ap` (an Autopilot) if a sample is due at its time."""
+    def sample(self, ap: Any, force: bool = False) -> None:
+        """Record `ap` (an Autopilot) if a sample is due at its time (or `force`: the final
+        state at shutdown, unless that very time is already logged)."""
         t = ap.t_s
-        if t + 1e-9 < self._next_t_s or self._fh is None:
+        if self._fh is None or (t + 1e-9 < self._next_t_s and not force):
             return
+        if force and self._last_t_s is not None and abs(t - self._last_t_s) < 1e-9:
+            return
+        self._last_t_s = t
         self._next_t_s = t + self.period_s
         n, e, d = (float(v) for v in ap.pos_ned_m)
         vn, ve, vd = (float(v) for v in ap.vel_ned_m_s)

@@ -10,7 +10,7 @@ time. It owns no socket and no task: the fleet calls `receive(datagram)` for inc
 Timing. Streams are scheduled in *vehicle* time (like PX4 running sped up in lockstep): at
 speedup K a 10 Hz stream sends 10·K messages per wall second. Protocol retries (mission
 re-requests) run on the wall clock, because they answer the network. A stream samples the state
-of the step on which it falls due, so its rate is exact up to the physics step (default 250 Hz).
+of the step on which it falls due, so its rate is exact up to the physics step (default 100 Hz).
 
 Streams and default rates (Hz, vehicle time): HEARTBEAT 1, SYS_STATUS 1, EXTENDED_SYS_STATE 2,
 GLOBAL_POSITION_INT / LOCAL_POSITION_NED / ATTITUDE `telemetry_hz` (default 10), VFR_HUD 4,

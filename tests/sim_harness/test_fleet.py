@@ -76,7 +76,10 @@ def test_each_vehicle_sends_to_its_port_and_all_to_the_gcs_port(tmp_path: Path) 
         assert tuple(rows[0].keys()) == COLUMNS
         ts = [float(r["t_s"]) for r in rows]
         assert ts == sorted(ts) and ts[-1] >= 1.9
-        assert all(math.isclose(b - a, 0.05, abs_tol=0.005) for a, b in itertools.pairwise(ts))
+        # Every 0.05 s of vehicle time, plus the final state at shutdown.
+        gaps = [b - a for a, b in itertools.pairwise(ts)]
+        assert all(math.isclose(g, 0.05, abs_tol=0.005) for g in gaps[:-1])
+        assert 0 < gaps[-1] <= 0.05 + 1e-6
         assert {r["armed"] for r in rows} == {"0"}
         # ENU of the log is from the vehicle's own home: on the ground at the origin.
         assert abs(float(rows[-1]["east_m"])) < 0.05 and abs(float(rows[-1]["up_m"])) < 0.05

@@ -1,0 +1,133 @@
+"""Benchmark of the simulated PX4 fleet: real-time factor and CPU per vehicle.
+
+    .venv/bin/python bench/bench_sim.py [--vehicles 1,10,50,100] [--seconds S] [--quick]
+
+For each N: the fleet runs as fast as possible (speedup inf) with telemetry at 10 Hz (position,
+local position, attitude; the other streams at their defaults), sending real UDP datagrams to
+loopback ports, for S seconds of vehicle time. Reported: real-time factor (vehicle s per wall s),
+CPU per vehicle (CPU ms per vehicle-second), the number of vehicles one core could keep at 1x,
+and the ratio to a baseline in the same run: the same N autopilots stepped without MAVLink
+(physics + control only) — that ratio is the cost of the endpoint. Then the fleet of the largest
+N runs paced at speedup 1 for a few wall seconds: achieved factor and worst lag behind the wall
+clock. Vehicles sit armed in hover at 5 m so that control, not the ground shortcut, is measured.
+Targets (issue 3): 100 vehicles >= 1x on one core; 10 vehicles >= 20x. Prints a table, then one
+JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import socket
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from sim_harness.autopilot import Autopilot
+from sim_harness.fleet import Fleet
+
+
+def _free_ports(n: int) -> list[int]:
+    socks, ports = [], []
+    for _ in range(n):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        socks.append(s)
+        ports.append(s.getsockname()[1])
+    for s in socks:
+        s.close()
+    return ports
+
+
+def _hover(ap: Autopilot, dt_s: float) -> None:
+    ap.arm(True)
+    ap.takeoff(5.0)
+    for _ in range(int(8.0 / dt_s)):
+        ap.step(dt_s)
+
+
+def baseline_cpu_s(n: int, seconds: float, dt_s: float) -> float:
+    """CPU seconds to step n hovering autopilots for `seconds` without any MAVLink."""
+    aps = [Autopilot(system_id=i + 1, home_lat_deg=47.397742, home_lon_deg=8.545594 + 1e-4 * i,
+                     home_alt_amsl_m=488.0) for i in range(n)]
+    for ap in aps:
+        _hover(ap, dt_s)
+    steps = math.floor(seconds / dt_s + 0.5)
+    c0 = time.process_time()
+    for _ in range(steps):
+        for ap in aps:
+            ap.step(dt_s)
+    return time.process_time() - c0
+
+
+async def fleet_run(n: int, seconds: float, speedup: float) -> dict[str, float]:
+    fleet = Fleet(n, ports=_free_ports(n), speedup=speedup, telemetry_hz=10.0)
+    for v in fleet.vehicles:
+        _hover(v.autopilot, fleet.dt_s)
+    t_start = fleet.t_s
+    async with fleet:
+        loop = asyncio.get_running_loop()
+        w0, c0 = loop.time(), time.process_time()
+        if math.isinf(speedup):
+            await fleet.run_until(lambda: fleet.t_s - t_start >= seconds, 600.0)
+        else:
+            await asyncio.sleep(seconds)
+        wall, cpu = loop.time() - w0, time.process_time() - c0
+        sim_s = fleet.t_s - t_start
+        sent = sum(v.endpoint.messages_sent for v in fleet.vehicles)
+        lag = fleet.loop_lag_max_s
+    return {"sim_s": sim_s, "wall_s": wall, "cpu_s": cpu, "messages": sent, "lag_max_s": lag}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--vehicles", default="1,10,50,100")
+    ap.add_argument("--seconds", type=float, default=10.0, help="vehicle seconds per N")
+    ap.add_argument("--quick", action="store_true", help="shorter runs (3 vehicle s)")
+    args = ap.parse_args()
+    ns = [int(x) for x in args.vehicles.split(",")]
+    seconds = 3.0 if args.quick else args.seconds
+    dt = Fleet(1, ports=[9]).dt_s  # the fleet's default physics step
+    rows = []
+    for n in ns:
+        secs = seconds if n <= 10 else max(seconds / 3, 2.0)
+        r = asyncio.run(fleet_run(n, secs, math.inf))
+        base = baseline_cpu_s(n, secs, dt)
+        cpu_ms_per_vs = 1000.0 * r["cpu_s"] / (n * r["sim_s"])
+        rows.append({
+            "vehicles": n, "sim_s": round(r["sim_s"], 2), "rtf": round(r["sim_s"] / r["wall_s"], 2),
+            "cpu_ms_per_vehicle_s": round(cpu_ms_per_vs, 3),
+            "vehicles_per_core_1x": round(1000.0 / cpu_ms_per_vs, 1),
+            "msg_per_vehicle_s": round(r["messages"] / (n * r["sim_s"]), 1),
+            "ratio_vs_physics_only": round(r["cpu_s"] / (base * r["sim_s"] / secs), 2),
+        })
+    n_max = max(ns)
+    paced = asyncio.run(fleet_run(n_max, 3.0 if args.quick else 5.0, 1.0))
+    paced_rtf = paced["sim_s"] / paced["wall_s"]
+
+    print(f"{'N':>4} {'sim s':>6} {'RTF':>8} {'CPU ms/veh-s':>13} {'veh/core@1x':>12} "
+          f"{'msg/veh-s':>10} {'x physics':>10}")
+    for r in rows:
+        print(f"{r['vehicles']:>4} {r['sim_s']:>6} {r['rtf']:>8} {r['cpu_ms_per_vehicle_s']:>13} "
+              f"{r['vehicles_per_core_1x']:>12} {r['msg_per_vehicle_s']:>10} "
+              f"{r['ratio_vs_physics_only']:>10}")
+    print(f"paced at speedup 1 with {n_max} vehicles: factor {paced_rtf:.3f}, "
+          f"worst lag {paced['lag_max_s'] * 1000:.1f} ms")
+    ten = next((r for r in rows if r["vehicles"] == 10), None)
+    result = {
+        "bench": "sim",
+        "rows": rows,
+        "paced_1x": {"vehicles": n_max, "factor": round(paced_rtf, 3),
+                     "lag_max_ms": round(paced["lag_max_s"] * 1000, 1)},
+        "rtf_10_vehicles": ten["rtf"] if ten else None,
+        "target_100_at_1x_met": any(r["vehicles"] >= 100 and r["rtf"] >= 1.0 for r in rows),
+        "target_10_at_20x_met": bool(ten and ten["rtf"] >= 20.0),
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
