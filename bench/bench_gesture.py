@@ -1,0 +1,122 @@
+"""Gesture benchmark: classifier per hand, and the whole path on 640x480 frames, on one core.
+
+    .venv/bin/python bench/bench_gesture.py [--frames-per-photo 30] [--iters 2000]
+
+The process pins itself to one CPU core (sched_setaffinity) and torch to one thread, so MediaPipe,
+features and classifier all share one core. Frames: each real photo of ../shared/data/gestures/
+images placed in a 640x480 frame (edge-replicated border) and moved 2 px per frame, 30 frames per
+photo — a hand that moves and changes gesture every second. Baselines in the same run: static
+(per-image palm detection) vs video mode (tracking), and the classifier against the 33.3 ms frame
+budget of a 30 FPS camera. Prints a table, then one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+PHOTOS = REPO.parent / "shared" / "data" / "gestures" / "images"
+EXPECTED = {"fist": "none", "four": "four", "like": "thumbs up", "ok": "okay", "one": "one",
+            "palm": "five", "peace": "two", "rock": "rock", "three": "three", "three2": "three"}
+
+
+def frames_from_photos(per_photo: int) -> list[tuple[str, np.ndarray]]:
+    import cv2
+
+    out = []
+    for p in sorted(PHOTOS.glob("*.png")):
+        img = cv2.imread(str(p))
+        base = cv2.copyMakeBorder(img, 90, 90, 170, 170, cv2.BORDER_REPLICATE)  # 640 x 480
+        for i in range(per_photo):
+            out.append((p.stem, np.ascontiguousarray(np.roll(base, 2 * i - per_photo, axis=1))))
+    return out
+
+
+def pct(a: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(a) * 1e3, q))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames-per-photo", type=int, default=30)
+    ap.add_argument("--iters", type=int, default=2000)
+    args = ap.parse_args()
+    core = sorted(os.sched_getaffinity(0))[-1]
+    os.sched_setaffinity(0, {core})
+    import torch
+
+    torch.set_num_threads(1)
+    from gesture.classifier import GestureClassifier
+    from gesture.features import hand_features
+    from gesture.tracking import MediaPipeHandTracker
+
+    clf = GestureClassifier.load_default()
+    frames = frames_from_photos(args.frames_per_photo)
+    with MediaPipeHandTracker(static_image_mode=True) as tr:
+        hands = [h for name, f in frames[:: args.frames_per_photo] for h in tr.process(f, 0.0)[:1]]
+
+    # classifier alone (features + MLP + softmax), per hand
+    t_feat, t_cls = [], []
+    for i in range(args.iters):
+        h = hands[i % len(hands)]
+        t0 = time.perf_counter()
+        hand_features(h)
+        t1 = time.perf_counter()
+        clf.classify(h)
+        t2 = time.perf_counter()
+        t_feat.append(t1 - t0)
+        t_cls.append(t2 - t1)
+
+    rows, res = [], {}
+    for mode, static in (("static", True), ("video", False)):
+        with MediaPipeHandTracker(static_image_mode=static) as tr:
+            tr.process(frames[0][1], 0.0)  # warm-up
+            n_ok = n_found = 0
+            per_frame = []
+            t_start = time.perf_counter()
+            for k, (name, f) in enumerate(frames):
+                t0 = time.perf_counter()
+                hs = tr.process(f, k / 30)
+                g = clf.classify(hs[0]).gesture if hs else None
+                per_frame.append(time.perf_counter() - t0)
+                n_found += bool(hs)
+                n_ok += g == EXPECTED[name]
+            wall = time.perf_counter() - t_start
+        res[mode] = {"fps": len(frames) / wall, "p50_ms": pct(per_frame, 50),
+                     "p99_ms": pct(per_frame, 99), "found": n_found / len(frames),
+                     "correct": n_ok / len(frames), "frames": len(frames)}
+        rows.append((f"whole path, {mode} mode", res[mode]["p50_ms"], res[mode]["p99_ms"],
+                     f"{res[mode]['fps']:.1f} FPS, right {res[mode]['correct']:.1%}"))
+
+    cls = {"p50_ms": pct(t_cls, 50), "p99_ms": pct(t_cls, 99)}
+    feat = {"p50_ms": pct(t_feat, 50), "p99_ms": pct(t_feat, 99)}
+    rows.insert(0, ("features only", feat["p50_ms"], feat["p99_ms"], ""))
+    rows.insert(1, ("classify(hand): features + MLP", cls["p50_ms"], cls["p99_ms"],
+                    f"{33.33 / cls['p50_ms']:.0f}x inside a 30 FPS frame"))
+    print(f"one core (cpu {core}), torch threads 1, {len(frames)} frames 640x480, "
+          f"{args.iters} classifier calls")
+    print(f"{'stage':<34}{'p50 ms':>9}{'p99 ms':>9}  note")
+    for name, p50, p99, note in rows:
+        print(f"{name:<34}{p50:9.3f}{p99:9.3f}  {note}")
+    ratio = res["video"]["fps"] / res["static"]["fps"]
+    print(f"video vs static mode: {ratio:.2f}x FPS")
+    print(json.dumps({"bench": "gesture", "cpu_core": core,
+                      "classifier_p50_ms": cls["p50_ms"], "classifier_p99_ms": cls["p99_ms"],
+                      "features_p50_ms": feat["p50_ms"],
+                      "video_fps": res["video"]["fps"], "static_fps": res["static"]["fps"],
+                      "video_vs_static": ratio, "video": res["video"], "static": res["static"],
+                      "target_fps": 30, "meets_target": res["video"]["fps"] >= 30}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
