@@ -37,6 +37,17 @@ def register(subparsers) -> None:
     c.add_argument("--mirrored", action="store_true", help="images are selfie (mirrored) views")
     c.set_defaults(func=_guarded(run_classify))
 
+    r = sub.add_parser("record", help="track hands from a camera/video/images into a JSON-lines "
+                                      "recording (replay with `dronepaint run --recording`)")
+    src = r.add_mutually_exclusive_group(required=True)
+    src.add_argument("--camera", type=int, metavar="N", help="OpenCV camera index")
+    src.add_argument("--video", metavar="FILE")
+    src.add_argument("--images", nargs="+", metavar="PATH", help="image files or folders")
+    r.add_argument("--out", required=True, metavar="FILE.jsonl")
+    r.add_argument("--max-frames", type=int, default=None)
+    r.add_argument("--mirrored", action="store_true", help="frames are selfie (mirrored) views")
+    r.set_defaults(func=_guarded(run_record))
+
 
 def _guarded(fn):
     """Map gesture errors to exit codes here: `except DronePaintError` in cli.main does not catch
@@ -155,4 +166,22 @@ def run_classify(args: argparse.Namespace) -> int:
                 rec.update(gesture=r.gesture, confidence=round(r.confidence, 4),
                            handedness=hands[0].handedness)
             print(json.dumps(rec))
+    return 0
+
+
+def run_record(args: argparse.Namespace) -> int:
+    from gesture.sources import CameraSource, ImageSource, RecordingWriter, VideoSource, record
+    from gesture.tracking import MediaPipeHandTracker
+
+    if args.camera is not None:
+        source = CameraSource(args.camera)
+    elif args.video is not None:
+        source = VideoSource(args.video)
+    else:
+        source = ImageSource(args.images)
+    static = args.images is not None
+    with source, MediaPipeHandTracker(static_image_mode=static, mirrored=args.mirrored) as tr, \
+            RecordingWriter(args.out) as writer:
+        n = record(source, tr, writer, max_frames=args.max_frames)
+    print(json.dumps({"recording": str(args.out), "frames": n}))
     return 0

@@ -75,3 +75,29 @@ def test_train_writes_model_and_metadata(tmp_path, capsys):
     assert meta["metrics_validation"]["accuracy"] > 0.8
     assert main(["gesture", "eval", "--model", str(out), "--landmarks",
                  str(GESTURE_DATA / "hagrid512_landmarks_trainval.csv")]) == 0
+
+
+def test_record_a_video_then_replay(tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    from gesture.sources import read_recording
+
+    img = cv2.imread(str(GESTURE_DATA / "images" / "palm.png"))
+    frame = cv2.copyMakeBorder(img, 90, 90, 170, 170, cv2.BORDER_REPLICATE)
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480))
+    for i in range(6):
+        w.write(np.roll(frame, 4 * i, axis=1) if i < 4 else np.zeros_like(frame))
+    w.release()
+    out = tmp_path / "r.jsonl"
+    assert main(["gesture", "record", "--video", str(path), "--out", str(out)]) == 0
+    assert json.loads(capsys.readouterr().out)["frames"] == 6
+    rec = list(read_recording(out))
+    assert [len(h) for _, h in rec] == [1, 1, 1, 1, 0, 0]
+    assert rec[1][0] > rec[0][0]
+
+
+def test_record_missing_camera_exits_2(tmp_path, capsys):
+    assert main(["gesture", "record", "--camera", "97", "--out", str(tmp_path / "r.jsonl")]) == 2
+    assert "camera index 97" in capsys.readouterr().err
