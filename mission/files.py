@@ -167,7 +167,7 @@ def plan_to_text(items: tuple[MissionItem, ...] | list[MissionItem], home: GeoPo
             "cruiseSpeed": cruise_speed_m_s,
             "hoverSpeed": hover_speed_m_s,
             "plannedHomePosition": [home.lat_deg, home.lon_deg, home.alt_amsl_m],
-            "items": [_item_to_plan(it) for it in items],
+            "items": "@ITEMS@",
         },
         "geoFence": {"version": 2, "circles": [],
                      "polygons": [{"inclusion": True, "version": 1,
@@ -175,7 +175,11 @@ def plan_to_text(items: tuple[MissionItem, ...] | list[MissionItem], home: GeoPo
                                   for poly in fence_polygons]},
         "rallyPoints": {"version": 2, "points": [[float(v) for v in p] for p in rally_points]},
     }
-    return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+    # one item per line: json's fast C encoder runs only without `indent`
+    body = json.dumps([_item_to_plan(it) for it in items], allow_nan=False)[1:-1]
+    body = body.replace("}, {", "},\n        {")  # items hold no nested objects
+    head = json.dumps(doc, indent=2, allow_nan=False)
+    return head.replace('"@ITEMS@"', f"[\n        {body}\n      ]" if body else "[]") + "\n"
 
 
 def _req(d: dict, key: str, where: str, kind: type | tuple[type, ...]) -> object:
@@ -275,10 +279,10 @@ def wpl_to_text(items: tuple[MissionItem, ...] | list[MissionItem], home: GeoPoi
         glob = it.frame in _GLOBAL_FRAMES
         lat = it.x / 1e7 if glob else float(it.x)
         lon = it.y / 1e7 if glob else float(it.y)
-        vals = [str(it.seq + 1), "0", str(_TO_FILE_FRAME[it.frame]), str(it.command),
-                *(repr(float(v)) for v in (it.param1, it.param2, it.param3, it.param4)),
-                repr(lat), repr(lon), repr(float(it.z)), "1" if it.autocontinue else "0"]
-        lines.append("\t".join(vals))
+        lines.append(f"{it.seq + 1}\t0\t{_TO_FILE_FRAME[it.frame]}\t{it.command}\t"
+                     f"{float(it.param1)!r}\t{float(it.param2)!r}\t{float(it.param3)!r}\t"
+                     f"{float(it.param4)!r}\t{lat!r}\t{lon!r}\t{float(it.z)!r}\t"
+                     f"{1 if it.autocontinue else 0}")
     return "\n".join(lines) + "\n"
 
 

@@ -60,14 +60,15 @@ def mission_items(wp: WaypointPlan, colors_rgb: np.ndarray, cfg: PlanConfig,
     """
     lat, lon, alt_amsl = enu_to_geodetic(wp.pos_enu_m, cfg.origin)
     z = alt_amsl if cfg.altitude_frame == FRAME_GLOBAL_INT else alt_amsl - home.alt_amsl_m
-    x, y = to_e7(lat), to_e7(lon)
+    x, y, z = to_e7(lat).tolist(), to_e7(lon).tolist(), np.asarray(z, dtype=float).tolist()
+    hold_s, accept = wp.hold_s.tolist(), float(cfg.acceptance_radius_m)
+    leg_light, leg_speed = wp.leg_light_on.tolist(), wp.leg_speed_m_s.tolist()
     frame = cfg.altitude_frame
     yaw = float(cfg.heading_deg % 360.0)
     rows: list[tuple] = []  # (frame, command, p1, p2, p3, p4, x, y, z)
 
     def nav(k: int) -> None:
-        rows.append((frame, NAV_WAYPOINT, float(wp.hold_s[k]), cfg.acceptance_radius_m, 0.0, yaw,
-                     int(x[k]), int(y[k]), float(z[k])))
+        rows.append((frame, NAV_WAYPOINT, hold_s[k], accept, 0.0, yaw, x[k], y[k], z[k]))
 
     def do(cmd: int, p1: float, p2: float, p3: float = 0.0) -> None:
         rows.append((FRAME_MISSION, cmd, p1, p2, p3, 0.0, 0, 0, 0.0))
@@ -75,20 +76,20 @@ def mission_items(wp: WaypointPlan, colors_rgb: np.ndarray, cfg: PlanConfig,
     if cfg.takeoff:
         hz = home.alt_amsl_m if frame == FRAME_GLOBAL_INT else 0.0
         rows.append((frame, NAV_TAKEOFF, 0.0, 0.0, 0.0, yaw, int(to_e7(home.lat_deg)),
-                     int(to_e7(home.lon_deg)), float(z[0]) if len(z) else hz))
+                     int(to_e7(home.lon_deg)), z[0] if z else hz))
     current = _speed_step(cfg.pen_up_speed_m_s, speed_step_m_s)
     do(DO_CHANGE_SPEED, 1.0, current, -1.0)
     nav(0)
     light = False
     for k in range(1, len(wp) + 1):
-        if k - 1 < len(wp.leg_light_on):
-            want = bool(wp.leg_light_on[k - 1])
+        if k - 1 < len(leg_light):
+            want = leg_light[k - 1]
             if want != light:
                 c = tuple(int(v) for v in colors_rgb[k - 1])
                 for cmd, p1, p2 in light_items(want, c, cfg):  # type: ignore[arg-type]
                     do(cmd, p1, p2)
                 light = want
-            v = _speed_step(float(wp.leg_speed_m_s[k - 1]), speed_step_m_s)
+            v = _speed_step(leg_speed[k - 1], speed_step_m_s)
             if abs(v - current) > 1e-9:
                 do(DO_CHANGE_SPEED, 1.0, v, -1.0)
                 current = v
@@ -98,7 +99,7 @@ def mission_items(wp: WaypointPlan, colors_rgb: np.ndarray, cfg: PlanConfig,
         for cmd, p1, p2 in light_items(False, (0, 0, 0), cfg):
             do(cmd, p1, p2)
     if cfg.end_action == "land":
-        rows.append((frame, NAV_LAND, 0.0, 0.0, 0.0, yaw, int(x[-1]), int(y[-1]), float(z[-1])))
+        rows.append((frame, NAV_LAND, 0.0, 0.0, 0.0, yaw, x[-1], y[-1], z[-1]))
     elif cfg.end_action == "rtl":
         do(NAV_RETURN_TO_LAUNCH, 0.0, 0.0)
     return tuple(

@@ -21,6 +21,7 @@ Every leg gets the speed to command: the highest speed the timed trajectory reac
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,35 +57,54 @@ class WaypointPlan:
         return int(self.index.shape[0])
 
 
-def polyline_deviation(pos: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """(N,) distance of each sample to the segment between the kept samples around it."""
-    n = len(pos)
-    i = np.arange(n)
-    j = np.clip(np.searchsorted(keep, i, side="right") - 1, 0, len(keep) - 2)
+def _span_of(keep: np.ndarray, n: int) -> np.ndarray:
+    """(n,) index j of the span keep[j]..keep[j+1] each sample lies in (keep sorted, 0…n−1)."""
+    span = np.repeat(np.arange(len(keep) - 1), np.diff(keep))
+    return np.concatenate([span, [len(keep) - 2]])
+
+
+def polyline_deviation(pos: np.ndarray, keep: np.ndarray,
+                       samples: np.ndarray | None = None) -> np.ndarray:
+    """Distance of samples to the segment between the kept samples around them.
+
+    `keep` must be sorted and hold the first and last sample index. Returns (N,) for all
+    samples, or (M,) for the sorted sample indices `samples`.
+    """
+    if samples is None:
+        j = _span_of(keep, len(pos))
+        p = pos
+    else:
+        j = np.clip(np.searchsorted(keep, samples, side="right") - 1, 0, len(keep) - 2)
+        p = pos[samples]
     a, b = pos[keep[j]], pos[keep[j + 1]]
     ab = b - a
     den = np.einsum("ij,ij->i", ab, ab)
-    t = np.einsum("ij,ij->i", pos - a, ab) / np.where(den > 0, den, 1.0)
+    t = np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0, den, 1.0)
     t = np.clip(np.where(den > 0, t, 0.0), 0.0, 1.0)
-    return np.linalg.norm(pos - (a + t[:, None] * ab), axis=1)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
 
 
 def rdp_refine(pos: np.ndarray, forced: np.ndarray, tol_m: float) -> np.ndarray:
-    """Sorted indices: `forced` plus the fewest RDP splits keeping every sample within tol_m."""
+    """Sorted indices: `forced` plus the fewest RDP splits keeping every sample within tol_m.
+
+    Breadth-first: each pass splits every offending span at its worst sample, then
+    recomputes the deviation of the samples of the split spans only.
+    """
     keep = np.unique(np.concatenate([forced, [0, len(pos) - 1]])).astype(np.int64)
+    dev = polyline_deviation(pos, keep)
     while True:
-        dev = polyline_deviation(pos, keep)
-        span = np.clip(np.searchsorted(keep, np.arange(len(pos)), side="right") - 1, 0,
-                       len(keep) - 2)
-        bad = dev > tol_m
-        if not bad.any():
+        span_max = np.maximum.reduceat(dev, keep[:-1])
+        bad_span = span_max > tol_m
+        if not bad_span.any():
             return keep
-        # worst sample of each offending span
-        order = np.lexsort((-dev, span))
-        first = np.concatenate([[True], span[order][1:] != span[order][:-1]])
-        cand = order[first]
-        cand = cand[bad[cand]]
-        keep = np.unique(np.concatenate([keep, cand]))
+        # the worst sample of each offending span (spans are contiguous runs of samples)
+        span = _span_of(keep, len(pos))
+        worst = (dev == span_max[span]) & bad_span[span]
+        idx = np.flatnonzero(worst)
+        _, first = np.unique(span[idx], return_index=True)
+        keep = np.unique(np.concatenate([keep, idx[first]]))
+        touched = np.flatnonzero(bad_span[span])
+        dev[touched] = polyline_deviation(pos, keep, touched)
 
 
 def corner_indices(pos: np.ndarray, window_m: float, corner_angle_deg: float) -> np.ndarray:
@@ -105,17 +125,22 @@ def corner_indices(pos: np.ndarray, window_m: float, corner_angle_deg: float) ->
     if not above.any():
         return np.zeros(0, dtype=np.int64)
     edges = np.diff(np.concatenate([[0], above.astype(np.int8), [0]]))
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    return np.array([st + int(np.argmax(ang[st:en])) for st, en in zip(starts, ends, strict=True)],
-                    dtype=np.int64)
+    starts = np.flatnonzero(edges == 1)
+    run = np.cumsum(edges[:-1] == 1) - 1  # run number of each sample (valid where above)
+    run_max = np.maximum.reduceat(np.where(above, ang, -1.0), starts)
+    hit = np.flatnonzero(above & (ang == run_max[np.clip(run, 0, None)]))
+    _, first = np.unique(run[hit], return_index=True)
+    return hit[first].astype(np.int64)
 
 
 def _enforce_min_spacing(pos: np.ndarray, keep: np.ndarray, forced: set[int],
                          min_m: float) -> np.ndarray:
     """Drop non-forced waypoints closer than `min_m` to the previous one (forced ones stay)."""
-    out: list[int] = [int(keep[0])]
-    for k in keep[1:].tolist():
-        if np.linalg.norm(pos[k] - pos[out[-1]]) >= min_m:
+    idx = keep.tolist()
+    pts = dict(zip(idx, pos[keep].tolist(), strict=True))
+    out: list[int] = [idx[0]]
+    for k in idx[1:]:
+        if math.dist(pts[k], pts[out[-1]]) >= min_m:
             out.append(k)
         elif k in forced:
             if out[-1] in forced:
@@ -172,7 +197,8 @@ def choose_waypoints(traj: Trajectory, acceptance_radius_m: float = 0.3,
     u, _ = discrete_kinematics(traj.t_s, pos)
     seg_speed = np.linalg.norm(u, axis=1)
     a_idx, b_idx = keep[last_of[:-1]], keep[first_of[1:]]
-    leg_speed = np.array([seg_speed[a:b].max() for a, b in zip(a_idx, b_idx, strict=True)])
+    # legs are contiguous sample runs from a_idx[k]; holds between them have zero speed
+    leg_speed = np.maximum.reduceat(seg_speed, a_idx) if len(a_idx) else np.zeros(0)
     leg_light = light[b_idx]
     kept = keep[first_of]
     return WaypointPlan(index=kept, pos_enu_m=pos[kept].copy(), leg_speed_m_s=leg_speed,
