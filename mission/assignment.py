@@ -21,6 +21,8 @@ than silently falling back to a heuristic.
 from __future__ import annotations
 
 import heapq
+import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -70,11 +72,34 @@ def shift_time(traj: Trajectory, dt_s: float) -> Trajectory:
     return Trajectory(traj.t_s + dt_s, traj.pos_enu_m, traj.light_on, traj.color_rgb)
 
 
-def chain(trajs: list[Trajectory], transit_speed_m_s: float, min_gap_s: float = 0.1) -> Trajectory:
+def transit_leg(a_enu_m: np.ndarray, b_enu_m: np.ndarray, speed_m_s: float,
+                acc_m_s2: float, dt_s: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+    """A straight rest-to-rest leg a → b: trapezoidal speed profile sampled every ≤ dt_s.
+
+    Returns (t_s (m,) from 0, pos_enu_m (m, 3)), m ≥ 2, first a and last b.
+    """
+    a, b = np.asarray(a_enu_m, float), np.asarray(b_enu_m, float)
+    d = float(np.linalg.norm(b - a))
+    if d <= 0:
+        return np.array([0.0]), a[None, :].copy()
+    v, acc = speed_m_s, acc_m_s2
+    if d < v * v / acc:  # triangular profile
+        v = math.sqrt(d * acc)
+    t_acc = v / acc
+    total = d / v + t_acc
+    t = np.linspace(0.0, total, max(2, math.ceil(total / dt_s)) + 1)
+    cruise = v * (t - 0.5 * t_acc)
+    s = np.where(t < t_acc, 0.5 * acc * t * t,
+                 np.where(t > total - t_acc, d - 0.5 * acc * (total - t) ** 2, cruise))
+    s = np.clip(s, 0.0, d)
+    return t, a + (s / d)[:, None] * (b - a)
+
+
+def chain(trajs: list[Trajectory], transit_speed_m_s: float, transit_acc_m_s2: float = 1.0
+          ) -> Trajectory:
     """Fly trajectories one after another, starting at t = 0, joined by straight light-off legs.
 
-    The leg from one end to the next start takes distance / transit_speed_m_s (at least
-    `min_gap_s`); each trajectory keeps its own timing.
+    The legs are rest-to-rest (`transit_leg`); each trajectory keeps its own timing.
     """
     if not trajs:
         raise PlanError("chain: no trajectories")
@@ -88,8 +113,14 @@ def chain(trajs: list[Trajectory], transit_speed_m_s: float, min_gap_s: float = 
         if t_end is None:
             shift = -tr.t_s[0]
         else:
-            gap = float(np.linalg.norm(tr.pos_enu_m[0] - ps[-1][-1])) / transit_speed_m_s
-            shift = t_end + max(gap, min_gap_s) - tr.t_s[0]
+            lt, lp = transit_leg(ps[-1][-1], tr.pos_enu_m[0], transit_speed_m_s,
+                                 transit_acc_m_s2)
+            if len(lt) > 2:  # the leg's inner samples, light off
+                ts.append(lt[1:-1] + t_end)
+                ps.append(lp[1:-1])
+                ls.append(np.zeros(len(lt) - 2, bool))
+                cs.append(np.tile(tr.color_rgb[0], (len(lt) - 2, 1)))
+            shift = t_end + max(float(lt[-1]), 0.1) - tr.t_s[0]
         lo = tr.light_on.copy()
         if t_end is not None:
             lo[0] = False  # arriving at a stroke's first point along the transit leg: light off
@@ -197,11 +228,15 @@ def share_work(
     share: str,
     offsets_enu_m: np.ndarray | None = None,
     transit_speed_m_s: float = 2.0,
+    retime: Callable[[np.ndarray], np.ndarray] | None = None,
+    transit_acc_m_s2: float = 1.0,
 ) -> list[Trajectory]:
     """One work trajectory per drone (see the module docstring), each starting at t = 0.
 
     For ``copy`` `offsets_enu_m` (n_vehicles, 3) gives each copy's slot offset (required when
-    n_vehicles > 1). For ``split`` the offsets are not used: the drones draw one shared drawing.
+    n_vehicles > 1). For ``split`` the offsets are not used: the drones draw one shared drawing;
+    `retime` (positions (M, 3) → times (M,) from 0) re-times each cut piece, e.g. rest-to-rest
+    with the pipeline's timing, since a cut falls where the stroke was flown at speed.
     """
     if share not in SHARES:
         raise PlanError(f"share: unknown mode {share!r} (expected one of {SHARES})")
@@ -210,7 +245,7 @@ def share_work(
     if not trajs:
         raise PlanError("share: the drawing has no trajectories")
     if share == "copy":
-        whole = chain(list(trajs), transit_speed_m_s)
+        whole = chain(list(trajs), transit_speed_m_s, transit_acc_m_s2)
         if offsets_enu_m is None:
             if n_vehicles > 1:
                 raise PlanError("share copy: formation offsets are required for several drones")
@@ -222,9 +257,22 @@ def share_work(
     lengths = [tr.length_m for tr in trajs]
     if len(trajs) >= n_vehicles:
         bins = balance_by_length(lengths, n_vehicles)
-        return [chain([trajs[i] for i in b], transit_speed_m_s) for b in bins]
+        return [chain([trajs[i] for i in b], transit_speed_m_s, transit_acc_m_s2) for b in bins]
     counts = pieces_per_stroke(lengths, n_vehicles)
     work: list[Trajectory] = []
     for tr, c in zip(trajs, counts, strict=True):
-        work.extend(cut_by_length(tr, c))
+        pieces = cut_by_length(tr, c) if c > 1 else [shift_time(tr, -float(tr.t_s[0]))]
+        if retime is not None and c > 1:
+            pieces = [_retimed(pc, retime) for pc in pieces]
+        work.extend(pieces)
     return work
+
+
+def _retimed(tr: Trajectory, retime: Callable[[np.ndarray], np.ndarray]) -> Trajectory:
+    """Re-time a piece; consecutive repeated points (a hold) are dropped first."""
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(tr.pos_enu_m, axis=0), axis=1) > 1e-9])
+    tr = Trajectory(tr.t_s[keep], tr.pos_enu_m[keep], tr.light_on[keep], tr.color_rgb[keep])
+    t = np.asarray(retime(tr.pos_enu_m), dtype=float)
+    if t.shape != (len(tr),) or not np.all(np.diff(t) > 0):
+        raise PlanError(f"split: retime gave times of shape {t.shape}, not strictly increasing")
+    return Trajectory(t - t[0], tr.pos_enu_m, tr.light_on, tr.color_rgb)

@@ -69,19 +69,23 @@ def dense_pairs(x_enu_m: np.ndarray, radius_m: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class DeconflictConfig:
-    """Gains and limits of the potential field (SI units, see the module docstring)."""
+    """Gains and limits of the potential field (SI units, see the module docstring).
+
+    The defaults keep a deviated drone within the pipeline's default safety limits (5 m/s,
+    3 m/s²) when its reference uses up to 1.5 m/s² itself: the correction adds at most 1.5 m/s².
+    """
 
     min_separation_m: float = 1.5
     buffer_m: float = 0.5
     obstacle_clearance_m: float = 0.75
     reaction_time_s: float = 0.5
-    max_accel_m_s2: float = 5.0
-    max_speed_m_s: float = 10.0
-    max_dev_speed_m_s: float = 4.0
-    attraction_gain_1_s2: float = 1.5
-    attraction_damping_1_s: float = 2.5
-    max_attraction_m_s2: float = 1.5
-    repulsion_m_s2: float = 6.0
+    max_accel_m_s2: float = 1.5
+    max_speed_m_s: float = 5.0
+    max_dev_speed_m_s: float = 2.5
+    attraction_gain_1_s2: float = 1.0
+    attraction_damping_1_s: float = 2.0
+    max_attraction_m_s2: float = 0.6
+    repulsion_m_s2: float = 3.0
     closing_damping_1_s: float = 3.0
     swirl: float = 0.6
     escape_m_s2: float = 1.5

@@ -71,13 +71,16 @@ _SHAPES = {"line": _line, "grid": _grid, "circle": _circle, "v": _v}
 
 
 def formation_offsets(
-    kind: str, n: int, spacing_m: float, heading_deg: float = 0.0
+    kind: str, n: int, spacing_m: float, heading_deg: float = 0.0, plane: str = "horizontal"
 ) -> np.ndarray:
-    """(n, 3) slot offsets in ENU metres, centred on their centroid.
+    """(n, 3) slot offsets in ENU metres.
 
     kind: one of `FORMATION_ORDER`. In the shape's own frame the line runs along +x (east) and the
     V points toward +y (north); `heading_deg` then rotates the whole shape clockwise seen from
     above (compass convention: 90 turns the V to point east).
+    plane: "horizontal" (shape y → north; centred on the centroid) or "vertical" (shape y → up,
+    for copies tiled on a vertical canvas; centred along x, lowest slot at up = 0 so that no
+    copy goes below the drawing).
     """
     if kind not in _SHAPES:
         raise PlanError(f"formation: unknown kind {kind!r} (expected one of {FORMATION_ORDER})")
@@ -87,8 +90,12 @@ def formation_offsets(
         raise PlanError(f"formation: spacing_m must be finite and > 0, got {spacing_m!r}")
     if not math.isfinite(heading_deg):
         raise PlanError(f"formation: heading_deg must be finite, got {heading_deg!r}")
+    if plane not in ("horizontal", "vertical"):
+        raise PlanError(f"formation: plane must be 'horizontal' or 'vertical', got {plane!r}")
     off = _SHAPES[kind](int(n), float(spacing_m))
     off = off - off.mean(axis=0)
+    if plane == "vertical":
+        off = np.column_stack([off[:, 0], np.zeros(len(off)), off[:, 1] - off[:, 1].min()])
     return rotate_heading(off, heading_deg)
 
 

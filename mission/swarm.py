@@ -7,13 +7,14 @@
 2. when homes are given, assigns work to drones optimally (home → work start) and adds the
    light-off transit legs: every drone starts above its home at its first point's altitude
    (PX4 climbs vertically there from the ground when a mission starts on the ground), flies
-   straight to its start at `transit_speed_m_s`, hovers until the slowest one has arrived, then
-   all draw together; afterwards each flies to a landing spot (optimal assignment from the work
-   ends; default the homes) at the same altitude, where PX4 can land;
+   straight to its start (rest to rest, `transit_speed_m_s`, `transit_acc_m_s2`), hovers until
+   the slowest one has arrived, then all draw together; afterwards each flies to a landing
+   spot (optimal assignment from the work ends; default the homes) at the same altitude, where
+   PX4 can land;
 3. runs the potential field (`mission.deconflict`) on a common `dt_s` grid;
 4. rebuilds each drone's trajectory as reference + deviation: a drone that was never deviated
-   gets its reference back unchanged (same samples), a deviated one gets the reference's samples
-   plus the grid samples around its deviations, so the stroke's corners are kept;
+   gets its reference back unchanged (the same object), a deviated one keeps the reference's
+   samples outside its deviated stretches and grid samples inside them;
 5. verifies the result independently (`mission.separation.check_separation`) and raises
    `SeparationError` when it is below the minimum: a failed plan is never returned.
 
@@ -23,11 +24,12 @@ Vehicle ids are 1..N in the order of `SwarmPlan.trajectories` (the i-th home is 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from mission.assignment import optimal_assignment, share_work
+from mission.assignment import optimal_assignment, share_work, transit_leg
 from mission.deconflict import DeconflictConfig, Deviations, deconflict
 from mission.errors import PlanError
 from mission.formation import FORMATION_ORDER, custom_offsets, formation_offsets
@@ -46,6 +48,9 @@ class SwarmConfig:
 
     formation: a name of `FORMATION_ORDER`, or "custom" with `custom_offsets_enu_m` (k, 3).
     spacing_m: distance between neighbouring formation slots (copy sharing).
+    heading_deg, formation_plane: see `mission.formation.formation_offsets`.
+    retime: optional pos (M, 3) → t_s (M,) used to re-time split pieces rest-to-rest (the
+    pipeline's timing); None keeps the original timing of each piece.
     share: "copy" or "split" (see `mission.assignment`).
     min_separation_m: the verified minimum distance between drones (1.5 outdoors, 0.3 indoors).
     obstacle_clearance_m: the verified minimum distance to obstacles; None → min_separation_m / 2.
@@ -57,6 +62,7 @@ class SwarmConfig:
     formation: str = "grid"
     spacing_m: float = 3.0
     heading_deg: float = 0.0
+    formation_plane: str = "horizontal"
     custom_offsets_enu_m: np.ndarray | None = None
     share: str = "copy"
     min_separation_m: float = OUTDOOR_MIN_SEPARATION_M
@@ -64,9 +70,11 @@ class SwarmConfig:
     obstacle_clearance_m: float | None = None
     dt_s: float = 0.1
     transit_speed_m_s: float = 2.0
+    transit_acc_m_s2: float = 1.0
     landing_enu_m: np.ndarray | None = None
     deconflict: DeconflictConfig | None = None
     settle_s: float = 20.0
+    retime: Callable[[np.ndarray], np.ndarray] | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -74,7 +82,8 @@ class SwarmConfig:
             raise PlanError(f"swarm: unknown formation {self.formation!r}")
         if self.formation == "custom" and self.custom_offsets_enu_m is None:
             raise PlanError("swarm: formation 'custom' needs custom_offsets_enu_m")
-        for name in ("spacing_m", "min_separation_m", "dt_s", "transit_speed_m_s"):
+        for name in ("spacing_m", "min_separation_m", "dt_s", "transit_speed_m_s",
+                     "transit_acc_m_s2"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise PlanError(f"swarm: {name} must be a finite number > 0, got {v!r}")
@@ -142,57 +151,57 @@ class SwarmPlan:
 
 
 def _with_transit(work: Trajectory, home: np.ndarray, land: np.ndarray, t_start: float,
-                  speed: float) -> Trajectory:
+                  speed: float, acc: float) -> Trajectory:
     """Above-home → start (then hover) → work at t_start → landing spot, light off in transit."""
     start, end = work.pos_enu_m[0], work.pos_enu_m[-1]
     above_home = np.array([home[0], home[1], start[2]])
     over_land = np.array([land[0], land[1], end[2]])
-    t_arrive = float(np.linalg.norm(start - above_home)) / speed
-    pre: list[tuple[float, np.ndarray]] = []
-    if t_arrive > 1e-9:
-        pre.append((0.0, above_home))
-        if t_arrive < t_start - 1e-9:
-            pre.append((t_arrive, start))
-    elif t_start > 1e-9:
-        pre.append((0.0, start))
+    lt, lp = transit_leg(above_home, start, speed, acc)
+    pre_t, pre_p = list(lt[:-1]), list(lp[:-1])  # the leg without its last point (= start)
+    t_arrive = float(lt[-1])
+    if t_arrive < t_start - 1e-9:
+        pre_t.append(t_arrive)
+        pre_p.append(start)  # arrive, then hover until everyone is there
     t_work = work.t_s - work.t_s[0] + t_start
-    ts = [t for t, _ in pre] + list(t_work)
-    ps = [p for _, p in pre] + list(work.pos_enu_m)
-    lo = [False] * len(pre) + list(work.light_on)
-    if pre:
-        lo[len(pre)] = False
-    col = [work.color_rgb[0]] * len(pre) + list(work.color_rgb)
-    d_back = float(np.linalg.norm(over_land - end))
-    if d_back > 1e-9:
-        ts.append(float(t_work[-1]) + d_back / speed)
-        ps.append(over_land)
-        lo.append(False)
-        col.append(work.color_rgb[-1])
+    bt, bp = transit_leg(end, over_land, speed, acc)
+    ts = [*pre_t, *t_work, *(bt[1:] + t_work[-1])]
+    ps = [*pre_p, *work.pos_enu_m, *bp[1:]]
+    lo = [False] * len(pre_t) + list(work.light_on) + [False] * (len(bt) - 1)
+    if pre_t:
+        lo[len(pre_t)] = False
+    col = ([work.color_rgb[0]] * len(pre_t) + list(work.color_rgb)
+           + [work.color_rgb[-1]] * (len(bt) - 1))
     return Trajectory(np.asarray(ts), np.asarray(ps), np.asarray(lo), np.asarray(col))
 
 
 def _compose(ref: Trajectory, t_grid: np.ndarray, dev: np.ndarray) -> Trajectory:
-    """Reference + piecewise-linear grid deviation, exactly; `ref` itself where dev is all zero."""
+    """Reference + grid deviation; `ref` itself where the deviation is zero throughout.
+
+    Outside the deviated stretches the reference's own samples are kept unchanged; inside them
+    (grid steps with a non-zero deviation, plus one zero step either side) the trajectory is
+    sampled on the grid only, so that its finite-difference speeds and accelerations are the
+    planner's and not artefacts of mixing two samplings.
+    """
     nz = np.any(dev != 0, axis=1)
     if not np.any(nz):
         return ref
     near = nz.copy()
     near[1:] |= nz[:-1]
     near[:-1] |= nz[1:]
-    tg = t_grid[near]
-    # drop grid times that (nearly) coincide with a reference sample: keep the reference's
-    j = np.clip(np.searchsorted(ref.t_s, tg), 1, max(len(ref) - 1, 1))
-    gap = np.minimum(np.abs(ref.t_s[j - 1] - tg), np.abs(ref.t_s[np.minimum(j, len(ref) - 1)] - tg))
-    tg = tg[gap > 1e-6]
-    t = np.union1d(ref.t_s, tg)
+    # stretches [t_a, t_b] of consecutive "near" grid steps
+    edges = np.diff(np.concatenate([[0], near.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    keep = np.ones(len(ref), dtype=bool)
+    for ka, kb in zip(starts, stops, strict=True):
+        keep &= ~((ref.t_s >= t_grid[ka] - 1e-9) & (ref.t_s <= t_grid[kb] + 1e-9))
+    t = np.union1d(ref.t_s[keep], t_grid[near])
     pos = np.column_stack([np.interp(t, ref.t_s, ref.pos_enu_m[:, d]) for d in range(3)])
     pos += np.column_stack([np.interp(t, t_grid, dev[:, d]) for d in range(3)])
     k = np.searchsorted(ref.t_s, t, side="left")
     inside = (t >= ref.t_s[0]) & (k < len(ref))
     kk = np.minimum(k, len(ref) - 1)
     light = np.where(inside, ref.light_on[kk], False)
-    color = ref.color_rgb[kk]
-    return Trajectory(t, pos, light, color)
+    return Trajectory(t, pos, light, ref.color_rgb[kk])
 
 
 def plan_swarm(
@@ -216,8 +225,10 @@ def plan_swarm(
         if cfg.formation == "custom":
             offsets = custom_offsets(cfg.custom_offsets_enu_m, n, cfg.min_separation_m)
         else:
-            offsets = formation_offsets(cfg.formation, n, cfg.spacing_m, cfg.heading_deg)
-    work = share_work(list(trajectories), n, cfg.share, offsets, cfg.transit_speed_m_s)
+            offsets = formation_offsets(cfg.formation, n, cfg.spacing_m, cfg.heading_deg,
+                                        cfg.formation_plane)
+    work = share_work(list(trajectories), n, cfg.share, offsets, cfg.transit_speed_m_s,
+                      retime=cfg.retime, transit_acc_m_s2=cfg.transit_acc_m_s2)
 
     if homes_enu_m is None:
         order = np.arange(n)
@@ -233,12 +244,12 @@ def plan_swarm(
         order = optimal_assignment(homes, starts)
         ends = np.array([work[order[v]].pos_enu_m[-1] for v in range(n)])
         land_of = optimal_assignment(ends, lands)
-        t_start = max(
-            float(np.linalg.norm(starts[order[v]][:2] - homes[v][:2])) for v in range(n)
-        ) / cfg.transit_speed_m_s
+        t_start = max(float(transit_leg(np.array([*homes[v][:2], starts[order[v]][2]]),
+                                        starts[order[v]], cfg.transit_speed_m_s,
+                                        cfg.transit_acc_m_s2)[0][-1]) for v in range(n))
         t_start = math.ceil(t_start / cfg.dt_s - 1e-9) * cfg.dt_s
         refs = [_with_transit(work[order[v]], homes[v], lands[land_of[v]], t_start,
-                              cfg.transit_speed_m_s) for v in range(n)]
+                              cfg.transit_speed_m_s, cfg.transit_acc_m_s2) for v in range(n)]
 
     t_end = max(float(r.t_s[-1]) for r in refs)
     t_begin = min(float(r.t_s[0]) for r in refs)

@@ -16,6 +16,7 @@ from mission.assignment import (
     optimal_assignment,
     pieces_per_stroke,
     share_work,
+    transit_leg,
 )
 from mission.errors import InfeasibleError, PlanError
 from mission.formation import formation_offsets
@@ -102,12 +103,25 @@ def test_cut_keeps_the_path_and_its_timing(k, seed):
 def test_chain_joins_with_light_off_transit():
     a = _line([0, 0, 10], [4, 0, 10], t0=5.0)
     b = _line([4, 2, 10], [0, 2, 10], t0=0.0)
-    c = chain([a, b], transit_speed_m_s=1.0)
+    c = chain([a, b], transit_speed_m_s=1.0, transit_acc_m_s2=1.0)
     assert c.t_s[0] == 0.0 and np.all(np.diff(c.t_s) > 0)
-    # the 2 m transit at 1 m/s takes 2 s, then b keeps its own timing (4 s)
-    assert c.duration_s == pytest.approx(4.0 + 2.0 + 4.0)
-    assert not c.light_on[len(a)]  # arriving at b's first point along the transit leg
-    assert c.light_on[len(a) + 1]
+    # the 2 m transit rest to rest at 1 m/s, 1 m/s² takes 2 + 1 s; b keeps its own timing (4 s)
+    assert c.duration_s == pytest.approx(4.0 + 3.0 + 4.0)
+    first_b = len(c) - len(b)
+    np.testing.assert_allclose(c.pos_enu_m[first_b], b.pos_enu_m[0])
+    assert not np.any(c.light_on[len(a):first_b + 1])  # the transit leg is dark
+    assert np.all(c.light_on[first_b + 1:])
+    np.testing.assert_allclose(np.diff(c.t_s[first_b:]), np.diff(b.t_s))
+
+
+def test_transit_leg_is_rest_to_rest_within_limits():
+    t, p = transit_leg(np.zeros(3), np.array([10.0, 0, 0]), 2.0, 1.0)
+    assert t[-1] == pytest.approx(10 / 2 + 2 / 1)
+    v = np.diff(p[:, 0]) / np.diff(t)
+    assert v.max() <= 2.0 + 1e-9 and v[0] < 0.3 and v[-1] < 0.3
+    t, p = transit_leg(np.zeros(3), np.array([1.0, 0, 0]), 2.0, 1.0)  # too short to cruise
+    assert t[-1] == pytest.approx(2.0)
+    np.testing.assert_allclose(p[-1], [1, 0, 0])
 
 
 def test_share_copy_offsets_each_drone():
