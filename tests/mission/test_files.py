@@ -2,6 +2,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink import mavwp
 
 from mission.config import PlanConfig
@@ -180,3 +182,24 @@ def test_geofence_files(tmp_path):
         p.write_text(json.dumps(bad))
         with pytest.raises(MissionFileError, match=match):
             read_geofence(p)
+
+
+_finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+_item = st.builds(
+    MissionItem, seq=st.just(0), frame=st.sampled_from([5, 6, 2]),
+    command=st.sampled_from([16, 22, 21, 20, 178, 183]), param1=_finite, param2=_finite,
+    param3=_finite, param4=_finite, x=st.integers(-900_000_000, 900_000_000),
+    y=st.integers(-1_800_000_000, 1_800_000_000), z=_finite, autocontinue=st.booleans())
+
+
+@settings(max_examples=40, deadline=None)
+@given(raw=st.lists(_item, min_size=1, max_size=20),
+       home=st.tuples(st.floats(-90, 90), st.floats(-180, 180), st.floats(-400, 9000)))
+def test_random_items_round_trip_exactly_through_plan_and_wpl(raw, home):
+    items = tuple(MissionItem(**{**it.__dict__, "seq": i, "current": i == 0})
+                  for i, it in enumerate(raw))
+    h = GeoPoint(*home)
+    back = plan_from_text(plan_to_text(items, h, 2.0, 1.0))
+    assert back.items == items and back.home == h
+    h2, items2 = wpl_from_text(wpl_to_text(items, h))
+    assert items2 == items and h2 == h
