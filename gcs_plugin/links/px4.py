@@ -507,9 +507,10 @@ class PX4Link:
         await self._action("disarm", lambda cb: self._act.disarm_async(cb), timeout_s)
 
     async def takeoff(self, alt_rel_home_m: float, timeout_s: float = 30.0) -> None:
-        await self._action("takeoff (set altitude)",
-                           lambda cb: self._act.set_takeoff_altitude_async(alt_rel_home_m, cb),
-                           timeout_s)
+        """Take off to `alt_rel_home_m` (sets MIS_TAKEOFF_ALT through the param protocol, then
+        MAV_CMD_NAV_TAKEOFF; MAVSDK's set_takeoff_altitude did not get its PARAM_VALUE
+        accepted by the simulated vehicles, the plain parameter path works on both)."""
+        await self.set_param("MIS_TAKEOFF_ALT", float(alt_rel_home_m), timeout_s)
         await self._action("takeoff", lambda cb: self._act.takeoff_async(cb), timeout_s)
 
     async def start_mission(self, at_unix_s: float | None = None, timeout_s: float = 10.0) -> None:
