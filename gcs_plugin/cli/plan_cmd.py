@@ -23,8 +23,12 @@ from mission.config import (
 )
 from mission.errors import PlanError
 from mission.files import plan_to_text, read_drawing, read_geofence, wpl_to_text
+from mission.formation import FORMATION_ORDER
 from mission.model import GeoPoint
+from mission.obstacle_files import load_formation_file, load_obstacles
 from mission.pipeline import PlanResult, plan_drawing
+from mission.swarm import SwarmConfig
+from mission.swarm_pipeline import plan_swarm_drawing
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -60,7 +64,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--geofence", metavar="FILE",
                    help="geofence JSON ({polygon_latlon_deg, min/max_alt_rel_home_m}) or .plan")
     p.add_argument("--out", required=True, metavar="DIR")
+    add_swarm_arguments(p)
     p.set_defaults(func=run)
+
+
+def add_swarm_arguments(p: argparse.ArgumentParser) -> None:
+    """Swarm options (issue 6): formation, sharing, verified separation, obstacles."""
+    g = p.add_argument_group("swarm", "several vehicles: formation, deconfliction, separation")
+    g.add_argument("--vehicles", type=int, default=1, metavar="N",
+                   help="number of vehicles (ids 1..N); > 1, or --obstacles, plans a swarm")
+    g.add_argument("--formation", default="line", metavar="line|grid|circle|v|FILE",
+                   help="slot layout for --share copy, or a JSON file {offsets_enu_m: [[e,n,u]]}")
+    g.add_argument("--formation-spacing", type=float, default=8.0, metavar="M",
+                   help="distance between neighbouring slots (copies), default 8")
+    g.add_argument("--formation-plane", choices=("vertical", "horizontal"), default="vertical",
+                   help="vertical: copies tiled on the canvas plane (default); horizontal: on "
+                        "the ground plane")
+    g.add_argument("--share", choices=("copy", "split"), default="copy",
+                   help="copy: every vehicle flies the whole drawing at its slot; split: the "
+                        "vehicles share the strokes (cut by length) and draw together")
+    g.add_argument("--min-separation", type=float, default=1.5, metavar="M",
+                   help="verified minimum distance between vehicles (1.5 outdoors, 0.3 indoors)")
+    g.add_argument("--obstacles", metavar="FILE.json",
+                   help="obstacles in ENU metres (spheres, cylinders, boxes, ground, geofence)")
+    g.add_argument("--home-spacing", type=float, metavar="M",
+                   help="spacing of the default home grid around --home")
 
 
 def parse_geopoint(text: str, what: str) -> GeoPoint:
@@ -118,11 +146,31 @@ def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path) -> None:
             shutil.rmtree(tmp)
 
 
+def swarm_config_from_args(args: argparse.Namespace, cfg: PlanConfig) -> SwarmConfig:
+    if args.vehicles < 1:
+        raise UsageError(f"--vehicles must be >= 1, got {args.vehicles}")
+    custom = None
+    formation = args.formation
+    if formation not in FORMATION_ORDER:
+        custom, formation = load_formation_file(formation), "custom"
+    obstacles = load_obstacles(args.obstacles) if args.obstacles else ()
+    return SwarmConfig(
+        formation=formation, custom_offsets_enu_m=custom, spacing_m=args.formation_spacing,
+        heading_deg=cfg.heading_deg - 180.0, formation_plane=args.formation_plane,
+        share=args.share, min_separation_m=args.min_separation, obstacles=obstacles,
+        transit_speed_m_s=cfg.pen_up_speed_m_s)
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         cfg = config_from_args(args)
         drawing = read_drawing(args.drawing)
-        result = plan_drawing(drawing, cfg)
+        if args.vehicles > 1 or args.obstacles:
+            result, _ = plan_swarm_drawing(drawing, cfg, args.vehicles,
+                                           swarm_config_from_args(args, cfg),
+                                           home_spacing_m=args.home_spacing)
+        else:
+            result = plan_drawing(drawing, cfg)
     except PlanError as exc:
         # PlanError is only a *virtual* subclass of DronePaintError, and `except` ignores
         # virtual subclasses: re-raise as a real GcsError so `main` maps it to exit 2.
@@ -131,4 +179,8 @@ def run(args: argparse.Namespace) -> int:
     for v in result.summary["vehicles"]:
         print(f"vehicle {v['id']}: {v['items']} items, {v['length_m']:.2f} m, "
               f"{v['duration_s']:.1f} s -> {args.out}/vehicle_{v['id']}.plan")
+    if "min_separation_m" in result.summary:
+        s = result.summary
+        print(f"swarm: minimum separation {s['min_separation_m']} m (limit "
+              f"{s['min_separation_limit_m']} m) between vehicles {s['worst_pair']}")
     return 0
