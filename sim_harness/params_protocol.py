@@ -8,6 +8,10 @@ work against this. A PARAM_SET whose type does not match the parameter's is refu
 does: the current value is echoed back unchanged.
 
 Parameter index = position in `ParamTable.names()` (sorted), count = number of parameters.
+
+Bytewise INT32 values must not pass through a Python float: an int whose bit pattern is a
+signalling NaN (e.g. -4194305) would come back quieted. PARAM_VALUE for INT32 parameters is
+therefore packed from the int's own four bytes, and PARAM_SET is decoded from the raw payload.
 """
 
 from __future__ import annotations
@@ -17,9 +21,49 @@ import struct
 from collections.abc import Callable
 from typing import Any
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from sim_harness.params import PARAM_TYPE_INT32, PARAM_TYPE_REAL32, ParamTable
 
-__all__ = ["ParamServer", "decode_param_value", "encode_param_value"]
+__all__ = [
+    "ParamServer", "decode_param_value", "encode_param_value", "param_value_message",
+    "raw_param_bytes",
+]
+
+
+class _Int32ParamValue(mavlink.MAVLink_param_value_message):
+    """PARAM_VALUE whose param_value field is packed from an int32's exact bytes."""
+
+    def __init__(self, name: bytes, value: int, count: int, index: int) -> None:
+        super().__init__(name, encode_param_value(value, PARAM_TYPE_INT32), PARAM_TYPE_INT32,
+                         count, index)
+        self._int_value = int(value)
+
+    def pack(self, mav: Any, force_mavlink1: bool = False) -> bytes:
+        payload = struct.pack("<iHH16sB", self._int_value, self.param_count, self.param_index,
+                              self._param_id_raw, self.param_type)
+        return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
+
+
+def param_value_message(mav: Any, name: str, value: float, param_type: int, count: int,
+                        index: int) -> Any:
+    """A PARAM_VALUE message for `value`, INT32 values packed bytewise and bit-exact."""
+    if param_type == PARAM_TYPE_INT32:
+        return _Int32ParamValue(name.encode("ascii"), math.floor(value + 0.5), count, index)
+    return mav.param_value_encode(name.encode("ascii"), float(value), param_type, count, index)
+
+
+def raw_param_bytes(msg: Any) -> bytes | None:
+    """The four bytes of a received PARAM_SET/PARAM_VALUE param_value, as on the wire.
+
+    Read from the frame itself (pymavlink's `get_payload()` assumes a MAVLink 1 header).
+    """
+    buf = msg.get_msgbuf() if hasattr(msg, "get_msgbuf") else None
+    if not buf:
+        return None
+    start = 10 if buf[0] == 0xFD else 6  # MAVLink 2 / MAVLink 1 header length
+    mlen = buf[1]
+    return bytes(buf[start:start + min(mlen, 4)]).ljust(4, b"\0")
 
 
 def encode_param_value(value: float, param_type: int) -> float:
@@ -63,12 +107,8 @@ class ParamServer:
     def _send_value(self, name: str) -> None:
         names = self._index_names()
         ptype = self._params.type_of(name)
-        raw = encode_param_value(self._params.get(name), ptype)
-        self._send(
-            self._mav.param_value_encode(
-                name.encode("ascii"), raw, ptype, len(names), names.index(name)
-            )
-        )
+        self._send(param_value_message(self._mav, name, self._params.get(name), ptype,
+                                       len(names), names.index(name)))
 
     def handle(self, msg: Any) -> bool:
         """Handle a parameter message addressed to this vehicle; False if it is not one."""
@@ -92,8 +132,13 @@ class ParamServer:
             if name not in self._index_names():
                 return True  # PX4 stays silent on unknown names; the client times out
             ptype = self._params.type_of(name)
-            if msg.param_type in (PARAM_TYPE_INT32, PARAM_TYPE_REAL32) and msg.param_type == ptype:
-                self._params.set(name, decode_param_value(msg.param_value, ptype))
+            if msg.param_type == ptype == PARAM_TYPE_INT32:
+                raw = raw_param_bytes(msg)
+                value = (struct.unpack("<i", raw)[0] if raw is not None
+                         else decode_param_value(msg.param_value, ptype))
+                self._params.set(name, float(value))
+            elif msg.param_type == ptype == PARAM_TYPE_REAL32:
+                self._params.set(name, float(msg.param_value))
             self._send_value(name)
             return True
         return False
