@@ -165,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg = config_from_args(args)
         drawing = read_drawing(args.drawing)
-        if args.vehicles > 1 or args.obstacles:
+        if args.vehicles != 1 or args.obstacles:
             result, _ = plan_swarm_drawing(drawing, cfg, args.vehicles,
                                            swarm_config_from_args(args, cfg),
                                            home_spacing_m=args.home_spacing)
