@@ -365,7 +365,7 @@ class Navigator:
                 self.requested = "mission_land"
                 self.behaviour = B_LAND
                 self.triplet = Triplet(
-                    None, (pos[0], pos[1], 0.0), None, WP_LAND, p.get("NAV_ACC_RAD")
+                    None, (tr.current[0], tr.current[1], 0.0), None, WP_LAND, p.get("NAV_ACC_RAD")
                 )
                 return
             if t_s - self._reached_at >= hold:
