@@ -31,6 +31,19 @@ def register(subparsers) -> None:
                    help="MAVSDK connection URLs, e.g. udpin://0.0.0.0:14540")
     g.add_argument("--ports", metavar="A-B",
                    help="UDP ports to listen on (udpin://0.0.0.0:P), e.g. 14540-14542")
+    g.add_argument("--crazyflie", metavar="URI[,URI...]",
+                   help="fly Crazyflies instead (radio://0/80/2M/E7E7E7E7E7, udp://HOST:PORT); "
+                        "see gcs_plugin.crazyflie_fly")
+    p.add_argument("--mocap", metavar="SPEC",
+                   help="Crazyflie: motion capture vicon:HOST | qualisys:HOST | optitrack:HOST | "
+                        "vrpn:HOST | mock[:BODIES]; a lost body lands its drone")
+    p.add_argument("--mocap-bodies", metavar="NAME[,NAME...]",
+                   help="Crazyflie: rigid-body name per URI (default cf1,cf2,...)")
+    p.add_argument("--cf-broadcast", metavar="URI",
+                   help="Crazyflie: broadcast URI for the synchronized start (simulator: udp://)")
+    p.add_argument("--box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
+                   help="Crazyflie: indoor flight box in metres (default -2,-2,0,2,2,2.5)")
+    p.add_argument("--no-land", action="store_true", help="Crazyflie: hover at the end")
     p.add_argument("--mode", choices=("mission", "offboard"), default="mission",
                    help="mission (default; survives link loss) or offboard (most precise)")
     p.add_argument("--land-at-end", action="store_true", help="land every vehicle at the end")
@@ -161,6 +174,10 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
 
 
 def run(args) -> int:
+    if getattr(args, "crazyflie", None):
+        from gcs_plugin.crazyflie_fly import run_fly
+
+        return run_fly(args)
     urls = parse_urls(args.connect, args.ports)
     if not 1.0 <= args.offboard_rate <= 50.0:
         raise UsageError(f"--offboard-rate must be 1..50 Hz, got {args.offboard_rate}")

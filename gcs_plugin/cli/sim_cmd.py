@@ -64,6 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="position/attitude stream rate, Hz of vehicle time (default 10)")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many wall seconds (default: run until SIGINT/SIGTERM)")
+    p.add_argument("--crazyflies", type=int, default=0, metavar="N",
+                   help="run N simulated Crazyflies (CRTP over UDP, udp://127.0.0.1:P+i, "
+                        "P default 19850) instead of PX4 vehicles")
     p.set_defaults(func=run)
 
 
@@ -118,6 +121,10 @@ async def _serve(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "crazyflies", 0):
+        from gcs_plugin.crazyflie_sim import run_crazyflie_sim
+
+        return run_crazyflie_sim(args)
     _validate(args)
     if math.isinf(args.speedup) and args.duration is None:
         raise UsageError("--speedup inf needs --duration (it would run away from any client)")

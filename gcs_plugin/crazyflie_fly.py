@@ -1,0 +1,328 @@
+"""`dronepaint fly PLAN_DIR --crazyflie URI[,URI…]`: fly a plan on Crazyflies indoors.
+
+Trajectories come from PLAN_DIR, per vehicle id, preferring the exact timed trajectory
+`vehicle_<id>.trajectory.csv` (columns `t_s,x_m,y_m,z_m,light_on,r,g,b`; `write_trajectory_csv`
+writes it) and otherwise rebuilt from `vehicle_<id>.plan`: waypoints → local ENU from the plan's
+home (taken as the mocap origin), the pen state from the light's DO_SET_SERVO items, and the
+timing by `mission.timing.time_path` (rest-to-rest per pen state, curvature and acceleration
+limited) at the plan's cruise speed. Vehicles are matched to URIs in order (sorted ids).
+
+The flight: indoor safety check (`mission.indoor`: box, limits, 0.3 m separation) on the
+trajectories and their poly7 fits → connect all links → optional motion capture
+(`--mocap`, bodies named `cf1`, `cf2`, … in URI order unless `--mocap-bodies`; a lost body lands
+its drone) → take off to each start height, go to the start points → upload → synchronized start
+(`--cf-broadcast URI`: one broadcast packet; otherwise each link starts at the same instant)
+→ follow to the end → land (unless `--no-land`). `fly_summary.json` in the log dir holds, per
+vehicle, the fit error, pieces and the flown deviation from the trajectory (telemetry).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import csv
+import itertools
+import json
+import re
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcs_plugin.errors import LinkError, SwarmError, UsageError
+from mission.config import LightConfig
+from mission.errors import MissionFileError, PlanError
+from mission.model import GeoPoint, Trajectory
+
+TRAJ_RE = re.compile(r"^vehicle_(\d+)\.trajectory\.csv$")
+PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
+_COLUMNS = ["t_s", "x_m", "y_m", "z_m", "light_on", "r", "g", "b"]
+NAV_WAYPOINT, DO_CHANGE_SPEED, DO_SET_SERVO = 16, 178, 183
+
+
+def write_trajectory_csv(path: str | Path, traj: Trajectory) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(_COLUMNS)
+        for t, p, on, c in zip(traj.t_s, traj.pos_enu_m, traj.light_on, traj.color_rgb,
+                               strict=True):  # fmt: skip
+            w.writerow([repr(float(t)), *(repr(float(v)) for v in p), int(on),
+                        *(round(v) for v in c)])  # fmt: skip
+
+
+def read_trajectory_csv(path: str | Path) -> Trajectory:
+    rows = []
+    with open(path, newline="") as f:
+        r = csv.reader(f)
+        header = next(r, None)
+        if header != _COLUMNS:
+            raise MissionFileError(f"{path}: header must be {','.join(_COLUMNS)}, got {header}")
+        for n, row in enumerate(r, start=2):
+            try:
+                rows.append([float(v) for v in row])
+            except ValueError:
+                raise MissionFileError(f"{path}:{n}: not a number in {row}") from None
+            if len(row) != len(_COLUMNS):
+                raise MissionFileError(f"{path}:{n}: expected {len(_COLUMNS)} columns")
+    if len(rows) < 2:
+        raise MissionFileError(f"{path}: needs at least 2 samples")
+    a = np.array(rows)
+    if np.any(np.diff(a[:, 0]) <= 0):
+        raise MissionFileError(f"{path}: t_s must increase strictly")
+    return Trajectory(t_s=a[:, 0], pos_enu_m=a[:, 1:4], light_on=a[:, 4] > 0.5, color_rgb=a[:, 5:8])
+
+
+def trajectory_from_plan(pf: Any, *, light: LightConfig | None = None, max_acc_m_s2: float = 2.0,
+                         spacing_m: float = 0.05) -> Trajectory:  # fmt: skip
+    """Rebuild a timed ENU trajectory (origin = the plan's home) from a read .plan file."""
+    from mission.geo import geodetic_to_enu
+    from mission.timing import time_path
+
+    light = light or LightConfig()
+    home: GeoPoint = pf.home
+    speed = pf.cruise_speed_m_s or 0.5
+    pen_threshold = 0.5 * (light.pwm_on_us + light.pwm_off_us)
+    pts, pen, speeds = [], [], []
+    on = False
+    for it in pf.items:
+        if it.command == DO_CHANGE_SPEED and it.param2 > 0:
+            speed = float(it.param2)
+        elif it.command == DO_SET_SERVO and int(it.param1) == light.servo:
+            on = it.param2 > pen_threshold
+        elif it.command == NAV_WAYPOINT:
+            alt = it.z + (home.alt_amsl_m if it.frame == 6 else 0.0)
+            enu = geodetic_to_enu(np.array([it.x / 1e7]), np.array([it.y / 1e7]),
+                                  np.array([alt]), home)[0]  # fmt: skip
+            pts.append(tuple(float(v) for v in enu))
+            pen.append(on)
+            speeds.append(speed)
+    if len(pts) < 2:
+        raise MissionFileError("plan: fewer than 2 waypoints, nothing to fly")
+    P = np.array(pts)
+    # pieces of constant pen state, each timed rest-to-rest
+    t_all, p_all, lit_all = [0.0], [P[0]], [False]
+    i = 0
+    while i < len(P) - 1:
+        j = i + 1
+        while j + 1 < len(P) and pen[j + 1] == pen[i + 1]:
+            j += 1
+        seg = P[i : j + 1]
+        dense = [seg[0]]
+        for a, b in itertools.pairwise(seg):
+            k = max(int(np.ceil(np.linalg.norm(b - a) / spacing_m)), 1)
+            dense.extend(a + (b - a) * (q / k) for q in range(1, k + 1))
+        dense_arr = np.array(dense)
+        keep = np.r_[True, np.linalg.norm(np.diff(dense_arr, axis=0), axis=1) > 1e-9]
+        dense_arr = dense_arr[keep]
+        if len(dense_arr) >= 2:
+            t = time_path(dense_arr, speeds[i + 1], max_acc_m_s2)
+            t_all.extend(t_all[-1] + t[1:])
+            p_all.extend(dense_arr[1:])
+            lit_all.extend([pen[i + 1]] * (len(dense_arr) - 1))
+        i = j
+    return Trajectory(t_s=np.array(t_all), pos_enu_m=np.array(p_all), light_on=np.array(lit_all))
+
+
+def load_indoor_trajectories(plan_dir: Path) -> dict[int, Trajectory]:
+    from mission.files import read_plan
+
+    if not plan_dir.is_dir():
+        raise UsageError(f"{plan_dir}: not a directory (expected the output of dronepaint plan)")
+    out: dict[int, Trajectory] = {}
+    files = sorted(plan_dir.iterdir())
+    for f in files:
+        m = TRAJ_RE.match(f.name)
+        if m:
+            out[int(m.group(1))] = read_trajectory_csv(f)
+    for f in files:
+        m = PLAN_RE.match(f.name)
+        if m and int(m.group(1)) not in out:
+            out[int(m.group(1))] = trajectory_from_plan(read_plan(f))
+    if not out:
+        raise UsageError(f"{plan_dir}: no vehicle_<id>.trajectory.csv or vehicle_<id>.plan")
+    return dict(sorted(out.items()))
+
+
+@dataclass(frozen=True)
+class CrazyflieFlyOptions:
+    box: Any = None  # mission.indoor.FlightBox; None = its default
+    mocap: str | None = None
+    mocap_bodies: tuple[str, ...] | None = None
+    broadcast_uri: str | None = None
+    land_at_end: bool = True
+    connect_timeout_s: float = 20.0
+    start_lead_s: float = 1.0
+    transit_speed_m_s: float = 0.4
+    stale_after_s: float = 0.3
+    on_lost: str = "land"
+
+
+def _deviation(track: list[tuple[float, tuple[float, float, float]]], traj: Trajectory,
+               t0: float) -> tuple[float | None, float | None]:  # fmt: skip
+    pts = [(t - t0, p) for t, p in track if 0.0 <= t - t0 <= traj.duration_s]
+    if not pts:
+        return None, None
+    tt = np.array([a for a, _ in pts]) + traj.t_s[0]
+    flown = np.array([b for _, b in pts])
+    ref = np.column_stack([np.interp(tt, traj.t_s, traj.pos_enu_m[:, k]) for k in range(3)])
+    e = np.linalg.norm(flown - ref, axis=1)
+    return float(e.mean()), float(e.max())
+
+
+async def fly_crazyflies(
+    uris: Sequence[str],
+    trajectories: dict[int, Trajectory],
+    opts: CrazyflieFlyOptions = CrazyflieFlyOptions(),
+    *,
+    mocap_connect: Callable | None = None,
+    log: Callable[[str], None] = lambda s: None,
+) -> dict:
+    """Fly `trajectories` (vehicle id → trajectory, matched to `uris` in order); a summary."""
+    from gcs_plugin.links.crazyflie import CrazyflieBroadcaster, CrazyflieLink
+    from gcs_plugin.mocap import MocapBridge, MocapReader, parse_mocap_spec
+    from mission.crazyflie_trajectory import plan_crazyflie_trajectory
+    from mission.indoor import FlightBox, IndoorLimits, check_indoor
+
+    if len(uris) > len(trajectories):
+        raise UsageError(f"{len(uris)} Crazyflies but only {len(trajectories)} trajectories")
+    ids = list(trajectories)[: len(uris)]
+    trajs = [trajectories[i] for i in ids]
+    plans = [
+        plan_crazyflie_trajectory(t, vehicle=f"vehicle {i}")
+        for i, t in zip(ids, trajs, strict=True)
+    ]
+    limits = IndoorLimits(box=opts.box or FlightBox())
+    safety = check_indoor(trajs, limits, plans=plans, vehicle_ids=ids)
+    links = [CrazyflieLink(u) for u in uris]
+    results = await asyncio.gather(*(link.connect(opts.connect_timeout_s) for link in links),
+                                   return_exceptions=True)  # fmt: skip
+    failed = {link.name: str(r) for link, r in zip(links, results, strict=True)
+              if isinstance(r, BaseException)}  # fmt: skip
+    reader = bridge = None
+    tracks: dict[str, list] = {link.name: [] for link in links}
+    recorders: list[asyncio.Task] = []
+    try:
+        if failed:
+            raise SwarmError(f"cannot connect: {failed}", results=failed)
+        if opts.mocap:
+            kind, options = parse_mocap_spec(opts.mocap)
+            kw = {} if mocap_connect is None else {"connect": mocap_connect}
+            reader = MocapReader(kind, options, **kw)
+            await reader.start(timeout_s=10.0)
+            bodies = opts.mocap_bodies or tuple(f"cf{k + 1}" for k in range(len(links)))
+            if len(bodies) != len(links):
+                raise UsageError(f"{len(bodies)} mocap bodies for {len(links)} Crazyflies")
+            by_body = dict(zip(bodies, links, strict=True))
+            bridge = MocapBridge(reader, by_body, stale_after_s=opts.stale_after_s,
+                                 on_lost=opts.on_lost)  # fmt: skip
+            bridge.start()
+        await asyncio.gather(*(link.wait_ready(10.0) for link in links))
+        log("taking off")
+        await asyncio.gather(*(link.takeoff(float(t.pos_enu_m[0, 2])) for link, t in
+                               zip(links, trajs, strict=True)))  # fmt: skip
+
+        async def to_start(link, t: Trajectory) -> None:
+            here = np.array(link.position_m())
+            d = float(np.linalg.norm(t.pos_enu_m[0] - here))
+            await link.goto_m(t.pos_enu_m[0], max(d / opts.transit_speed_m_s, 1.0))
+
+        await asyncio.gather(*(to_start(link, t) for link, t in zip(links, trajs, strict=True)))
+        log("uploading trajectories")
+        for link, plan in zip(links, plans, strict=True):
+            await link.upload_trajectory(plan)
+
+        async def record(link) -> None:
+            async for s in link.positions():
+                tracks[link.name].append((s.t_s, s.pos_enu_m))
+
+        recorders = [asyncio.create_task(record(link)) for link in links]
+        t0 = time.time() + opts.start_lead_s
+        if opts.broadcast_uri:
+            bc = CrazyflieBroadcaster(opts.broadcast_uri)
+            bc.open()
+            try:
+                await asyncio.sleep(max(t0 - time.time(), 0.0))
+                bc.start_trajectory(1)
+            finally:
+                bc.close()
+            for link in links:
+                link.mark_started(t0)
+        else:
+            await asyncio.gather(*(link.start_mission(t0) for link in links))
+        log("drawing")
+        duration = max(p.duration_s for p in plans)
+        await asyncio.gather(*(link.wait_finished(duration + 30.0) for link in links))
+        for r in recorders:
+            r.cancel()
+        if opts.land_at_end:
+            await asyncio.gather(*(link.land() for link in links))
+        vehicles = []
+        for i, link, t, p in zip(ids, links, trajs, plans, strict=True):
+            mean, mx = _deviation(tracks[link.name], t, t0)
+            vehicles.append({"id": i, "uri": link.uri, "ok": True,
+                             "fit_error_max_m": round(p.fit_error_max_m, 5),
+                             "pieces": p.n_pieces, "chunks": len(p.chunks),
+                             "duration_s": round(p.duration_s, 3),
+                             "deviation_mean_m": None if mean is None else round(mean, 4),
+                             "deviation_max_m": None if mx is None else round(mx, 4)})  # fmt: skip
+        lost = [] if bridge is None else [e.body for e in bridge.events if e.kind == "lost"]
+        return {
+            "vehicles": vehicles,
+            "safety": safety,
+            "mocap_lost": lost,
+            "synchronized_start": "broadcast" if opts.broadcast_uri else "per-link",
+        }
+    except (LinkError, SwarmError):
+        with contextlib.suppress(Exception):
+            await asyncio.gather(*(link.land() for link in links if link.is_connected),
+                                 return_exceptions=True)  # fmt: skip
+        raise
+    finally:
+        for r in recorders:
+            r.cancel()
+        if bridge is not None:
+            await bridge.stop()
+        if reader is not None:
+            reader.stop()
+        await asyncio.gather(*(link.close() for link in links), return_exceptions=True)
+
+
+def run_fly(args) -> int:
+    """The `--crazyflie` branch of `dronepaint fly`."""
+    import sys
+
+    from mission.indoor import FlightBox
+
+    uris = [u.strip() for u in args.crazyflie.split(",") if u.strip()]
+    for u in uris:
+        if not (u.startswith("radio://") or u.startswith("udp://")):
+            raise UsageError(f"--crazyflie: {u!r} is not a radio:// or udp:// URI")
+    if not uris:
+        raise UsageError("--crazyflie: no URI given")
+    box = FlightBox.parse(args.box) if getattr(args, "box", None) else None
+    bodies = tuple(args.mocap_bodies.split(",")) if getattr(args, "mocap_bodies", None) else None
+    opts = CrazyflieFlyOptions(box=box, mocap=getattr(args, "mocap", None), mocap_bodies=bodies,
+                               broadcast_uri=getattr(args, "cf_broadcast", None),
+                               land_at_end=not getattr(args, "no_land", False))  # fmt: skip
+    trajectories = load_indoor_trajectories(Path(args.plan_dir))
+    try:
+        summary = asyncio.run(fly_crazyflies(uris, trajectories, opts,
+                                             log=lambda s: print(s, file=sys.stderr)))  # fmt: skip
+    except PlanError as exc:
+        # `except DronePaintError` in main cannot catch PlanError: `except` ignores ABC
+        # virtual subclasses. A plan that fails its checks is bad input (exit 2).
+        raise UsageError(f"{type(exc).__name__}: {exc}") from exc
+    log_dir = Path(args.log or args.plan_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    (log_dir / "fly_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    for v in summary["vehicles"]:
+        dev = v["deviation_mean_m"]
+        print(f"vehicle {v['id']} ({v['uri']}): {v['pieces']} poly7 pieces, fit ≤ "
+              f"{v['fit_error_max_m'] * 100:.2f} cm"
+              + (f", flown deviation mean {dev:.3f} m max {v['deviation_max_m']:.3f} m"
+                 if dev is not None else ""))  # fmt: skip
+    print(f"summary in {log_dir / 'fly_summary.json'}")
+    return 0
