@@ -26,7 +26,8 @@ unless the caller sets it in `params`.
 
 Faults (see sim_harness.faults) apply per vehicle: link faults in the transport, GPS loss and
 battery drops at their vehicle times through the autopilot, mission rejection in the mission
-protocol. Flight logs go to `log_dir/vehicle_<id>.csv` (flushed on stop).
+protocol. `fleet.vehicles[i].set_faults(VehicleFaults(...))` changes them while running.
+Flight logs go to `log_dir/vehicle_<id>.csv` (flushed on stop).
 """
 
 from __future__ import annotations
@@ -80,10 +81,27 @@ class SimVehicle:
     autopilot: Any
     endpoint: VehicleEndpoint
     faults: VehicleFaults
+    link_filter: LinkFaultFilter | None = None
     transport: VehicleTransport | None = None
     log: FlightLog | None = None
     _gps_lost: bool = False
     _battery_done: bool = False
+
+    def set_faults(self, faults: VehicleFaults) -> None:
+        """Replace this vehicle's faults while it runs (times stay vehicle times since start).
+
+        Link faults apply to the next datagram; a GPS loss that the new faults no longer
+        contain ends (GPS restored); a battery drop already applied stays applied.
+        """
+        self.faults = faults
+        if self.link_filter is not None:
+            self.link_filter.faults = faults
+        self.endpoint.missions.reject = faults.reject_mission
+        if self._gps_lost and faults.gps_loss_at_s is None:
+            self.autopilot.inject_gps_loss(False)
+            self._gps_lost = False
+        if faults.battery_frac is not None:
+            self._battery_done = False
 
     def apply_timed_faults(self) -> None:
         t = self.autopilot.t_s
@@ -170,7 +188,7 @@ class Fleet:
                 unix_time_at_start_s=self._unix0, telemetry_hz=telemetry_hz,
                 reject_mission=vf.reject_mission,
             )
-            vehicle._link_rng = np.random.default_rng(seeds[2 * i + 1])  # type: ignore[attr-defined]
+            vehicle.link_filter = LinkFaultFilter(vf, np.random.default_rng(seeds[2 * i + 1]))
             if self.log_dir is not None:
                 vehicle.log = FlightLog(self.log_dir / f"vehicle_{sysid}.csv", log_period_s)
             self.vehicles.append(vehicle)
@@ -213,7 +231,7 @@ class Fleet:
                 targets,
                 self._receiver(v),
                 lambda ap=v.autopilot: ap.t_s,
-                LinkFaultFilter(v.faults, v._link_rng),  # type: ignore[attr-defined]
+                v.link_filter,
                 bind=(self.host, 0),
             )
         self._task = asyncio.get_running_loop().create_task(self._run(), name="sim-fleet")

@@ -7,6 +7,7 @@ import asyncio
 
 import pytest
 
+from sim_harness.faults import VehicleFaults
 from sim_harness.fleet import Fleet
 from tests.conftest import free_udp_ports
 from tests.sim_harness.endpoint_helpers import M, MavutilGcs
@@ -75,3 +76,28 @@ def test_gps_loss_battery_drop_and_silence_show_on_the_link() -> None:
     finally:
         for c in gcs:
             c.close()
+
+
+def test_faults_can_change_while_running() -> None:
+    (port,) = free_udp_ports(1)
+    g = MavutilGcs(port)
+
+    async def body() -> None:
+        async with Fleet(1, ports=[port], speedup=4.0) as fleet:
+            v = fleet.vehicles[0]
+            await asyncio.to_thread(g.wait_heartbeat)
+            v.set_faults(VehicleFaults(silent_at_s=0.0, reject_mission=True))
+            await asyncio.to_thread(g.recv, "NO_SUCH_MESSAGE", 0.3)  # drain datagrams in flight
+            assert await asyncio.to_thread(g.recv, None, 1.0) is None
+            v.set_faults(VehicleFaults(reject_mission=True))
+            assert await asyncio.to_thread(g.wait_heartbeat, 5.0) is not None
+            result, _ = await asyncio.to_thread(g.upload, [])
+            assert result == M.MAV_MISSION_DENIED
+            v.set_faults(VehicleFaults())
+            result, _ = await asyncio.to_thread(g.upload, [])
+            assert result == M.MAV_MISSION_ACCEPTED
+
+    try:
+        asyncio.run(body())
+    finally:
+        g.close()
