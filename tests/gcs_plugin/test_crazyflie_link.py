@@ -120,3 +120,51 @@ def test_link_refusals_and_connect_timeout():
                 await link.close()
 
     asyncio.run(run())
+
+
+def test_long_trajectory_flies_in_chunks_uploaded_during_flight():
+    """Five chunks of 3 pieces: chunks 2..4 are written into the memory half just flown."""
+    (port,) = free_udp_ports(1)
+    theta = np.linspace(0, 2 * np.pi, 120)
+    p = np.column_stack([0.4 * np.cos(theta) - 0.4, np.zeros(120), 1.0 + 0.4 * np.sin(theta)])
+    from mission.model import Trajectory
+    from mission.timing import time_path
+
+    traj = Trajectory(t_s=time_path(p, 0.6, 2.0), pos_enu_m=p, light_on=np.ones(120, bool))
+    plan = plan_crazyflie_trajectory(traj, max_pieces_per_chunk=3, initial_piece_s=0.4)
+    assert len(plan.chunks) >= 5
+
+    async def run(srv):
+        link = CrazyflieLink(srv.uris[0])
+        await link.connect(10)
+        try:
+            await link.wait_ready(5)
+            await link.takeoff(1.0)
+            progress = []
+
+            async def watch():
+                async for m in link.mission_progress():
+                    progress.append(m.current)
+
+            w = asyncio.create_task(watch())
+            await link.upload_trajectory(plan)
+            await link.start_mission(time.time() + 0.1)
+            await link.wait_finished(plan.duration_s + 10)
+            await asyncio.sleep(0.05)
+            w.cancel()
+            assert progress[-1] == plan.n_pieces and len(progress) == len(plan.chunks) + 1
+            await link.land()
+        finally:
+            await link.close()
+
+    with CrazyflieSimServer([port]) as srv:
+        asyncio.run(run(srv))
+        v = srv.vehicles[0]
+    starts = [e for e in v.events if e.kind == "start_trajectory"]
+    assert [e.detail["id"] for e in starts] == [1 + k % 2 for k in range(len(plan.chunks))]
+    t_start = starts[0].t_s
+    tr = np.array(v.track)
+    sel = (tr[:, 0] >= t_start) & (tr[:, 0] <= t_start + plan.duration_s)
+    ref = plan.position_m(tr[sel, 0] - t_start + plan.t0_s)
+    err = np.linalg.norm(tr[sel, 1:] - ref, axis=1)
+    assert err.max() < 0.05  # no jump where one chunk hands over to the next
