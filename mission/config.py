@@ -71,6 +71,8 @@ class PlanConfig:
     base_alt_m: ENU up of the canvas bottom edge, metres above the origin.
     speed_m_s: cruise speed along strokes; transition_speed_m_s: pen-up moves (None = same).
     spacing_m: resampling spacing of the trajectory (equidistant along arc length).
+    jitter_step_m: pen dead-band before resampling: canvas points closer than this to the
+        previous kept one are dropped (tracking noise while the hand is nearly still).
     max_acc_m_s2: acceleration the timing may use (along path and lateral, combined).
     smoothing_alpha / smoothing_beta: g-h (alpha-beta) gains; alpha 0.7 as in the paper, beta by
         default the Benedict-Bordner value alpha^2 / (2 - alpha).
@@ -97,6 +99,7 @@ class PlanConfig:
     speed_m_s: float = 1.0
     transition_speed_m_s: float | None = None
     spacing_m: float = 0.05
+    jitter_step_m: float = 0.03
     max_acc_m_s2: float = 1.5
     smoothing_alpha: float = 0.7
     smoothing_beta: float | None = None

@@ -67,6 +67,9 @@ def _finite(where: str, name: str, a: np.ndarray) -> None:
         raise DrawingError(f"{where}, point {int(bad[0])}: {name} is not finite")
 
 
+_CHUNK = 256
+
+
 def _point_segment_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance of every point p (N, 2) to every segment a→b (M, 2): (N, M)."""
     ab = b - a
@@ -91,7 +94,11 @@ def erase(drawing: Drawing, eraser_px: np.ndarray, radius_px: float) -> Drawing:
         e = np.vstack([e, e])
     kept: list[Stroke] = []
     for s in drawing.strokes:
-        d = _point_segment_dist(s.points_px, e[:-1], e[1:]).min(axis=1)
+        d = np.full(len(s), np.inf)
+        for c in range(0, len(e) - 1, _CHUNK):  # bounded memory: N × _CHUNK distances
+            seg = slice(c, min(c + _CHUNK, len(e) - 1))
+            a, b = e[:-1][seg], e[1:][seg]
+            d = np.minimum(d, _point_segment_dist(s.points_px, a, b).min(axis=1))
         keep = d > radius_px
         if keep.all():
             kept.append(s)

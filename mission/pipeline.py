@@ -1,6 +1,7 @@
 """The single-vehicle pipeline, from a drawing to checked per-vehicle missions.
 
-    stroke (px) → smoothing (px, real t_s) → canvas metres (+ depth) → resample (spacing_m)
+    stroke (px) → smoothing (px, real t_s) → canvas metres (+ depth) → pen dead-band
+    (jitter_step_m) → resample (spacing_m)
     → ENU → timing → Trajectory (light on along strokes, off on pen-up transitions)
     ── seam: formation / deconfliction work on list[Trajectory] here ──
     → waypoints → items (budgeted to the item limit) → safety checks → VehicleMission
@@ -27,7 +28,7 @@ from mission.errors import DrawingError, PlanError
 from mission.items import fence_items
 from mission.model import Drawing, GeoPoint, Stroke, Trajectory, VehicleMission
 from mission.px4_tuning import px4_params_for, speed_capped_legs
-from mission.resample import resample_equidistant
+from mission.resample import drop_jitter, resample_equidistant
 from mission.safety import check_mission
 from mission.simplify import fit_item_budget
 from mission.smoothing import alpha_beta_smooth
@@ -63,6 +64,7 @@ def stroke_path(stroke: Stroke, image_size_px: tuple[int, int], cfg: PlanConfig,
     xy = pixels_to_canvas(sm, image_size_px, cfg.canvas_width_m)
     z = depth_to_canvas_z(depth, len(xy), cfg.depth_range_m, cfg.depth_span_m)
     canvas = np.column_stack([xy, z])
+    canvas = canvas[drop_jitter(canvas, cfg.jitter_step_m)]
     try:
         res, _ = resample_equidistant(canvas, cfg.spacing_m)
     except DrawingError as exc:
@@ -109,6 +111,7 @@ def trajectory_from_paths(paths: Sequence[StrokePath], cfg: PlanConfig,
             if gap > 1e-9:
                 n = max(1, int(np.ceil(gap / cfg.spacing_m)))
                 line = prev_end + np.linspace(0.0, 1.0, n + 1)[:, None] * (start - prev_end)
+                line[-1] = start  # exactly, so that a hold there is a zero-length segment
                 add(line, cfg.pen_up_speed_m_s, False, path.color_rgb)
         elif cfg.pen_hold_s > 0:
             t_parts.append(np.array([t_end]))

@@ -8,6 +8,8 @@ by at most spacing/2).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mission.errors import DrawingError
@@ -51,3 +53,31 @@ def resample_equidistant(points: np.ndarray, spacing_m: float,
         else:
             ex = np.column_stack([np.interp(s_new, s_u, e[:, k]) for k in range(e.shape[1])])
     return out, ex
+
+
+def drop_jitter(points: np.ndarray, min_step_m: float) -> np.ndarray:
+    """Indices of the points that moved at least `min_step_m` from the previous kept one.
+
+    A pen dead-band applied before arc-length resampling: where the hand barely moves (the
+    start and end of a stroke), tracking noise would otherwise add zig-zag arc length and the
+    resampled path would get kinks a multirotor must crawl through. The first and last points
+    are always kept (the last replaces the previous kept point if it is closer than the step).
+    """
+    p = np.asarray(points, dtype=float)
+    if len(p) < 2:
+        return np.arange(len(p))
+    pts = p.tolist()
+    keep = [0]
+    last = pts[0]
+    for i in range(1, len(pts)):
+        if math.dist(pts[i], last) >= min_step_m:
+            keep.append(i)
+            last = pts[i]
+    end = len(pts) - 1
+    if keep[-1] != end:
+        if len(keep) > 1 and math.dist(pts[end], pts[keep[-2]]) >= min_step_m \
+                and math.dist(pts[end], pts[keep[-1]]) < min_step_m:
+            keep[-1] = end
+        else:
+            keep.append(end)
+    return np.asarray(keep, dtype=np.int64)

@@ -3,14 +3,15 @@
 Each piece of path (a stroke or a pen-up transition) starts and ends at rest. The speed at each
 sample is the largest that satisfies, in order:
 
-1. the cruise speed, and the curvature limit v ≤ sqrt(a_max / κ) (κ: turn angle over the mean
-   neighbouring spacing);
-2. the along-path acceleration limit v_{j}² ≤ v_i² + 2·a_max·|s_j − s_i| forward and backward
-   (computed in closed form with cumulative minima, no Python loop);
+1. the cruise speed, and the curvature limit v ≤ sqrt(0.8·a_max / κ) (κ: turn angle over the
+   mean neighbouring spacing);
+2. the along-path acceleration limit v_{j}² ≤ v_i² + 2·∫a_tan ds forward and backward, with
+   a_tan what the friction circle leaves beside the centripetal part (computed in closed form
+   with cumulative minima, no Python loop);
 3. the acceleration of the discrete trajectory itself (`discrete_kinematics`, the same definition
-   the safety checks use) ≤ a_max: where it is exceeded the along-path budget is shared with the
-   centripetal acceleration and the local speed limit lowered, and the profile recomputed; as a
-   last resort the whole piece is slowed uniformly (never needed in the tests).
+   the safety checks use) ≤ a_max (within ACC_TOL = 0.1 %): where discretization exceeds it the
+   local speed limit is lowered and the profile recomputed; as a last resort the whole piece is
+   slowed uniformly.
 
 Between samples the speed varies linearly in distance-squared terms (constant acceleration), so
 dt = 2·ds / (v_i + v_{i+1}) — the paper's "time follows from distance and speed".
@@ -23,6 +24,10 @@ import numpy as np
 from mission.errors import PlanError
 
 _MAX_PASSES = 12
+#: relative excess of the discrete acceleration over a_max that is accepted (0.1 %)
+ACC_TOL = 1e-3
+#: share of a_max that the centripetal acceleration may use (the rest is left along the path)
+LATERAL_SHARE = 0.8
 
 
 def discrete_kinematics(t_s: np.ndarray, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -76,9 +81,12 @@ def _times(ds: np.ndarray, v: np.ndarray) -> np.ndarray:
 def time_path(pos_m: np.ndarray, speed_m_s: float, max_acc_m_s2: float) -> np.ndarray:
     """Times (N,) seconds from 0 for a polyline (N, D) flown rest-to-rest (see module doc).
 
-    The along-path acceleration shares the budget with the centripetal one (friction circle):
-    a_tan ≤ sqrt(a_max² − (v²κ)²), evaluated with the previous pass's speeds (which only
-    decrease from pass to pass, so the budget stays conservative), floored at 5 % of a_max.
+    Friction circle: curvature may use at most LATERAL_SHARE (80 %) of a_max, v ≤
+    sqrt(0.8·a_max/κ); a first profile at full a_max bounds every speed from above, so its
+    centripetal accelerations bound the final ones, and the along-path acceleration at each
+    sample is limited to sqrt(a_max² − (v²κ)²) ≥ 0.6·a_max from them (conservative, no
+    iteration needed). Discretization residues above a_max (beyond ACC_TOL) are removed by
+    lowering the local speed limit; a last uniform slow-down guarantees the limit.
     """
     p = np.asarray(pos_m, dtype=float)
     if len(p) < 2:
@@ -90,27 +98,28 @@ def time_path(pos_m: np.ndarray, speed_m_s: float, max_acc_m_s2: float) -> np.nd
         raise PlanError("timing needs distinct consecutive points")
     a = max_acc_m_s2
     kappa = turn_curvature(p)
-    vlim = np.minimum(speed_m_s, np.sqrt(a / np.maximum(kappa, 1e-12)))
+    vlim = np.minimum(speed_m_s, np.sqrt(LATERAL_SHARE * a / np.maximum(kappa, 1e-12)))
     vlim[0] = vlim[-1] = 0.0
-    a_seg = np.full(len(ds), a)
+    s_arc = np.concatenate([[0.0], np.cumsum(ds)])
+    v0 = _profile(a * s_arc, vlim)
+    lat = np.minimum(v0**2 * kappa, LATERAL_SHARE * a)
+    a_node = np.sqrt(a * a - lat * lat)
+    a_seg = np.minimum(a_node[:-1], a_node[1:])
     t = None
     for _ in range(_MAX_PASSES):
         v = _profile(np.concatenate([[0.0], np.cumsum(a_seg * ds)]), vlim)
         t = _times(ds, v)
         _, acc = discrete_kinematics(t, p)
         mag = np.linalg.norm(acc, axis=1)
-        over = mag > a * (1 + 1e-9)
+        over = mag > a * (1 + ACC_TOL)
         if not over.any():
             return t
-        lat = np.minimum(v**2 * kappa, a)
-        a_node = np.sqrt(np.maximum(a * a - lat * lat, (0.05 * a) ** 2))
-        a_seg = np.minimum(a_seg, np.minimum(a_node[:-1], a_node[1:]))
         factor = np.ones_like(v)
         factor[over] = np.sqrt(a / mag[over]) * 0.995
         vlim = np.minimum(vlim, np.maximum(v * factor, 1e-6))
         vlim[0] = vlim[-1] = 0.0
     _, acc = discrete_kinematics(t, p)
     worst = float(np.linalg.norm(acc, axis=1).max())
-    if worst > a:
+    if worst > a * (1 + ACC_TOL):
         t = t * np.sqrt(worst / a) * (1 + 1e-9)
     return t

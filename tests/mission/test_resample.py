@@ -51,3 +51,20 @@ def test_extra_columns_ride_along():
 def test_zero_length_is_an_error():
     with pytest.raises(DrawingError, match="zero length"):
         resample_equidistant(np.ones((5, 2)), 0.1)
+
+
+def test_drop_jitter_removes_noise_of_a_still_hand_and_keeps_the_ends():
+    from mission.resample import drop_jitter
+    from mission.timing import turn_curvature
+    rng = np.random.default_rng(3)
+    still = np.array([0.0, 0.0]) + rng.normal(0, 0.01, (30, 2))  # 1 cm tracking noise
+    move = np.column_stack([np.linspace(0, 2, 100), np.zeros(100)])
+    p = np.vstack([still, move])
+    k = drop_jitter(p, 0.03)
+    assert k[0] == 0 and k[-1] == len(p) - 1
+    kept = p[k]
+    assert np.linalg.norm(np.diff(kept, axis=0), axis=1)[:-1].min() >= 0.03
+    raw, _ = resample_equidistant(p, 0.05)
+    clean, _ = resample_equidistant(kept, 0.05)
+    assert turn_curvature(clean).max() < turn_curvature(raw).max()
+    assert drop_jitter(p[:1], 0.03).tolist() == [0]
