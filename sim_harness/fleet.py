@@ -7,7 +7,9 @@
 
 Vehicle i (0-based) has system id i + 1 and sends to 127.0.0.1:ports[i] (default
 `base_port + i`, base_port 14540 as PX4 SITL) and, if `gcs_port` is given, also to
-127.0.0.1:gcs_port. Homes lie on a square grid, `spacing_m` apart, east then north of `origin`
+127.0.0.1:gcs_port. It sends from an ephemeral local port, or from `vehicle_ports[i]` if given
+(PX4 SITL binds 14580 + i), so that a client may also talk first (`udpout://`).
+Homes lie on a square grid, `spacing_m` apart, east then north of `origin`
 (lat, lon, alt AMSL; default PX4's 47.397742, 8.545594, 488 m).
 
 Time. One task steps every vehicle with a fixed physics step `dt_s` (default 1/100 s: PX4's
@@ -125,6 +127,7 @@ class Fleet:
         spacing_m: float = 5.0,
         base_port: int = DEFAULT_BASE_PORT,
         ports: list[int] | None = None,
+        vehicle_ports: list[int] | None = None,
         gcs_port: int | None = None,
         host: str = "127.0.0.1",
         speedup: float = 1.0,
@@ -154,6 +157,9 @@ class Fleet:
         self.ports = list(ports)
         if any(not 0 < p < 65536 for p in self.ports):
             raise SimConfigError(f"UDP ports must be in 1..65535, got {self.ports}")
+        if vehicle_ports is not None and len(vehicle_ports) != n_vehicles:
+            raise SimConfigError(f"{len(vehicle_ports)} vehicle ports for {n_vehicles} vehicles")
+        self.vehicle_ports = list(vehicle_ports) if vehicle_ports is not None else None
         self.gcs_port = gcs_port
         self.host = host
         self.speedup = float(speedup)
@@ -232,7 +238,7 @@ class Fleet:
                 self._receiver(v),
                 lambda ap=v.autopilot: ap.t_s,
                 v.link_filter,
-                bind=(self.host, 0),
+                bind=(self.host, self.vehicle_ports[v.index] if self.vehicle_ports else 0),
             )
         self._task = asyncio.get_running_loop().create_task(self._run(), name="sim-fleet")
 

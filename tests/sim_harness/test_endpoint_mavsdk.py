@@ -34,7 +34,7 @@ SPEEDUP = 8.0
 ALT_M = 8.0
 # Largest allowed distance of the logged path (in mission mode) from the planned polyline:
 # the vertical climb over home to the first waypoint's altitude, then waypoint to waypoint.
-TOLERANCE_M = 1.5
+TOLERANCE_M = 1.0  # measured: 0.40 m (2 m/s, fly-through, acceptance radius 0.5 m)
 
 
 async def _first(agen, pred=lambda _v: True, timeout_s: float = 30.0):
@@ -149,6 +149,7 @@ async def _flight(tmp_path: Path) -> None:
             np.array([float(r["east_m"]), float(r["north_m"]), float(r["up_m"])]), poly)
         for r in in_mission
     )
+    print(f"worst distance of the flown path from the mission polyline: {worst:.3f} m")
     assert worst < TOLERANCE_M, f"flown path left the mission polyline by {worst:.2f} m"
     assert any(r["mode"] == "AUTO_RTL" for r in rows)
     assert rows[-1]["armed"] == "0"

@@ -1,5 +1,6 @@
 """Real MAVSDK actions against two simulated vehicles at once: takeoff, goto (DO_REPOSITION),
-hold, land, flight modes as MAVSDK decodes PX4's custom modes, a 50 Hz position rate request
+hold, land, flight modes as MAVSDK decodes PX4's custom modes, geofence and rally points
+through mission_raw, a 50 Hz position rate request
 (MAV_CMD_SET_MESSAGE_INTERVAL) met in vehicle time, GPS-like unix time."""
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ import time
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mission_raw import MissionItem as RawItem
+from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 from sim_harness.fleet import Fleet
@@ -64,6 +67,23 @@ async def _fly(fleet: Fleet, index: int, system) -> None:
     assert ap.alt_rel_home_m < 0.2
 
 
+async def _fence_and_rally(fleet: Fleet, system) -> None:
+    """mission_raw geofence (a 200 m square around home) and one rally point, up and down."""
+    lat0, lon0, _ = fleet.vehicles[1].autopilot.home
+    corners = [(-1e-3, -1.5e-3), (1e-3, -1.5e-3), (1e-3, 1.5e-3), (-1e-3, 1.5e-3)]
+    fence = [RawItem(i, 5, 5001, 0, 1, 4.0, 0.0, 0.0, 0.0, round((lat0 + a) * 1e7),
+                     round((lon0 + b) * 1e7), 0.0, 1) for i, (a, b) in enumerate(corners)]
+    raw = MissionRawAsync(system)
+    await raw.upload_geofence(fence)
+    got = await raw.download_geofence()
+    assert [(g.x, g.y, g.command) for g in got] == [(f.x, f.y, 5001) for f in fence]
+    rally = [RawItem(0, 6, 5100, 0, 1, 0.0, 0.0, 0.0, 0.0, round(lat0 * 1e7),
+                     round((lon0 + 1e-4) * 1e7), 10.0, 2)]
+    await raw.upload_rally_points(rally)
+    assert [r.y for r in await raw.download_rallypoints()] == [rally[0].y]
+    assert len(fleet.vehicles[1].autopilot.get_items(1)) == 4
+
+
 def test_two_vehicles_take_off_goto_hold_land() -> None:
     async def body() -> None:
         ports = free_udp_ports(2)
@@ -89,6 +109,7 @@ def test_two_vehicles_take_off_goto_hold_land() -> None:
                 assert count / (fleet.t_s - t0) == pytest.approx(50.0, rel=0.15)
                 epoch_us = await _first(tel.subscribe_unix_epoch_time(), timeout_s=10)
                 assert abs(epoch_us / 1e6 - time.time()) < 3600  # GPS-like, not boot time
+                await _fence_and_rally(fleet, s2)
                 await asyncio.gather(_fly(fleet, 0, s1), _fly(fleet, 1, s2))
             finally:
                 m1.destroy()

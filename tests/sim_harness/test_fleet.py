@@ -100,3 +100,23 @@ def test_as_fast_as_possible_runs_ahead_of_wall_time() -> None:
 
     # Vehicle time outruns wall time (a property, not a timing bound: any factor > 1).
     assert asyncio.run(body()) > 1.0
+
+
+def test_client_may_talk_first_to_a_fixed_vehicle_port() -> None:
+    """Like PX4 SITL's 14580+i: the vehicle learns a peer from its first datagram."""
+    from pymavlink import mavutil
+
+    target, vport = free_udp_ports(2)
+
+    async def body() -> None:
+        async with Fleet(1, ports=[target], vehicle_ports=[vport], speedup=2.0):
+            conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{vport}", source_system=250)
+            try:
+                conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+                hb = await asyncio.to_thread(conn.recv_match, type="HEARTBEAT", blocking=True,
+                                             timeout=5.0)
+                assert hb is not None and hb.get_srcSystem() == 1
+            finally:
+                conn.close()
+
+    asyncio.run(body())
