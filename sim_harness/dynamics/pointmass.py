@@ -38,6 +38,14 @@ class PointMass:
         self._td = 0.0  # actual specific thrust (NED), 0 when motors off
         self._wn = self._we = self._wd = 0.0
 
+    def place(self, n_m: float, e_m: float, d_m: float, *, hovering: bool = True) -> None:
+        """Put the body at rest at NED (n, e, d); `hovering` starts with hover thrust."""
+        self.pn, self.pe, self.pd = float(n_m), float(e_m), min(float(d_m), 0.0)
+        self.vn = self.ve = self.vd = 0.0
+        self.on_ground = self.pd >= 0.0 and not hovering
+        self._tn = self._te = 0.0
+        self._td = -G_M_S2 if hovering else 0.0
+
     def set_wind(self, wind_ned_m_s: tuple[float, float, float]) -> None:
         self._wn, self._we, self._wd = (float(w) for w in wind_ned_m_s)
 
