@@ -119,7 +119,7 @@ POSES: dict[str, HandPose] = {
     "rock": _pose({"index": replace(_S, splay_deg=8), "middle": _C, "ring": _C,
                    "pinky": replace(_S, splay_deg=-14)}, THUMB_ACROSS),
     "thumbs up": _pose({f: FingerPose(70.0, 100.0, 50.0) for f in _FINGERS}, THUMB_UP,
-                       roll_deg=-90.0, yaw_deg=-20.0),
+                       roll_deg=90.0, yaw_deg=-20.0),
 }
 # "none": poses that are none of the eight (a fist, "call", a relaxed half-closed hand).
 NONE_POSES: tuple[HandPose, ...] = (
@@ -201,7 +201,7 @@ class SynthConfig:
     hand_scale: float = 1.0
     angle_jitter_deg: float = 4.0
     tremor_m: float = 0.0006
-    sway_m: float = 0.002
+    sway_m: float = 0.003
     tracker_noise_m: float = 0.0008
 
     def __post_init__(self) -> None:
@@ -279,6 +279,7 @@ class HandSynthesizer:
         if cfg.handedness == "Left":
             pts[:, 0] *= -1.0
         pts = pts @ _rot(pose.roll_deg, pose.yaw_deg, 10.0).T
+        ref = pts[anchor].copy()  # the noise-free anchor goes to anchor_px; noise moves the pen
         # tremor moves the fingers (more at the tips), sway the whole hand
         t = float(t_s)
         tremor = cfg.tremor_m * np.sin(2 * np.pi * self._tremor_hz * t + self._tremor_phase)
@@ -286,12 +287,12 @@ class HandSynthesizer:
         reach = np.linalg.norm(pts - pts[0], axis=1, keepdims=True) / 0.18
         pts = pts + reach * tremor + sway
         pts = pts + self.rng.normal(0, cfg.tracker_noise_m, size=pts.shape)
-        # place: anchor at the requested pixel and depth (camera looks along -z of this frame)
+        # place: the anchor at the requested pixel and depth (the camera looks along -z)
         f = cfg.focal_px
         w, h = cfg.image_size_px
-        z_cam = depth_m - (pts[:, 2] - pts[anchor, 2])  # distance of each landmark
-        x_img = pts[:, 0] - pts[anchor, 0]
-        y_img = pts[:, 1] - pts[anchor, 1]
+        z_cam = depth_m - (pts[:, 2] - ref[2])  # distance of each landmark
+        x_img = pts[:, 0] - ref[0]
+        y_img = pts[:, 1] - ref[1]
         # A camera facing the operator sees the thumb side (+x) of a right hand held palm-forward
         # on the image's right; a selfie (mirrored) view shows it on the left.
         sign = -1.0 if cfg.mirrored else 1.0

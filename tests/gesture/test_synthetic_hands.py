@@ -18,7 +18,7 @@ N_PER_GESTURE = 30
 def real_hands(request):
     from tests.conftest import SHARED_DATA
     ls, _ = read_shared_data(SHARED_DATA / "gestures")
-    cp, _ = canonical_points(ls.points)
+    cp = canonical_points(ls.points)[0]
     return cp[..., :2].reshape(len(ls), -1), ls.labels
 
 
@@ -35,7 +35,7 @@ def test_real_hands_nearest_to_synthetic_ones_share_the_gesture(real_hands, gest
     xy, labels = real_hands
     hits = 0
     for h in synth_batch(gesture, seed=7):
-        c, _ = canonical_points(h.landmarks_px())
+        c = canonical_points(h.landmarks_px())[0]
         d = np.linalg.norm(xy - c[0, :, :2].reshape(-1), axis=1)
         nn = labels[np.argpartition(d, 15)[:15]]
         vals, counts = np.unique(nn, return_counts=True)
@@ -86,3 +86,26 @@ def test_bad_input_is_a_typed_error():
         syn.hand("one", (1, 1), 0.0, 0.0)
     with pytest.raises(ConfigError, match="hfov_deg"):
         SynthConfig(hfov_deg=5)
+
+
+@pytest.mark.parametrize("gesture", GESTURES)
+def test_the_real_trained_classifier_recognizes_synthetic_hands(gesture):
+    from gesture.classifier import GestureClassifier
+
+    clf = GestureClassifier.load_default()
+    hands = synth_batch(gesture, seed=11)
+    probs = clf.probs_from_points(np.array([h.landmarks_px() for h in hands]))
+    got = np.array(clf.classes)[probs.argmax(axis=1)]
+    need = 0.8 if gesture == "none" else 0.95
+    vals, counts = np.unique(got, return_counts=True)
+    assert (got == gesture).mean() >= need, dict(zip(vals, counts, strict=True))
+    if gesture != "none":  # confident enough for the recognizer's enter threshold (0.85)
+        assert np.median(probs.max(axis=1)) >= 0.85
+
+
+def test_the_pen_itself_trembles_around_the_path():
+    syn = HandSynthesizer(np.random.default_rng(8))
+    tips = np.array([syn.hand("one", (300.0, 200.0), 0.5, k / 30).landmarks_px()[8, :2]
+                     for k in range(120)])
+    err = np.linalg.norm(tips - [300.0, 200.0], axis=1)
+    assert 0.3 < err.mean() < 6.0  # pixels: a steady human fingertip, not a plotter

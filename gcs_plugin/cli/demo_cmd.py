@@ -1,0 +1,74 @@
+"""`dronepaint demo [--vehicles N] [--out DIR]`: the whole system, no hardware, no camera.
+
+A virtual operator (synthesized hands) takes off, traces a square, a circle and a triangle, erases
+a slip, confirms and lands; the real classifier, recognizer, session, planner and MAVSDK links fly
+it on an in-process simulated fleet. Writes DIR/report.json, DIR/report.png and the session
+journal, and prints the paper's Table-1 figures per shape.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+from pathlib import Path
+
+from gcs_plugin.errors import UsageError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("demo", help="run the end-to-end demo on simulated drones",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--vehicles", type=int, default=3, metavar="N",
+                   help="simulated vehicles (default 3)")
+    p.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR",
+                   help="output folder (default out/demo)")
+    p.add_argument("--shapes", default="square,circle,triangle",
+                   help="comma-separated targets to trace (default square,circle,triangle)")
+    p.add_argument("--speed", type=float, default=1.0, metavar="M_S",
+                   help="painting speed (default 1 m/s)")
+    p.add_argument("--no-slip", action="store_true", help="do not draw and erase a slip")
+    p.add_argument("--seed", type=int, default=7, help="seed of the virtual operator")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from gcs_plugin.demo import DemoConfig, run_demo, table_rows
+
+    if args.vehicles < 1 or args.vehicles > 50:
+        raise UsageError(f"--vehicles must be 1..50, got {args.vehicles}")
+    if not args.speed > 0:
+        raise UsageError(f"--speed must be > 0, got {args.speed}")
+    shapes = tuple(s.strip() for s in args.shapes.split(",") if s.strip())
+    cfg = DemoConfig(vehicles=args.vehicles, shapes=shapes, speed_m_s=args.speed,
+                     slip=not args.no_slip, seed=args.seed)
+    err = Console(stderr=True)
+    t0 = time.monotonic()
+
+    def log(msg: str) -> None:
+        err.print(f"[dim]{time.monotonic() - t0:6.1f} s[/dim] {msg}")
+
+    result = asyncio.run(run_demo(cfg, args.out, log))
+    rep = result.report
+    table = Table(title=f"DronePaint demo: {cfg.vehicles} vehicle(s), offboard at "
+                        f"{cfg.speed_m_s:g} m/s (errors in cm, times in s)")
+    for col in ("shape", "drawn max", "drawn mean", "drawn RMSE", "draw time",
+                "flown max", "flown mean", "flown RMSE", "flight time"):
+        table.add_column(col, justify="right")
+    for row in table_rows(rep):
+        table.add_row(*row)
+    Console(file=sys.stdout).print(table)
+    print(f"report: {args.out / 'report.json'}, {args.out / 'report.png'}; "
+          f"journal: {args.out / 'session.jsonl'}; {rep['wall_time_s']:.0f} s")
+    print(json.dumps({"shapes": {k: {"drawn_mean_cm": v["drawn_vs_target"]["mean_cm"],
+                                     "flown_mean_cm": (v["flown_vs_processed"] or {}).get(
+                                         "mean_cm")}
+                                 for k, v in rep["shapes"].items()},
+                      "wall_time_s": rep["wall_time_s"]}))
+    return 0

@@ -1,0 +1,533 @@
+"""The live loop: frames → tracker → classifier → recognizer → session → planner → swarm.
+
+Three parts, each usable alone:
+
+- `Perception`: one hand (or none) per frame → `GestureReading` and debounced operator commands
+  (the gesture package's classifier and `CommandRecognizer`).
+- `SwarmExecutor`: carries out the session's effects on real vehicle links — take off (arm, climb
+  to `takeoff_alt_m` above home), plan and fly a confirmed drawing, hold / land / return all, live
+  following — and reports back to the session (`planning_started`, `plan_ready`, `plan_failed`,
+  `vehicle_result`, `flight_finished`, `landed`). Painting flies in offboard mode with velocity
+  and acceleration feed-forward (`mission.setpoints`, `gcs_plugin.execution.OffboardStreamer`), the
+  most precise of the two modes measured on PX4 (DESIGN.md); every drone first climbs or descends
+  from its hover point to its trajectory's start (light off, rest to rest), then all start at one
+  agreed instant.
+- `LiveLoop`: feeds commands into the session (from perception and from the console's buttons and
+  mouse), runs the effects one after the other in a worker task — hold, land and return cancel a
+  flight in progress — and keeps the console model up to date.
+
+Planning: the mission pipeline (`mission.pipeline.trajectories_for_drawing`: alpha-beta smoothing,
+canvas placement, resampling, timing) then `mission.swarm.plan_swarm` (formation copies, optimal
+assignment, potential-field deconfliction, verified separation). A plan that fails its checks is
+refused (the session goes back to drawing with the reason); it never reaches a vehicle.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from gcs_plugin.console.model import ConsoleModel, VehicleView
+from gcs_plugin.errors import DronePaintError, LinkError
+from gcs_plugin.execution import Corridor, OffboardStreamer, Schedule
+from gcs_plugin.flight_record import FlightRecorder
+from gcs_plugin.links.base import VehicleLink
+from gcs_plugin.session import (
+    Effect,
+    FollowTarget,
+    FormationChanged,
+    Hold,
+    Land,
+    OperatorCommand,
+    PlanAndFly,
+    ReturnHome,
+    Session,
+    StartFollow,
+    StopFollow,
+    TakeOff,
+)
+from gesture.classifier import GestureClassifier, GestureReading
+from gesture.commands import Command, CommandRecognizer
+from gesture.hand import HandLandmarks
+from mission.config import PlanConfig
+from mission.geo import geodetic_to_enu
+from mission.model import Trajectory
+from mission.setpoints import SetpointSchedule, offboard_setpoints
+from mission.swarm import SwarmConfig, plan_swarm
+
+
+class Perception:
+    """Hand → reading → commands. `hand` None means no hand in the frame."""
+
+    def __init__(self, classifier: GestureClassifier, recognizer: CommandRecognizer) -> None:
+        self.classifier = classifier
+        self.recognizer = recognizer
+
+    def step(self, hand: HandLandmarks | None,
+             t_s: float) -> tuple[GestureReading | None, list[Command]]:
+        reading = None if hand is None else self.classifier.classify(hand)
+        return reading, self.recognizer.update(reading, hand, t_s)
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """How the swarm flies what the session asks.
+
+    plan: the mission pipeline's configuration (origin = ENU origin of every link).
+    swarm: formation, spacing and separation (the formation name comes from the session).
+    takeoff_alt_m: hover altitude above home after take-off.
+    rate_hz / profile / max_acc_m_s2 / drag_coeff: the offboard schedule and stream. The
+        default profile "curvature" streams the plan's own time law: the swarm planner verified
+        separation at those times, so re-timing one drone (e.g. "rest_to_rest", which stops at
+        every kink a deconflicted path has) would void that check.
+    transit_speed_m_s: the light-off leg from the hover point to the trajectory start.
+    corridor_m: a drone farther than this from its path is put into hold (execution.Corridor).
+    """
+
+    plan: PlanConfig
+    swarm: SwarmConfig = field(default_factory=SwarmConfig)
+    takeoff_alt_m: float = 5.0
+    rate_hz: float = 20.0
+    profile: str = "curvature"
+    max_acc_m_s2: float = 2.0
+    drag_coeff: float = 0.0
+    transit_speed_m_s: float = 1.0
+    corridor_m: float = 1.5
+    start_lead_s: float = 1.5
+    step_timeout_s: float = 60.0
+
+
+@dataclass
+class VehicleFlight:
+    """One vehicle's part of one painting: what it was sent and when it flew it."""
+
+    name: str
+    trajectory: Trajectory              # the deconflicted plan (ENU, from plan_swarm)
+    schedule: SetpointSchedule          # what was streamed, incl. the lead-in leg
+    lead_in_s: float                    # schedule time at which `trajectory` begins
+    started_unix_s: float | None = None
+    finished_unix_s: float | None = None
+    error: str = ""
+
+    def light_runs(self) -> list[tuple[float, float, np.ndarray]]:
+        """Painted runs of the schedule: (t0 unix, t1 unix, positions (M, 3) ENU)."""
+        if self.started_unix_s is None:
+            return []
+        lo = np.asarray(self.schedule.light_on, dtype=bool)
+        t = self.schedule.t_s - self.schedule.t_s[0]
+        runs, i = [], 0
+        while i < len(lo):
+            if not lo[i]:
+                i += 1
+                continue
+            j = i
+            while j + 1 < len(lo) and lo[j + 1]:
+                j += 1
+            if j > i:
+                runs.append((self.started_unix_s + float(t[i]), self.started_unix_s + float(t[j]),
+                             self.schedule.pos_enu_m[i:j + 1]))
+            i = j + 1
+        return runs
+
+
+@dataclass
+class PaintingRecord:
+    drawing_strokes: int
+    formation: str
+    summary: dict
+    base_trajectory: Trajectory          # the drawing's single, undisturbed trajectory
+    vehicles: dict[str, VehicleFlight]
+    ok: bool = False
+
+
+def _lead_in(traj: Trajectory, start_enu_m: np.ndarray, dt: float) -> Trajectory:
+    """Prepend a straight light-off leg of `dt` seconds from `start_enu_m` to the first point.
+
+    Every drone gets the same `dt`, so the verified plan's timing (and separation) is kept.
+    """
+    t = np.concatenate([[traj.t_s[0] - dt], traj.t_s])
+    p = np.vstack([start_enu_m, traj.pos_enu_m])
+    lo = np.concatenate([[False], traj.light_on])
+    lo[1] = False
+    c = np.vstack([traj.color_rgb[:1], traj.color_rgb])
+    return Trajectory(t_s=t - t[0], pos_enu_m=p, light_on=lo, color_rgb=c)
+
+
+class SwarmExecutor:
+    """Carries out session effects on `links` (see the module docstring).
+
+    now: the session's clock (seconds), used to stamp feedback events.
+    unix: wall clock for the agreed start instants (vehicles and streamers use Unix time).
+    """
+
+    def __init__(self, links: Sequence[VehicleLink], cfg: LiveConfig, session: Session, *,
+                 model: ConsoleModel | None = None, now: Callable[[], float] = time.monotonic,
+                 unix: Callable[[], float] = time.time,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.links = list(links)
+        self.cfg = cfg
+        self.session = session
+        self.model = model
+        self.now = now
+        self.unix = unix
+        self.log = log or (lambda _m: None)
+        self.recorders: dict[str, FlightRecorder] = {}  # by link name, once connected
+        self.homes_enu_m: dict[str, np.ndarray] = {}
+        self.paintings: list[PaintingRecord] = []
+        self._tasks: list[asyncio.Task] = []
+        self._follow_queue: asyncio.Queue | None = None
+        self._follow_task: asyncio.Task | None = None
+
+    # ---- lifetime --------------------------------------------------------------------------
+    async def connect(self, timeout_s: float = 30.0) -> None:
+        """Connect and wait until every vehicle is ready; start telemetry recording."""
+        for link in self.links:
+            if hasattr(link, "enu_origin"):
+                link.enu_origin = self.cfg.plan.origin
+        await asyncio.gather(*(link.connect(timeout_s) for link in self.links))
+        await asyncio.gather(*(link.wait_ready(timeout_s) for link in self.links))
+        for link in self.links:
+            self.recorders[link.name] = FlightRecorder(link)  # names are final once connected
+            h = await link.home()
+            self.homes_enu_m[link.name] = geodetic_to_enu(h.lat_deg, h.lon_deg, h.alt_amsl_m,
+                                                          self.cfg.plan.origin)[0]
+            self._tasks.append(asyncio.create_task(self.recorders[link.name].run()))
+            if self.model is not None:
+                self._tasks.append(asyncio.create_task(self._feed_console(link)))
+        self.log(f"{len(self.links)} vehicle(s) connected and ready")
+
+    async def close(self) -> None:
+        await self._stop_follow()
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, DronePaintError):
+                await t
+        self._tasks.clear()
+        for link in self.links:
+            with contextlib.suppress(LinkError):
+                await link.close()
+
+    async def _feed_console(self, link: VehicleLink) -> None:
+        state: dict = {"pos": None, "mode": "", "armed": False, "bat": None, "light": False,
+                       "prog": None}
+
+        def push() -> None:
+            assert self.model is not None
+            self.model.set_vehicle(VehicleView(link.name, state["pos"], state["mode"],
+                                               state["armed"], state["bat"], state["light"],
+                                               state["prog"]))
+
+        async def positions() -> None:
+            async for p in link.positions():
+                if p.pos_enu_m is not None:
+                    state["pos"] = tuple(float(v) for v in p.pos_enu_m)
+                    push()
+
+        async def statuses() -> None:
+            async for s in link.statuses():
+                state.update(mode=s.flight_mode, armed=s.armed, light=s.light_on)
+                push()
+
+        async def batteries() -> None:
+            async for b in link.batteries():
+                state["bat"] = b.remaining_frac
+                push()
+
+        async def progress() -> None:
+            async for m in link.mission_progress():
+                state["prog"] = (m.current, m.total)
+                push()
+
+        async with asyncio.TaskGroup() as tg:
+            for f in (positions, statuses, batteries, progress):
+                tg.create_task(f())
+
+    # ---- effects ---------------------------------------------------------------------------
+    async def execute(self, effect: Effect) -> None:
+        if isinstance(effect, TakeOff):
+            await self.takeoff()
+        elif isinstance(effect, PlanAndFly):
+            await self.plan_and_fly(effect)
+        elif isinstance(effect, Land):
+            await self._stop_follow()
+            await self.land()
+        elif isinstance(effect, ReturnHome):
+            await self._stop_follow()
+            await self.return_home()
+        elif isinstance(effect, Hold):
+            await self._stop_follow()
+            await self._all("hold", lambda link: link.hold())
+        elif isinstance(effect, StartFollow):
+            await self.start_follow(effect.formation)
+        elif isinstance(effect, FollowTarget):
+            self.follow_target(effect)
+        elif isinstance(effect, StopFollow):
+            await self._stop_follow()
+        elif isinstance(effect, FormationChanged):
+            self.log(f"formation: {effect.formation}")
+
+    async def _all(self, step: str, fn) -> dict[str, str]:
+        """Run `fn(link)` on every link concurrently; {name: error text} of those that failed."""
+        res = await asyncio.gather(*(asyncio.wait_for(fn(link), self.cfg.step_timeout_s)
+                                     for link in self.links), return_exceptions=True)
+        errors = {}
+        for link, r in zip(self.links, res, strict=True):
+            if isinstance(r, BaseException):
+                if not isinstance(r, Exception):
+                    raise r
+                errors[link.name] = f"{step}: {r}"
+        return errors
+
+    async def _wait_alt(self, link: VehicleLink, alt_rel_m: float) -> None:
+        async for p in link.positions():
+            if p.alt_rel_home_m is not None and p.alt_rel_home_m >= 0.95 * alt_rel_m:
+                return
+
+    async def takeoff(self) -> None:
+        alt = self.cfg.takeoff_alt_m
+        errors = await self._all("arm", lambda link: link.arm())
+        if not errors:
+            errors = await self._all("takeoff", lambda link: link.takeoff(alt))
+        if not errors:
+            errors = await self._all("climb", lambda link: self._wait_alt(link, alt))
+        if errors:
+            await self._all("land", lambda link: link.land())
+            self.session.takeoff_failed(self.now(), "; ".join(errors.values()))
+            return
+        self.log(f"airborne at {alt:g} m")
+
+    def plan(self, drawing, formation: str) -> tuple[Trajectory, list[Trajectory], dict]:
+        """The base trajectory, one deconflicted trajectory per vehicle, and a summary."""
+        from mission.pipeline import trajectories_for_drawing
+
+        base = trajectories_for_drawing(drawing, self.cfg.plan)[0]
+        homes = np.array([self.homes_enu_m[link.name] for link in self.links])
+        swarm_cfg = replace(self.cfg.swarm, formation=formation)
+        sp = plan_swarm([base], len(self.links), homes, swarm_cfg)
+        summary = {"vehicles": len(self.links), "formation": formation,
+                   "length_m": round(base.length_m, 3), "duration_s": round(base.duration_s, 3),
+                   **sp.summary()}
+        return base, list(sp.trajectories), summary
+
+    async def plan_and_fly(self, eff: PlanAndFly) -> None:
+        s = self.session
+        s.planning_started(self.now())
+        try:
+            base, trajs, summary = self.plan(eff.drawing, eff.formation)
+        except DronePaintError as exc:
+            s.plan_failed(self.now(), str(exc))
+            return
+        s.plan_ready(self.now(), summary)
+        if self.model is not None:
+            self.model.planned_enu_m = [np.round(t.pos_enu_m[::4], 3).tolist() for t in trajs]
+        rec = PaintingRecord(len(eff.drawing.strokes), eff.formation, summary, base, {})
+        self.paintings.append(rec)
+        here = {link.name: self._position(link) for link in self.links}
+        lead_s = max(2.0, *(float(np.linalg.norm(t.pos_enu_m[0] - here[link.name]))
+                            / self.cfg.transit_speed_m_s * 1.5
+                            for link, t in zip(self.links, trajs, strict=True)))
+        for link, traj in zip(self.links, trajs, strict=True):
+            full = _lead_in(traj, here[link.name], lead_s)
+            sched = offboard_setpoints(full, rate_hz=self.cfg.rate_hz, profile=self.cfg.profile,
+                                       max_acc_m_s2=self.cfg.max_acc_m_s2,
+                                       drag_coeff=self.cfg.drag_coeff)
+            rec.vehicles[link.name] = VehicleFlight(link.name, traj, sched,
+                                                    float(full.t_s[-1] - traj.duration_s))
+        at = self.unix() + self.cfg.start_lead_s + 1.0  # 1 s pre-stream, then the agreed start
+
+        async def fly(link: VehicleLink) -> None:
+            vf = rec.vehicles[link.name]
+            streamer = OffboardStreamer(link, rate_hz=self.cfg.rate_hz, clock=self.unix,
+                                        corridor=Corridor(vf.schedule.pos_enu_m,
+                                                          self.cfg.corridor_m))
+            rep = await streamer.fly(Schedule.of(vf.schedule), start_at_unix_s=at)
+            vf.started_unix_s, vf.finished_unix_s = rep.started_unix_s, rep.finished_unix_s
+
+        res = await asyncio.gather(*(fly(link) for link in self.links), return_exceptions=True)
+        ok = True
+        for link, r in zip(self.links, res, strict=True):
+            vf = rec.vehicles[link.name]
+            if isinstance(r, BaseException):
+                if not isinstance(r, Exception):
+                    raise r
+                vf.error, ok = str(r), False
+            s.vehicle_result(self.now(), link.name, {"ok": not vf.error, "error": vf.error})
+        rec.ok = ok
+        s.flight_finished(self.now(), ok, "" if ok else "; ".join(
+            f"{n}: {v.error}" for n, v in rec.vehicles.items() if v.error))
+
+    def _position(self, link: VehicleLink) -> np.ndarray:
+        rows = self.recorders[link.name].rows
+        if rows:
+            r = rows[-1]
+            p = np.array([r["east_m"], r["north_m"], r["up_m"]], dtype=float)
+            if np.all(np.isfinite(p)):
+                return p
+        h = self.homes_enu_m[link.name]
+        return np.array([h[0], h[1], h[2] + self.cfg.takeoff_alt_m])
+
+    async def _wait_disarmed(self, link: VehicleLink) -> None:
+        async for st in link.statuses():
+            if not st.armed and not st.in_air:
+                return
+
+    async def land(self) -> None:
+        errors = await self._all("land", lambda link: link.land())
+        errors |= await self._all("touchdown", self._wait_disarmed)
+        if errors:
+            self.log("landing: " + "; ".join(errors.values()))
+        self.session.landed(self.now())
+
+    async def return_home(self) -> None:
+        errors = await self._all("return", lambda link: link.return_to_launch())
+        errors |= await self._all("touchdown", lambda link: asyncio.wait_for(
+            self._wait_disarmed(link), 120.0))
+        if errors:
+            self.log("return: " + "; ".join(errors.values()))
+        self.session.landed(self.now())
+
+    # ---- live following --------------------------------------------------------------------
+    async def start_follow(self, formation: str) -> None:
+        from gcs_plugin.following import FollowConfig, LiveFollower
+        from mission.formation import formation_offsets
+
+        await self._stop_follow()
+        sc = self.cfg.swarm
+        offsets = formation_offsets(formation, len(self.links), sc.spacing_m, sc.heading_deg)
+        pc = self.cfg.plan
+        follower = LiveFollower(self.links, offsets, FollowConfig(
+            heading_deg=pc.heading_deg, base_alt_m=pc.base_alt_m, rate_hz=self.cfg.rate_hz),
+            clock=self.unix)
+        q: asyncio.Queue = asyncio.Queue()
+        self._follow_queue = q
+
+        async def source():
+            while True:
+                item = await q.get()
+                yield item
+                if item is None:
+                    return
+
+        self._follow_task = asyncio.create_task(follower.run(source()))
+
+    def follow_target(self, eff: FollowTarget) -> None:
+        if self._follow_queue is None:
+            return
+        from gcs_plugin.following import CanvasPoint
+        from mission.canvas import depth_to_canvas_z, pixels_to_canvas
+
+        pc = self.cfg.plan
+        xy = pixels_to_canvas(np.array([eff.pen_px]), self.session.image_size_px,
+                              pc.canvas_width_m)[0]
+        depth = None if eff.depth_m is None else np.array([eff.depth_m])
+        z = float(depth_to_canvas_z(depth, 1, pc.depth_range_m, pc.depth_span_m)[0])
+        self._follow_queue.put_nowait(CanvasPoint(self.unix(), (float(xy[0]), float(xy[1]), z)))
+
+    async def _stop_follow(self) -> None:
+        if self._follow_task is None:
+            return
+        assert self._follow_queue is not None
+        self._follow_queue.put_nowait(None)
+        try:
+            await asyncio.wait_for(self._follow_task, 10.0)
+        except (TimeoutError, DronePaintError) as exc:
+            self.log(f"live following ended: {exc}")
+        self._follow_task = self._follow_queue = None
+
+
+URGENT = (Hold, Land, ReturnHome)
+
+
+class LiveLoop:
+    """Commands into the session, effects to the executor (one at a time), state to the console.
+
+    Urgent effects (hold, land, return) cancel a painting in progress before they run.
+    """
+
+    def __init__(self, session: Session, executor: SwarmExecutor,
+                 perception: Perception | None = None, model: ConsoleModel | None = None) -> None:
+        self.session = session
+        self.executor = executor
+        self.perception = perception
+        self.model = model
+        self._queue: asyncio.Queue[Effect] = asyncio.Queue()
+        self._current: asyncio.Task | None = None
+        self._worker: asyncio.Task | None = None
+        self.busy = asyncio.Event()
+        self.idle = asyncio.Event()
+        self.idle.set()
+        self.errors: list[str] = []
+
+    def start(self) -> None:
+        self._worker = asyncio.create_task(self._work())
+
+    async def stop(self) -> None:
+        if self._worker is not None:
+            self._worker.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._worker
+        if self._current is not None and not self._current.done():
+            self._current.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._current
+
+    def frame(self, hand: HandLandmarks | None, t_s: float) -> GestureReading | None:
+        """One camera frame's hand (or None) through perception and the session."""
+        assert self.perception is not None
+        reading, cmds = self.perception.step(hand, t_s)
+        if self.model is not None:
+            self.model.t_s = t_s
+            self.model.set_hand(None if hand is None else hand.landmarks_norm,
+                                None if reading is None else reading.gesture,
+                                None if reading is None else reading.confidence)
+        for c in cmds:
+            self.command(c)
+        return reading
+
+    def command(self, cmd: Command | OperatorCommand, source: str = "gesture") -> None:
+        for eff in self.session.handle(cmd, source):
+            if isinstance(eff, FollowTarget):
+                self.executor.follow_target(eff)  # live, not queued behind anything
+                continue
+            if isinstance(eff, URGENT) and self._current is not None and \
+                    not self._current.done():
+                self._current.cancel()
+            self._queue.put_nowait(eff)
+            self.idle.clear()
+
+    async def _work(self) -> None:
+        while True:
+            eff = await self._queue.get()
+            self._current = asyncio.create_task(self.executor.execute(eff))
+            try:
+                await self._current
+            except asyncio.CancelledError:
+                if self._worker is not None and self._worker.cancelling():
+                    raise
+            except DronePaintError as exc:
+                self.errors.append(f"{type(eff).__name__}: {exc}")
+                self.executor.log(f"{type(eff).__name__} failed: {exc}")
+            finally:
+                self._current = None
+            if self._queue.empty():
+                self.idle.set()
+
+    async def wait_idle(self, timeout_s: float) -> None:
+        await asyncio.wait_for(self.idle.wait(), timeout_s)
+
+    async def pump_console(self, queue: asyncio.Queue) -> None:
+        """Consume the console's commands (buttons, mouse) forever."""
+        while True:
+            cmd = await queue.get()
+            self.command(cmd, cmd.source)
+
+
+def finite_or_none(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
