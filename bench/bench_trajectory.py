@@ -1,6 +1,7 @@
 """Benchmark: one 10,000-point hand stroke through the mission pipeline, ms per stage.
 
-Stages: validate → smoothing (filterpy g-h, complex-scalar state) → canvas + resampling →
+Stages: validate → smoothing (filterpy g-h, complex-scalar state) → canvas + dead-band +
+resampling →
 ENU → timing → waypoints → items (geo-referencing) → safety checks → export (.plan + WPL text).
 Baselines in the same run: the same filterpy GHFilter with a 2-vector numpy state (its
 documented multi-variable use) and per-point pymap3d calls instead of one vectorized call.
@@ -35,7 +36,7 @@ from mission.drawing import validate_drawing
 from mission.files import plan_to_text, wpl_to_text
 from mission.geo import enu_to_geodetic
 from mission.model import Drawing, GeoPoint, Stroke, Trajectory, VehicleMission
-from mission.resample import resample_equidistant
+from mission.resample import drop_jitter, resample_equidistant
 from mission.safety import check_mission
 from mission.simplify import fit_item_budget
 from mission.smoothing import alpha_beta_smooth
@@ -46,10 +47,10 @@ ORIGIN = GeoPoint(47.397742, 8.545594, 488.0)
 
 
 def make_stroke(rng: np.random.Generator) -> Stroke:
-    """A 333 s hand stroke at 30 FPS: a slow Lissajous figure with 1.5 px landmark noise."""
+    """A 333 s hand stroke at 30 FPS: a Lissajous figure (~130 px/s) with 1.5 px noise."""
     t = np.cumsum(np.r_[0, 1 / 30 + rng.normal(0, 0.002, N_POINTS - 1).clip(-0.01, 0.01)])
-    u = 320 + 250 * np.sin(2 * np.pi * t / 60)
-    v = 240 + 180 * np.sin(2 * np.pi * t / 45 + 0.5)
+    u = 320 + 250 * np.sin(2 * np.pi * t / 12)
+    v = 240 + 180 * np.sin(2 * np.pi * t / 9 + 0.5)
     p = np.column_stack([u, v]) + rng.normal(0, 1.5, (N_POINTS, 2))
     return Stroke(t_s=t, points_px=p.clip([0, 0], [640, 480]))
 
@@ -80,7 +81,8 @@ def run_once(stroke: Stroke, cfg: PlanConfig) -> dict[str, float]:
 
     def canvas_resample():
         xy = pixels_to_canvas(sm, (640, 480), cfg.canvas_width_m)
-        return resample_equidistant(np.column_stack([xy, np.zeros(len(xy))]), cfg.spacing_m)[0]
+        c = np.column_stack([xy, np.zeros(len(xy))])
+        return resample_equidistant(c[drop_jitter(c, cfg.jitter_step_m)], cfg.spacing_m)[0]
 
     res = stage("canvas+resample", canvas_resample)
     enu = stage("enu", canvas_to_enu, res, cfg.heading_deg, cfg.base_alt_m)

@@ -116,6 +116,9 @@ def time_path(pos_m: np.ndarray, speed_m_s: float, max_acc_m_s2: float) -> np.nd
             return t
         factor = np.ones_like(v)
         factor[over] = np.sqrt(a / mag[over]) * 0.995
+        # the discrete acceleration at a sample depends on its neighbours' speeds too
+        factor[1:] = np.minimum(factor[1:], factor[:-1])
+        factor[:-1] = np.minimum(factor[:-1], factor[1:].copy())
         vlim = np.minimum(vlim, np.maximum(v * factor, 1e-6))
         vlim[0] = vlim[-1] = 0.0
     _, acc = discrete_kinematics(t, p)
