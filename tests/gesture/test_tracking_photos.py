@@ -53,6 +53,8 @@ def test_photo_gesture_is_right(photo_hands, classifier, name):
 
 def test_mirror_convention(tracker, photo_hands):
     img, hands = photo_hands["palm.png"]
+    # palm.png: palm toward the camera, thumb on the image's left -> the person's LEFT hand
+    assert hands[0].handedness == "Left"
     flipped = tracker.process(np.ascontiguousarray(img[:, ::-1]), 0.0)
     assert flipped and {hands[0].handedness, flipped[0].handedness} == {"Left", "Right"}
     # the same frame declared as a selfie view keeps MediaPipe's own label: the opposite one
