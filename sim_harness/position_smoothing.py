@@ -461,6 +461,15 @@ class PositionSmoother:
     ) -> None:
         """Advance by dt (stretched while the vehicle lags), then re-plan to `vel_target`."""
         n, e, d = self.axes
+        if (
+            vel_target[0] == 0.0
+            and vel_target[1] == 0.0
+            and vel_target[2] == 0.0
+            and n._dir == 0
+            and e._dir == 0
+            and d._dir == 0
+        ):
+            return  # at rest on the target (hover): nothing to integrate or re-plan
         ex, ey = n.x - vehicle_pos[0], e.x - vehicle_pos[1]
         stretch = 1.0
         if self.max_err_xy_m > _EPS and ex * n.v + ey * e.v >= 0.0:
