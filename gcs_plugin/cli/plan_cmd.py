@@ -61,6 +61,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--servo", type=int, default=9, help="light servo output number")
     p.add_argument("--pwm-on", type=int, default=1900)
     p.add_argument("--pwm-off", type=int, default=1100)
+    p.add_argument("--rgb-servos", metavar="R,G,B",
+                   help="three servo outputs driven with the stroke colour (PWM off..on)")
+    p.add_argument("--transition-speed", type=float, metavar="M_S",
+                   help="pen-up speed between strokes (default: --speed)")
+    p.add_argument("--pen-hold", type=float, default=0.0, metavar="S",
+                   help="hold at each stroke start before painting")
+    p.add_argument("--depth-span", type=float, default=1.0, metavar="M",
+                   help="canvas depth the hand distance maps onto (0: flat)")
     p.add_argument("--geofence", metavar="FILE",
                    help="geofence JSON ({polygon_latlon_deg, min/max_alt_rel_home_m}) or .plan")
     p.add_argument("--out", required=True, metavar="DIR")
@@ -116,8 +124,20 @@ def config_from_args(args: argparse.Namespace) -> PlanConfig:
         altitude_frame=FRAME_GLOBAL_INT if args.alt_frame == "amsl"
         else FRAME_GLOBAL_RELATIVE_ALT_INT,
         end_action=args.end, takeoff=not args.no_takeoff,
-        light=LightConfig(servo=args.servo, pwm_on_us=args.pwm_on, pwm_off_us=args.pwm_off),
-        geofence=fence)
+        light=LightConfig(servo=args.servo, pwm_on_us=args.pwm_on, pwm_off_us=args.pwm_off,
+                          rgb_servos=_servos(args.rgb_servos)),
+        transition_speed_m_s=args.transition_speed, pen_hold_s=args.pen_hold,
+        depth_span_m=args.depth_span, geofence=fence)
+
+
+def _servos(text: str | None) -> tuple[int, int, int] | None:
+    if not text:
+        return None
+    try:
+        r, g, b = (int(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--rgb-servos must be three integers R,G,B, got {text!r}") from None
+    return r, g, b
 
 
 def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path) -> None:

@@ -62,3 +62,17 @@ def test_bad_files_exit_2_with_where(tmp_path, capsys):
                  "--out", str(out)]) == 2
     assert "outside the geofence" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_light_and_timing_options(tmp_path):
+    out = tmp_path / "out"
+    assert main(["plan", EXAMPLE, "--origin", ORIGIN, "--out", str(out), "--rgb-servos",
+                 "5,6,7", "--pen-hold", "1.5", "--transition-speed", "2", "--depth-span",
+                 "0"]) == 0
+    items = read_plan(out / "vehicle_1.plan").items
+    servos = {int(it.param1) for it in items if it.command == 183}
+    assert servos == {9, 5, 6, 7}
+    assert sum(1 for it in items if it.command == 16 and it.param1 == 1.5) == 2
+    assert any(it.command == 178 and it.param2 == 2.0 for it in items)
+    assert main(["plan", EXAMPLE, "--origin", ORIGIN, "--out", str(out), "--rgb-servos",
+                 "5,6"]) == 2
