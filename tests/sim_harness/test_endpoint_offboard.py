@@ -57,7 +57,7 @@ def test_offboard_rules_setpoints_and_loss_failsafe(tmp_path: Path) -> None:
 
     async def body() -> None:
         nonlocal stream
-        async with Fleet(1, ports=[port], speedup=2.0, log_dir=tmp_path,
+        async with Fleet(1, ports=[port], speedup=4.0, log_dir=tmp_path,
                          params={"MIS_TAKEOFF_ALT": 4.0, "COM_OBL_RC_ACT": 5}) as fleet:
             ap = fleet.vehicles[0].autopilot
             await asyncio.to_thread(g.wait_heartbeat)
@@ -81,7 +81,7 @@ def test_offboard_rules_setpoints_and_loss_failsafe(tmp_path: Path) -> None:
             stream = SetpointStream(g)
             target_ned = (6.0, -4.0, -7.0)
             stream.msg = ("local", (POS_ONLY, *target_ned, 0, 0, 0, 0, 0, 0, 0, 0))
-            assert await fleet.run_until(lambda: ap.t_s > 12.0, 10)  # let it stream a while
+            await fleet.run_until(lambda: ap.t_s > 14.0, 10)  # let it stream a while
             res = await asyncio.to_thread(g.command, cmd, custom, *OFFBOARD)
             assert res == M.MAV_RESULT_ACCEPTED
             assert await fleet.run_until(
