@@ -1,8 +1,11 @@
+import functools
 import itertools
 import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gesture.classifier import GestureReading
 from gesture.commands import (
@@ -182,3 +185,45 @@ def test_bad_configs_are_typed_errors(tmp_path):
             CommandConfig.from_toml(p)
     with pytest.raises(ConfigError, match="cannot read"):
         CommandConfig.from_toml(tmp_path / "missing.toml")
+
+
+@functools.cache
+def _property_hand():
+    d = read_landmark_csv(shared_path("hagrid512_landmarks_trainval.csv")).points[0]
+    return hand_from_points_px((d - d[0]) * 0.3)
+
+
+GESTURES = ["one", "two", "three", "four", "five", "okay", "rock", "thumbs up", "none", None]
+
+
+@settings(max_examples=60, deadline=None)
+@given(seq=st.lists(st.tuples(st.sampled_from(GESTURES), st.floats(0.0, 1.0)), max_size=120))
+def test_property_commands_need_a_held_confident_gesture(seq):
+    """Whatever the stream: a command fires only after its gesture was read, confidently, for
+    the hold in a row; every opened stroke is closed at most once; pen samples only in a stroke."""
+    hand = _property_hand()
+    cfg = CommandConfig()
+    rec = CommandRecognizer(cfg, clock=lambda: 0.0)
+    run_g, run_n, run_t0, open_ = None, 0, 0.0, False
+    for i, (g, c) in enumerate(seq):
+        t = i * DT
+        cmds = rec.update(None if g is None else reading(g, c), None if g is None else hand, t)
+        ok = g is not None and c >= cfg.enter_confidence
+        if ok and g == run_g:
+            run_n += 1
+        else:
+            run_g, run_n, run_t0 = (g, 1, t) if ok else (None, 0, t)
+        for cmd in cmds:
+            if cmd.kind in ("pen_up", "hand_lost"):
+                if cmd.kind == "pen_up":
+                    assert open_
+                open_ = False
+            elif cmd.kind == "pen":
+                assert open_ and cmd.gesture in ("one", "two")
+            else:
+                long = cmd.kind in cfg.long_hold_kinds
+                assert cmd.gesture == run_g and cmd.confidence >= cfg.enter_confidence
+                assert run_n >= (cfg.long_hold_frames if long else cfg.hold_frames)
+                assert t - run_t0 >= (cfg.long_hold_s if long else cfg.hold_s) - 1e-9
+                open_ = cmd.kind in ("draw", "erase")
+        assert rec.stroke_open == open_
