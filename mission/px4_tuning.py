@@ -11,8 +11,10 @@ From the PX4 SITL measurements in DESIGN.md:
   (0.16 m/s at 0.25 m, 0.62 at 1 m, 3.0 at 6 m with the defaults a = 3, j = 4 — the measured
   figures). For every leg that does not end at a forced stop (corner, pen change, end) the jerk
   needed to reach the leg's planned speed is j = 4a²v / (2ad − v²); MPC_JERK_AUTO is raised to
-  the largest such value, within [default, `max_jerk_m_s3`]. Legs that still cannot reach
-  their speed are counted in `speed_capped_legs` (informational).
+  the largest such value, within [default 4, `max_jerk_m_s3` = 8] (a conservative cap: the
+  measured 9/21 cm flight used the default 4; a real airframe should not be made twice as
+  jerky without a test flight). Legs that still cannot reach their speed are counted in
+  `speed_capped_legs` (reported in summary.json, informational: PX4 flies them slower).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def px4_waypoint_speed_cap(distance_m: np.ndarray | float, acc_m_s2: float = 3.0
 
 
 def px4_params_for(wp: WaypointPlan, alt_acceptance_m: float = 0.2,
-                   max_jerk_m_s3: float = 20.0) -> dict[str, float]:
+                   max_jerk_m_s3: float = 8.0) -> dict[str, float]:
     """The PX4 parameters to set before flying the waypoints `wp` in mission mode."""
     lit = wp.leg_speed_m_s[wp.leg_light_on] if wp.leg_light_on.any() else wp.leg_speed_m_s
     stroke_v = float(lit.max()) if lit.size else 1.0
