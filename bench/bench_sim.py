@@ -9,7 +9,8 @@ CPU per vehicle (CPU ms per vehicle-second), the number of vehicles one core cou
 and the ratio to a baseline in the same run: the same N autopilots stepped without MAVLink
 (physics + control only) — that ratio is the cost of the endpoint. Then the fleet of the largest
 N runs paced at speedup 1 for a few wall seconds: achieved factor and worst lag behind the wall
-clock. Vehicles sit armed in hover at 5 m so that control, not the ground shortcut, is measured.
+clock. Every vehicle flies a looping 20 m square mission at 5 m/s (DO_JUMP forever), so that
+navigation and control are measured, not a vehicle at rest.
 Targets (issue 3): 100 vehicles >= 1x on one core; 10 vehicles >= 20x. Prints a table, then one
 JSON line.
 """
@@ -26,7 +27,7 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from sim_harness.autopilot import Autopilot
+from sim_harness.autopilot import Autopilot, SimMissionItem
 from sim_harness.fleet import Fleet
 
 
@@ -42,10 +43,20 @@ def _free_ports(n: int) -> list[int]:
     return ports
 
 
-def _hover(ap: Autopilot, dt_s: float) -> None:
+def _fly_square(ap: Autopilot, dt_s: float) -> None:
+    """Set up a looping mission (20 m square at 10 m, 5 m/s, DO_JUMP forever) and start it."""
+    lat0, lon0, _ = ap.home
+    d_lat, d_lon = 20 / 111_195.0, 20 / (111_195.0 * math.cos(math.radians(lat0)))
+    corners = [(0, 0), (d_lat, 0), (d_lat, d_lon), (0, d_lon)]
+    items = [SimMissionItem(0, 2, 178, 1, 1, 1.0, 5.0, -1.0, 0.0, 0, 0, 0.0)]
+    for a, b in corners:
+        items.append(SimMissionItem(len(items), 6, 16, 0, 1, 0.0, 1.0, 0.0, math.nan,
+                                    round((lat0 + a) * 1e7), round((lon0 + b) * 1e7), 10.0))
+    items.append(SimMissionItem(len(items), 2, 177, 0, 1, 1.0, -1.0, 0.0, 0.0, 0, 0, 0.0))
+    assert ap.validate_items(0, items) == 0 and ap.set_items(0, items) == 0
     ap.arm(True)
-    ap.takeoff(5.0)
-    for _ in range(int(8.0 / dt_s)):
+    ap.start_mission(0)
+    for _ in range(int(10.0 / dt_s)):  # climb and get going
         ap.step(dt_s)
 
 
@@ -54,7 +65,7 @@ def baseline_cpu_s(n: int, seconds: float, dt_s: float) -> float:
     aps = [Autopilot(system_id=i + 1, home_lat_deg=47.397742, home_lon_deg=8.545594 + 1e-4 * i,
                      home_alt_amsl_m=488.0) for i in range(n)]
     for ap in aps:
-        _hover(ap, dt_s)
+        _fly_square(ap, dt_s)
     steps = math.floor(seconds / dt_s + 0.5)
     c0 = time.process_time()
     for _ in range(steps):
@@ -66,7 +77,7 @@ def baseline_cpu_s(n: int, seconds: float, dt_s: float) -> float:
 async def fleet_run(n: int, seconds: float, speedup: float) -> dict[str, float]:
     fleet = Fleet(n, ports=_free_ports(n), speedup=speedup, telemetry_hz=10.0)
     for v in fleet.vehicles:
-        _hover(v.autopilot, fleet.dt_s)
+        _fly_square(v.autopilot, fleet.dt_s)
     t_start = fleet.t_s
     async with fleet:
         loop = asyncio.get_running_loop()
