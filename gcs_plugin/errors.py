@@ -1,6 +1,6 @@
 """The ground station's errors, and the project's one exception tree.
 
-    DronePaintError                         (abstract common base, `except DronePaintError`)
+    DronePaintError                     (common base for isinstance; catch DRONEPAINT_ERRORS)
     ├── mission.errors.PlanError            drawing, mission files, safety, separation
     ├── gesture.errors.GestureError         sources, landmarks, model, config
     ├── sim_harness.errors.SimError         simulated vehicles
@@ -14,7 +14,9 @@
         └── UsageError                      bad command-line input (exit code 2)
 
 `mission` and `gesture` import no other package of the project, so their bases are registered
-here as virtual subclasses of DronePaintError rather than inheriting from it.
+here as virtual subclasses of DronePaintError rather than inheriting from it. `isinstance` and
+`issubclass` honour that registration, but an `except` clause does not (it checks the real class
+hierarchy), so code that catches "any project error" writes `except DRONEPAINT_ERRORS`.
 """
 
 from __future__ import annotations
@@ -33,6 +35,10 @@ class DronePaintError(Exception, metaclass=ABCMeta):
 DronePaintError.register(PlanError)
 DronePaintError.register(GestureError)
 DronePaintError.register(SimError)
+
+#: Catch every project error: `except DRONEPAINT_ERRORS as exc:` (see the module docstring).
+DRONEPAINT_ERRORS: tuple[type[BaseException], ...] = (DronePaintError, PlanError, GestureError,
+                                                      SimError)
 
 
 class GcsError(DronePaintError):

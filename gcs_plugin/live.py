@@ -34,7 +34,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gcs_plugin.console.model import ConsoleModel, VehicleView
-from gcs_plugin.errors import DronePaintError, LinkError
+from gcs_plugin.errors import DRONEPAINT_ERRORS, DronePaintError, LinkError
 from gcs_plugin.execution import Corridor, OffboardStreamer, Schedule
 from gcs_plugin.flight_record import FlightRecorder
 from gcs_plugin.links.base import VehicleLink
@@ -85,7 +85,10 @@ class LiveConfig:
     rate_hz / profile / max_acc_m_s2 / drag_coeff: the offboard schedule and stream. The
         default profile "curvature" streams the plan's own time law: the swarm planner verified
         separation at those times, so re-timing one drone (e.g. "rest_to_rest", which stops at
-        every kink a deconflicted path has) would void that check.
+        every kink a deconflicted path has) would void that check. retime_rest_to_rest: give
+        the drawing PX4-feasible timing (stop at corners, `mission.setpoints` "rest_to_rest")
+        *before* the swarm planner, so the verified times are the flown ones. settle_s: hover
+        at the drawing's first point before painting (all drones, after their transits).
     transit_speed_m_s: the light-off leg from the hover point to the trajectory start.
     corridor_m: a drone farther than this from its path is put into hold (execution.Corridor).
     """
@@ -95,6 +98,8 @@ class LiveConfig:
     takeoff_alt_m: float = 5.0
     rate_hz: float = 20.0
     profile: str = "curvature"
+    retime_rest_to_rest: bool = True
+    settle_s: float = 3.0
     max_acc_m_s2: float = 2.0
     drag_coeff: float = 0.0
     transit_speed_m_s: float = 1.0
@@ -157,6 +162,34 @@ def _lead_in(traj: Trajectory, start_enu_m: np.ndarray, dt: float) -> Trajectory
     lo[1] = False
     c = np.vstack([traj.color_rgb[:1], traj.color_rgb])
     return Trajectory(t_s=t - t[0], pos_enu_m=p, light_on=lo, color_rgb=c)
+
+
+def _rest_to_rest(traj: Trajectory, rate_hz: float, max_acc_m_s2: float) -> Trajectory:
+    """The trajectory re-timed as PX4 can follow it: from rest to rest between corners.
+
+    Done before the swarm planner, so the verified plan already has the feasible timing and
+    streaming it unchanged keeps the drones' relative timing. Colour: each stroke's own.
+    """
+    sched = offboard_setpoints(traj, rate_hz=rate_hz, profile="rest_to_rest",
+                               max_acc_m_s2=max_acc_m_s2)
+    # colour of the nearest original sample
+    d = np.linalg.norm(sched.pos_enu_m[:, None, :] - traj.pos_enu_m[None, ::5, :], axis=2)
+    color = traj.color_rgb[::5][d.argmin(axis=1)]
+    keep = np.concatenate([[True], np.diff(sched.t_s) > 1e-9])
+    return Trajectory(t_s=sched.t_s[keep], pos_enu_m=sched.pos_enu_m[keep],
+                      light_on=np.asarray(sched.light_on)[keep], color_rgb=color[keep])
+
+
+def _hold_first(traj: Trajectory, hold_s: float) -> Trajectory:
+    """Hover `hold_s` at the first point (light off) so every drone has settled there, whatever
+    its transit from home, before the painting starts."""
+    if hold_s <= 0:
+        return traj
+    t = np.concatenate([[0.0], traj.t_s - traj.t_s[0] + hold_s])
+    lo = np.concatenate([[False], traj.light_on])
+    lo[1] = False
+    return Trajectory(t_s=t, pos_enu_m=np.vstack([traj.pos_enu_m[:1], traj.pos_enu_m]),
+                      light_on=lo, color_rgb=np.vstack([traj.color_rgb[:1], traj.color_rgb]))
 
 
 class SwarmExecutor:
@@ -308,6 +341,9 @@ class SwarmExecutor:
         from mission.pipeline import trajectories_for_drawing
 
         base = trajectories_for_drawing(drawing, self.cfg.plan)[0]
+        if self.cfg.retime_rest_to_rest:
+            base = _rest_to_rest(base, self.cfg.rate_hz, self.cfg.max_acc_m_s2)
+        base = _hold_first(base, self.cfg.settle_s)
         homes = np.array([self.homes_enu_m[link.name] for link in self.links])
         swarm_cfg = replace(self.cfg.swarm, formation=formation)
         sp = plan_swarm([base], len(self.links), homes, swarm_cfg)
@@ -321,7 +357,7 @@ class SwarmExecutor:
         s.planning_started(self.now())
         try:
             base, trajs, summary = self.plan(eff.drawing, eff.formation)
-        except DronePaintError as exc:
+        except DRONEPAINT_ERRORS as exc:
             s.plan_failed(self.now(), str(exc))
             return
         s.plan_ready(self.now(), summary)
@@ -511,7 +547,7 @@ class LiveLoop:
             except asyncio.CancelledError:
                 if self._worker is not None and self._worker.cancelling():
                     raise
-            except DronePaintError as exc:
+            except DRONEPAINT_ERRORS as exc:
                 self.errors.append(f"{type(eff).__name__}: {exc}")
                 self.executor.log(f"{type(eff).__name__} failed: {exc}")
             finally:

@@ -25,7 +25,7 @@ import time
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from gcs_plugin.errors import DronePaintError, LinkError, UsageError
+from gcs_plugin.errors import DRONEPAINT_ERRORS, LinkError, UsageError
 from gcs_plugin.links.base import MissionProgress, PositionSample, VehicleLink, VehicleStatus
 from mission.model import MissionItem
 
@@ -149,7 +149,7 @@ class SwarmController:
             t0 = self._clock()
             try:
                 value = await fn(self.links[name])
-            except DronePaintError as exc:
+            except DRONEPAINT_ERRORS as exc:
                 results[name] = VehicleResult(name, False, self._clock() - t0, str(exc),
                                               type(exc).__name__)
             else:

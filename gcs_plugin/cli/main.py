@@ -12,7 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from gcs_plugin.errors import DronePaintError
+from gcs_plugin.errors import DRONEPAINT_ERRORS
 
 SUBCOMMANDS = ("plan", "sim", "fly", "gesture", "run", "demo", "eval", "replay")
 
@@ -45,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("dronepaint: interrupted", file=sys.stderr)
         return 130
-    except DronePaintError as exc:
+    except DRONEPAINT_ERRORS as exc:
         print(f"dronepaint {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT if _is_bad_input(exc) else EXIT_FAILED
 
