@@ -265,38 +265,66 @@ def fly_offboard(
     drag_ff: float = 0.0,
     amax_m_s2: float = 2.0,
     rate_hz: float = 50.0,
-    params: dict[str, float] | None = None,
-    dt_s: float = 0.01,
-    settle_s: float = 16.1,
-    **ap_kwargs,
+    **kwargs,
 ) -> StrokeResult:
-    """Take off, move the position setpoint to the first corner at `speed_m_s` and hold it
-    there until `settle_s` after the switch to offboard, then stream the schedule.
+    """The recorded offboard setups: `offboard_schedule` streamed by `fly_schedule`.
 
     ff: "pos" (position only) or "posvelacc" (+ velocity, + acceleration + drag_ff * velocity).
     """
-    ap = new_autopilot(params, **ap_kwargs)
     ts, pos, vel, acc = offboard_schedule(
         corners_ned, speed_m_s, profile=profile, amax_m_s2=amax_m_s2, rate_hz=rate_hz
     )
+    if ff == "pos":
+        vel_sp = acc_sp = None
+    elif ff == "posvelacc":
+        vel_sp, acc_sp = vel, acc + drag_ff * vel
+    else:
+        raise SimConfigError(f"unknown feed-forward {ff!r}: use 'pos' or 'posvelacc'")
+    return fly_schedule(
+        ts, pos, vel_sp, acc_sp, corners_ned=corners_ned, transit_speed_m_s=speed_m_s, **kwargs
+    )
+
+
+def fly_schedule(
+    sched_t_s: np.ndarray,
+    pos_ned_m: np.ndarray,
+    vel_ned_m_s: np.ndarray | None,
+    acc_ned_m_s2: np.ndarray | None,
+    *,
+    corners_ned: np.ndarray,
+    transit_speed_m_s: float = 1.0,
+    params: dict[str, float] | None = None,
+    dt_s: float = 0.01,
+    settle_s: float | None = None,
+    **ap_kwargs,
+) -> StrokeResult:
+    """Take off, move the position setpoint to the schedule's start at `transit_speed_m_s`
+    and hold it there until `settle_s` after the switch to offboard (default: the transit
+    time + 5.7 s, i.e. 16.1 s at 1 m/s as in the recorded flights), then stream the schedule
+    at its own rate (sample k sent at t_start + t_s[k]).
+    Errors are measured against the polyline `corners_ned` over the schedule's window."""
+    ap = new_autopilot(params, **ap_kwargs)
+    ts = np.asarray(sched_t_s, dtype=float)
+    pos = np.asarray(pos_ned_m, dtype=float)
     ap.arm(True)
-    ap.takeoff(-float(corners_ned[0][2]))
+    ap.takeoff(-float(pos[0][2]))
     while ap.t_s < 12.0:
         ap.step(dt_s)
-    period = 1.0 / rate_hz
     hover = ap.pos_ned_m
-    first = np.asarray(corners_ned[0], dtype=float)
+    first = pos[0]
     transit_len = float(np.linalg.norm(first - hover))
     t_transit0 = ap.t_s
+    period = float(np.median(np.diff(ts))) if len(ts) > 1 else 0.02
 
     def transit_sp(now: float) -> np.ndarray:
-        # the recorded flights moved the position setpoint to the first corner at stroke speed
-        s = min((now - t_transit0) * speed_m_s, transit_len)
+        s = min((now - t_transit0) * transit_speed_m_s, transit_len)
         return hover + (first - hover) * (s / transit_len if transit_len > 0 else 1.0)
 
     ap.offboard_setpoint(pos_ned_m=hover)
     if ap.set_mode(*PX4Mode.OFFBOARD.value) != 0:
         raise SimConfigError("offboard switch denied")
+    if settle_s is None:
+        settle_s = transit_len / transit_speed_m_s + 5.7
     t_start = ap.t_s + settle_s
     next_sp = ap.t_s
     rec_t, rec_p = [], []
@@ -305,28 +333,24 @@ def fly_offboard(
     while ap.t_s < end + 15.0:
         now = ap.t_s
         if now + 1e-9 >= next_sp:
-            k = int((now - t_start) * rate_hz + 1e-6)
             if now < t_start:
                 ap.offboard_setpoint(pos_ned_m=transit_sp(now))
             else:
-                k = min(k, len(ts) - 1)
-                if ff == "pos":
-                    ap.offboard_setpoint(pos_ned_m=pos[k])
-                else:
-                    ap.offboard_setpoint(
-                        pos_ned_m=pos[k], vel_ned_m_s=vel[k], acc_ned_m_s2=acc[k] + drag_ff * vel[k]
-                    )
+                k = min(
+                    int(np.searchsorted(ts, now - t_start + 1e-9, side="right")) - 1, len(ts) - 1
+                )
+                ap.offboard_setpoint(
+                    pos_ned_m=pos[k],
+                    vel_ned_m_s=None if vel_ned_m_s is None else vel_ned_m_s[k],
+                    acc_ned_m_s2=None if acc_ned_m_s2 is None else acc_ned_m_s2[k],
+                )
             next_sp += period
         ap.step(dt_s)
         if ap.t_s >= t_start:
             rec_t.append(ap.t_s)
             p = ap.pos_ned_m
             rec_p.append(p)
-            if (
-                arrived is None
-                and ap.t_s >= end - 0.5
-                and np.linalg.norm(p - corners_ned[-1]) <= 0.3
-            ):
+            if arrived is None and ap.t_s >= end - 0.5 and np.linalg.norm(p - pos[-1]) <= 0.3:
                 arrived = ap.t_s
                 break
     t = np.array(rec_t)
