@@ -232,13 +232,17 @@ class _Field:
         return out
 
     def project(self, x: np.ndarray, delta: np.ndarray, ddot: np.ndarray, vref: np.ndarray) -> None:
-        """Push drones that ended inside an obstacle's clearance back onto it (in place)."""
+        """Push drones that ended inside an obstacle's clearance back out (in place).
+
+        They are pushed to clearance + 2 cm, so that the straight chord between two grid
+        samples along a curved surface (sagitta L²/8R, millimetres here) stays outside too.
+        """
         clearance = self.cfg.obstacle_clearance_m
         for ob in self.obstacles:
             d, nrm = ob.distance_and_normal(x)
             bad = d < clearance
             if np.any(bad):
-                push = (clearance - d[bad] + 1e-6)[:, None] * nrm[bad]
+                push = (clearance + 0.02 - d[bad])[:, None] * nrm[bad]
                 delta[bad] += push
                 x[bad] += push
                 vin = np.einsum("ij,ij->i", vref[bad] + ddot[bad], nrm[bad])

@@ -15,8 +15,9 @@
 4. rebuilds each drone's trajectory as reference + deviation: a drone that was never deviated
    gets its reference back unchanged (the same object), a deviated one keeps the reference's
    samples outside its deviated stretches and grid samples inside them;
-5. verifies the result independently (`mission.separation.check_separation`) and raises
-   `SeparationError` when it is below the minimum: a failed plan is never returned.
+5. verifies the result independently (`mission.separation.check_separation`); when it is below
+   the minimum it re-plans with a wider buffer and another seed (`attempts`), then raises
+   `SeparationError`: a failed plan is never returned.
 
 Vehicle ids are 1..N in the order of `SwarmPlan.trajectories` (the i-th home is vehicle i + 1).
 """
@@ -31,7 +32,7 @@ import numpy as np
 
 from mission.assignment import optimal_assignment, share_work, transit_leg
 from mission.deconflict import DeconflictConfig, Deviations, deconflict
-from mission.errors import PlanError
+from mission.errors import PlanError, SeparationError
 from mission.formation import FORMATION_ORDER, custom_offsets, formation_offsets
 from mission.model import Trajectory
 from mission.obstacles import Obstacle
@@ -55,6 +56,8 @@ class SwarmConfig:
     min_separation_m: the verified minimum distance between drones (1.5 outdoors, 0.3 indoors).
     obstacle_clearance_m: the verified minimum distance to obstacles; None → min_separation_m / 2.
     deconflict: gains and limits of the field; None → defaults scaled to min_separation_m.
+    attempts: how many times to re-plan (wider buffer, next seed) before a SeparationError
+    from the independent check is raised; a conflict already present at t = 0 is raised at once.
     settle_s: how long a drone deviated at the end of its trajectory may hover to get back onto
     its last point exactly (the trajectory is extended by that time, light off).
     """
@@ -74,6 +77,7 @@ class SwarmConfig:
     landing_enu_m: np.ndarray | None = None
     deconflict: DeconflictConfig | None = None
     settle_s: float = 20.0
+    attempts: int = 3
     retime: Callable[[np.ndarray], np.ndarray] | None = None
     seed: int = 0
 
@@ -87,6 +91,8 @@ class SwarmConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise PlanError(f"swarm: {name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.attempts, int) and self.attempts >= 1):
+            raise PlanError(f"swarm: attempts must be an integer >= 1, got {self.attempts!r}")
         c = self.obstacle_clearance_m
         if c is not None and not (math.isfinite(c) and c >= 0):
             raise PlanError(f"swarm: obstacle_clearance_m must be >= 0, got {c!r}")
@@ -260,13 +266,26 @@ def plan_swarm(
         for d in range(3):
             grid[:, i, d] = np.interp(t_grid, r.t_s, r.pos_enu_m[:, d])
 
-    fcfg = cfg.field_config()
-    devs: Deviations = deconflict(t_grid, lambda k: grid[k], n, fcfg, cfg.obstacles,
-                                  settle_s=cfg.settle_s)
-    dense = devs.dense()
-    finals = tuple(_compose(refs[i], devs.t_s, dense[:, i, :]) for i in range(n))
-    report = check_separation(finals, cfg.min_separation_m, cfg.obstacles, cfg.clearance_m,
-                              dt_s=cfg.dt_s)
+    base = cfg.field_config()
+    report: SeparationReport | None = None
+    failure: SeparationError | None = None
+    for attempt in range(cfg.attempts):
+        # later attempts: a wider margin and another seed for the escape pushes
+        fcfg = replace(base, buffer_m=base.buffer_m * (1.0 + attempt), seed=base.seed + attempt)
+        devs: Deviations = deconflict(t_grid, lambda k: grid[k], n, fcfg, cfg.obstacles,
+                                      settle_s=cfg.settle_s)
+        dense = devs.dense()
+        finals = tuple(_compose(refs[i], devs.t_s, dense[:, i, :]) for i in range(n))
+        try:
+            report = check_separation(finals, cfg.min_separation_m, cfg.obstacles,
+                                      cfg.clearance_m, dt_s=cfg.dt_s)
+            break
+        except SeparationError as exc:
+            failure = exc
+            if exc.t_s is not None and exc.t_s <= t_grid[0] + 1e-9:
+                break  # already too close at the start: no field can help
+    if report is None:
+        raise failure if failure is not None else PlanError("swarm: attempts must be >= 1")
     return SwarmPlan(
         trajectories=finals,
         references=tuple(refs),

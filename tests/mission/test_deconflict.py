@@ -158,8 +158,15 @@ def _scene(seed: int, n: int):
     speed = rng.uniform(0.5, 3.0, n)
     trajs = [_line(a, b, speed=s, n=12) for a, b, s in zip(starts, goals, speed, strict=True)]
     centre = rng.uniform(-4, 4, 3) + np.array([0, 0, 15])
-    obstacles = (Sphere(centre, float(rng.uniform(0.5, 2.0))),)
-    return trajs, obstacles
+    size = float(rng.uniform(0.5, 2.0))
+    kind = int(rng.integers(3))
+    if kind == 0:
+        ob = Sphere(centre, size)
+    elif kind == 1:
+        ob = VerticalCylinder(centre[:2], size, 0.0, centre[2] + size)
+    else:
+        ob = Box(centre - size, centre + size)
+    return trajs, (ob,)
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -209,3 +216,27 @@ def test_bad_input():
         deconflict(np.array([0.0, 0.0]), lambda k: np.zeros((1, 3)), 1, DeconflictConfig())
     with pytest.raises(PlanError, match="shape"):
         deconflict(np.array([0.0, 1.0]), lambda k: np.zeros((2, 3)), 1, DeconflictConfig())
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 100_000))
+def test_a_random_shuffle_of_a_grid_with_feasible_legs_is_always_resolved(seed):
+    """Rest-to-rest legs (as the pipeline times them) between shuffled grid slots 3 m apart:
+    every drone crosses the crowd, and the field must find a plan, not raise."""
+    from mission.assignment import transit_leg
+    from mission.formation import formation_offsets
+
+    rng = np.random.default_rng(seed)
+    n = 12
+    slots = formation_offsets("grid", n, 3.0) + np.array([0, 0, 15])
+    goals = slots[rng.permutation(n)]
+    trajs = []
+    for a, b in zip(slots, goals, strict=True):
+        t, p = transit_leg(a, b, float(rng.uniform(0.5, 2.0)), 1.0)
+        trajs.append(Trajectory(t, p, np.ones(len(t), bool)))
+    plan = plan_swarm(trajs, n, cfg=SwarmConfig(share="split", seed=seed))
+    assert _brute_min_separation(plan.trajectories, dt=0.02) >= 1.5 - 1e-6
+    ends = sorted(tuple(np.round(tr.pos_enu_m[-1], 6)) for tr in plan.trajectories)
+    np.testing.assert_allclose(ends, sorted(tuple(g) for g in goals), atol=1e-3)
+    for tr, ref in zip(plan.trajectories, plan.references, strict=True):
+        np.testing.assert_array_equal(tr.pos_enu_m[-1], ref.pos_enu_m[-1])
