@@ -38,13 +38,14 @@ import asyncio
 import contextlib
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sim_harness.autopilot import Autopilot
 from sim_harness.errors import SimConfigError
 from sim_harness.faults import LinkFaultFilter, VehicleFaults, faults_for, parse_fault_spec
 from sim_harness.flight_log import FlightLog
@@ -132,7 +133,7 @@ class Fleet:
         host: str = "127.0.0.1",
         speedup: float = 1.0,
         dt_s: float = 1.0 / 100.0,
-        dynamics: str = "pointmass",
+        dynamics: str | Sequence[str] = "pointmass",
         faults: str | dict[int | str, VehicleFaults] | None = None,
         log_dir: Path | str | None = None,
         log_period_s: float = 0.05,
@@ -141,7 +142,6 @@ class Fleet:
         seed: int = 0,
         wall_clock_s: Callable[[], float] = time.monotonic,
         unix_time_s: Callable[[], float] = time.time,
-        autopilot_factory: Callable[..., Any] | None = None,
     ) -> None:
         if not (speedup > 0):
             raise SimConfigError(
@@ -173,18 +173,17 @@ class Fleet:
         base_params = dict(params or {})
         if "COM_DL_LOSS_T" not in base_params and math.isfinite(self.speedup):
             base_params["COM_DL_LOSS_T"] = float(min(300, max(10, math.ceil(3 * self.speedup))))
-        if autopilot_factory is None:
-            from sim_harness.autopilot import Autopilot
-
-            autopilot_factory = Autopilot
+        dyn_names = [dynamics] * n_vehicles if isinstance(dynamics, str) else list(dynamics)
+        if len(dyn_names) != n_vehicles:
+            raise SimConfigError(f"{len(dyn_names)} dynamics names for {n_vehicles} vehicles")
         seeds = np.random.SeedSequence(seed).spawn(2 * n_vehicles)
         self._unix0 = unix_time_s()
         self.vehicles: list[SimVehicle] = []
         for i, (home, port) in enumerate(zip(self.homes, self.ports, strict=True)):
             sysid = i + 1
-            ap = autopilot_factory(
+            ap = Autopilot(
                 system_id=sysid, home_lat_deg=home[0], home_lon_deg=home[1],
-                home_alt_amsl_m=home[2], dynamics=dynamics, params=dict(base_params),
+                home_alt_amsl_m=home[2], dynamics=dyn_names[i], params=dict(base_params),
                 rng=np.random.default_rng(seeds[2 * i]),
             )
             vf = faults_for(spec, sysid)
