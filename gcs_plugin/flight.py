@@ -62,12 +62,13 @@ class FlyOptions:
     policy: DropoutPolicy = DropoutPolicy.HOLD_ALL
     corridor_m: float = 1.0
     timeout_s: float = 600.0
-    start_lead_s: float = 2.0
+    start_lead_s: float = 0.5             # arm, then start this long after (all together)
     connect_timeout_s: float = 30.0
     ready_timeout_s: float = 60.0
     tune: bool = True                     # mission mode: set/restore PX4 params
     offboard_rate_hz: float = 20.0
     offboard_max_acc_m_s2: float = 2.0
+    transit_speed_m_s: float = 1.0        # offboard: take-off point -> first point
     drag_coeff: float = 0.0
     dropout_after_s: float = 3.0
 
@@ -193,8 +194,9 @@ async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: Fl
         for name, res in report.results.items():
             _fail(vs[name], "start_mission", res)
         names = [n for n in names if vs[n].ok]
-        corridors = {n: Corridor(vs[n].path_enu_m, opts.corridor_m).check for n in names
-                     if vs[n].path_enu_m is not None and len(vs[n].path_enu_m)}
+        corridors = {n: _painting_only(swarm, n, vs[n], Corridor(vs[n].path_enu_m,
+                                                                   opts.corridor_m))
+                     for n in names if vs[n].path_enu_m is not None and len(vs[n].path_enu_m)}
         await swarm.monitor(names, timeout_s=opts.timeout_s, corridors=corridors,
                             on_update=(lambda tr: on_update(tr.vehicle, tr)) if on_update else None)
         if opts.land_at_end:
@@ -205,6 +207,22 @@ async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: Fl
         for n in tuned:
             with contextlib.suppress(LinkError):
                 await restore_params(vs[n].link, vs[n].previous_params)
+
+
+def _painting_only(swarm: SwarmController, name: str, v: _Vehicle, corridor: Corridor):
+    """The corridor check, active from the first waypoint reached to the last one (the climb
+    from the ground and the final descent are not on the painted path)."""
+    wp = [it.seq for it in v.plan.items if it.command == NAV_WAYPOINT]
+    first, last = wp[0], wp[-1]
+
+    def check(sample):
+        tr = swarm.tracks.get(name)
+        pr = tr.progress if tr is not None else None
+        if pr is None or not (first < pr.current <= last):
+            return None
+        return corridor.check(sample)
+
+    return check
 
 
 async def _land(swarm: SwarmController, names: list[str], timeout_s: float = 60.0) -> None:
@@ -256,6 +274,23 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
     for name, res in (await swarm.each(takeoff, names)).items():
         _fail(vs[name], "takeoff", res)
     names = [n for n in names if vs[n].ok]
+
+    async def transit(link: VehicleLink) -> None:
+        """Fly from where the take-off ended to the first point (rest to rest, in OFFBOARD)."""
+        here = await anext(link.positions())
+        start = np.asarray(here.pos_enu_m, dtype=float)
+        first = np.asarray(schedules[link.name].pos_enu_m[0], dtype=float)
+        if np.linalg.norm(first - start) < 0.1:
+            return
+        traj = trajectory_from_path(np.vstack([start, first]), opts.transit_speed_m_s)
+        sched = Schedule.of(offboard_setpoints(traj, rate_hz=opts.offboard_rate_hz,
+                                               max_acc_m_s2=opts.offboard_max_acc_m_s2))
+        await OffboardStreamer(link, rate_hz=opts.offboard_rate_hz, clock=clock).fly(
+            sched, hold_at_end=False)
+
+    for name, res in (await swarm.each(transit, names)).items():
+        _fail(vs[name], "offboard transit", res)
+    names = [n for n in names if vs[n].ok]
     at = clock() + opts.start_lead_s + 1.0  # after the pre-stream
 
     async def stream(link: VehicleLink) -> None:
@@ -301,7 +336,7 @@ def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
         # The painted part: from the first waypoint reached to the last one.
         p0, p1 = _painted_window(v, tr)
         planned_len = _path_length(v.path_enu_m)
-        planned_s = planned_len / v.plan.cruise_speed_m_s if v.plan.cruise_speed_m_s > 0 else None
+        planned_s = _planned_duration_s(v)
         entry["planned_path_m"] = _r(planned_len)
         entry["planned_duration_s"] = _r(planned_s)
         flown_s = (p1 - p0) if (p0 is not None and p1 is not None) else None
@@ -339,6 +374,17 @@ def _painted_window(v: _Vehicle, tr: VehicleTrack | None) -> tuple[float | None,
     t0 = min(after_first) if after_first else None
     t1 = min(after_last) if after_last else (tr.finished_s if t0 is not None else None)
     return t0, t1
+
+
+def _planned_duration_s(v: _Vehicle) -> float | None:
+    """First to last waypoint at the commanded leg speeds (DO_CHANGE_SPEED), holds included."""
+    if v.path_enu_m is None or len(v.path_enu_m) < 2 or v.origin is None:
+        return None
+    wp = waypoint_plan_from_items(v.plan.items, v.origin, v.origin, v.plan.cruise_speed_m_s)
+    seg = np.linalg.norm(np.diff(wp.pos_enu_m, axis=0), axis=1)
+    speed = np.maximum(wp.leg_speed_m_s, 1e-3)
+    holds = sum(it.param1 for it in v.plan.items if it.command == NAV_WAYPOINT)
+    return float((seg / speed).sum() + holds)
 
 
 def _path_length(path: np.ndarray | None) -> float:

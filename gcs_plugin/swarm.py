@@ -233,6 +233,7 @@ class SwarmController:
         timeout_s: float = 600.0,
         corridors: Mapping[str, CorridorCheck] | None = None,
         reconnect_grace_s: float = 10.0,
+        disarm_grace_s: float = 3.0,
         on_update: Callable[[VehicleTrack], None] | None = None,
         poll_s: float = 0.1,
     ) -> dict[str, VehicleTrack]:
@@ -242,7 +243,8 @@ class SwarmController:
         last item reached) or the vehicle has landed and disarmed after flying. A vehicle whose
         corridor check reports a breach is put into hold (`CORRIDOR`). Drop-outs apply the
         policy once per drop-out to all vehicles still flying. A dropped vehicle is given
-        `reconnect_grace_s` to come back before the monitor stops waiting for it.
+        `reconnect_grace_s` to come back before the monitor stops waiting for it. A vehicle
+        still disarmed on the ground `disarm_grace_s` after its start has failed.
         """
         selected = list(names) if names is not None else list(self.links)
         corridors = corridors or {}
@@ -301,6 +303,12 @@ class SwarmController:
                 if (tr.was_in_air and not st.in_air and not st.armed
                         and tr.state is FlightState.FLYING):
                     self._finish(tr)
+                elif (not tr.was_in_air and not st.armed and tr.state is FlightState.FLYING
+                      and self._clock() - (tr.started_s or self._clock()) > disarm_grace_s):
+                    tr.state = FlightState.FAILED
+                    tr.reason = ("disarmed on the ground without taking off (PX4 disarms "
+                                 "an armed vehicle that does not take off: COM_DISARM_PRFLT)")
+                    tr.events.append(tr.reason)
                 changed(tr)
 
         async def supervise() -> None:

@@ -56,6 +56,8 @@ def register(subparsers) -> None:
                    help="give up on a mission after S seconds (default 600)")
     p.add_argument("--offboard-rate", type=float, default=20.0, metavar="HZ",
                    help="offboard setpoint rate, 20..50 Hz (default 20)")
+    p.add_argument("--start-lead", type=float, default=0.5, metavar="S",
+                   help="start every mission S seconds after arming, all at one instant")
     p.add_argument("--no-tune", action="store_true",
                    help="mission mode: do not set (and restore) the PX4 parameters for the stroke")
     p.add_argument("--shared-mavsdk", action="store_true",
@@ -153,7 +155,7 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
         opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
                           policy=DropoutPolicy.parse(args.policy), corridor_m=args.corridor,
                           timeout_s=args.timeout, offboard_rate_hz=args.offboard_rate,
-                          tune=not args.no_tune)
+                          tune=not args.no_tune, start_lead_s=args.start_lead)
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[state]}"), console=console) as progress:
             bars = {link.name: progress.add_task(f"vehicle {plan.vehicle_id} ({link.name})",
@@ -181,6 +183,9 @@ def run(args) -> int:
     urls = parse_urls(args.connect, args.ports)
     if not 1.0 <= args.offboard_rate <= 50.0:
         raise UsageError(f"--offboard-rate must be 1..50 Hz, got {args.offboard_rate}")
+    if not 0.0 <= args.start_lead <= 10.0:
+        raise UsageError(f"--start-lead must be 0..10 s (PX4 disarms after ~10 s), "
+                         f"got {args.start_lead}")
     if args.corridor <= 0:
         raise UsageError(f"--corridor must be > 0 m, got {args.corridor}")
     DropoutPolicy.parse(args.policy)

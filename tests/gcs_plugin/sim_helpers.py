@@ -71,3 +71,50 @@ def async_test(fn: Callable[..., Coroutine]) -> Callable[..., None]:
         asyncio.run(fn(*args, **kwargs))
 
     return wrapper
+
+
+class FleetThread:
+    """A Fleet running on its own event loop in a background thread (for CLI tests, where the
+    command under test runs `asyncio.run` itself)."""
+
+    def __init__(self, n: int, **fleet_kw) -> None:
+        import threading
+
+        self.ports = free_udp_ports(n)
+        self._kw = dict(fleet_kw, ports=self.ports)
+        self._n = n
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._main, name="sim-fleet", daemon=True)
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._stop: asyncio.Event | None = None
+        self.fleet: Fleet | None = None
+        self.error: BaseException | None = None
+
+    def _main(self) -> None:
+        async def body() -> None:
+            self._loop = asyncio.get_running_loop()
+            self._stop = asyncio.Event()
+            try:
+                async with Fleet(self._n, **self._kw) as fleet:
+                    self.fleet = fleet
+                    self._ready.set()
+                    await self._stop.wait()
+            except BaseException as exc:  # reported to the test thread
+                self.error = exc
+                self._ready.set()
+
+        asyncio.run(body())
+
+    def urls(self) -> list[str]:
+        return [f"udpin://127.0.0.1:{p}" for p in self.ports]
+
+    def __enter__(self) -> FleetThread:
+        self._thread.start()
+        if not self._ready.wait(30.0) or self.error is not None:
+            raise RuntimeError(f"simulated fleet did not start: {self.error!r}")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._loop is not None and self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(30.0)
