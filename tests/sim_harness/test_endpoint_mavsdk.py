@@ -86,6 +86,8 @@ async def _flight(tmp_path: Path) -> None:
         assert home.absolute_altitude_m == pytest.approx(ap.home[2], abs=0.01)
 
         param = ParamAsync(system)
+        every = await param.get_all_params()
+        assert len(every.int_params) + len(every.float_params) == len(ap.params.names())
         assert await param.get_param_int("NAV_DLL_ACT") == int(ap.params.get("NAV_DLL_ACT"))
         await param.set_param_int("NAV_DLL_ACT", 0)
         await param.set_param_float("MPC_XY_CRUISE", 3.0)

@@ -120,3 +120,21 @@ def test_client_may_talk_first_to_a_fixed_vehicle_port() -> None:
                 conn.close()
 
     asyncio.run(body())
+
+
+def test_system_time_comes_from_the_injected_unix_clock() -> None:
+    (port,) = free_udp_ports(1)
+    g = MavutilGcs(port)
+
+    async def body() -> None:
+        async with Fleet(1, ports=[port], speedup=3.0, unix_time_s=lambda: 1_800_000_000.0):
+            await asyncio.to_thread(g.wait_heartbeat)
+            st = await asyncio.to_thread(g.recv, "SYSTEM_TIME", 5.0,
+                                         lambda m: m.time_boot_ms > 1000)
+            # GPS-like time = injected unix time at start + vehicle time since start.
+            assert st.time_unix_usec - 1000 * st.time_boot_ms == pytest.approx(1.8e15, abs=2e3)
+
+    try:
+        asyncio.run(body())
+    finally:
+        g.close()
