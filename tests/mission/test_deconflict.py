@@ -240,3 +240,26 @@ def test_a_random_shuffle_of_a_grid_with_feasible_legs_is_always_resolved(seed):
     np.testing.assert_allclose(ends, sorted(tuple(g) for g in goals), atol=1e-3)
     for tr, ref in zip(plan.trajectories, plan.references, strict=True):
         np.testing.assert_array_equal(tr.pos_enu_m[-1], ref.pos_enu_m[-1])
+
+
+def test_a_bystander_is_untouched_while_others_give_way():
+    a = _line([-15, 0, 10], [15, 0, 10])
+    b = _line([15, 0, 10], [-15, 0, 10])
+    far = _line([-15, 30, 10], [15, 30, 10])
+    plan = plan_swarm([a, b, far], 3, cfg=SwarmConfig(share="split"))
+    deviated = [d > 0 for d in plan.max_deviation_m]
+    assert sum(deviated) == 2
+    i = deviated.index(False)
+    assert plan.trajectories[i] is plan.references[i]
+
+
+def test_indoor_scale_head_on():
+    from mission.separation import INDOOR_MIN_SEPARATION_M
+
+    a = _line([-2, 0, 1], [2, 0, 1], speed=0.5)
+    b = _line([2, 0, 1], [-2, 0, 1], speed=0.5)
+    plan = plan_swarm([a, b], 2, cfg=SwarmConfig(share="split",
+                                                 min_separation_m=INDOOR_MIN_SEPARATION_M))
+    sep = _brute_min_separation(plan.trajectories)
+    assert INDOOR_MIN_SEPARATION_M - 1e-6 <= sep < 1.0
+    assert max(plan.max_deviation_m) < 0.5  # scaled to the room, not to 1.5 m outdoors
