@@ -232,13 +232,17 @@ class Fleet:
             targets = [(self.host, v.port)]
             if self.gcs_port is not None and self.gcs_port != v.port:
                 targets.append((self.host, self.gcs_port))
-            v.transport = await open_vehicle_transport(
-                targets,
-                self._receiver(v),
-                lambda ap=v.autopilot: ap.t_s,
-                v.link_filter,
-                bind=(self.host, self.vehicle_ports[v.index] if self.vehicle_ports else 0),
-            )
+            bind = (self.host, self.vehicle_ports[v.index] if self.vehicle_ports else 0)
+            try:
+                v.transport = await open_vehicle_transport(
+                    targets, self._receiver(v), lambda ap=v.autopilot: ap.t_s, v.link_filter,
+                    bind=bind,
+                )
+            except OSError as exc:
+                await self.stop()
+                raise SimConfigError(
+                    f"vehicle {v.system_id}: cannot open UDP socket on {bind[0]}:{bind[1]}: {exc}"
+                ) from exc
         self._task = asyncio.get_running_loop().create_task(self._run(), name="sim-fleet")
 
     @staticmethod

@@ -138,3 +138,20 @@ def test_system_time_comes_from_the_injected_unix_clock() -> None:
         asyncio.run(body())
     finally:
         g.close()
+
+
+def test_a_vehicle_port_in_use_is_a_typed_error_and_nothing_stays_open() -> None:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        taken = busy.getsockname()[1]
+        (free,) = free_udp_ports(1)
+        fleet = Fleet(2, ports=free_udp_ports(2), vehicle_ports=[free, taken])
+
+        async def body() -> None:
+            with pytest.raises(SimConfigError, match="vehicle 2: cannot open UDP socket"):
+                await fleet.start()
+
+        asyncio.run(body())
+        assert all(v.transport is None for v in fleet.vehicles)
