@@ -37,7 +37,6 @@ from sim_harness.navigator import (
     B_MISSION,
     B_RTL,
     B_TAKEOFF,
-    WP_LAND,
     Navigator,
 )
 from sim_harness.params import ParamTable
@@ -186,6 +185,7 @@ class Autopilot:
         self._battery = 1.0
         self._gps_lost = False
         self._gps_noise_m = float(gps_noise_m)
+        self._noise_tau_s = 2.0
         self._noise = [0.0, 0.0, 0.0]
         self._noise_buf = np.empty(0)
         self._noise_i = 0
@@ -817,7 +817,7 @@ class Autopilot:
     def _update_estimate(self, h: float) -> None:
         d = self._dyn
         if self._gps_noise_m > 0.0 and not self._gps_lost:
-            tau = 2.0
+            tau = self._noise_tau_s
             a = math.exp(-h / tau)
             b = math.sqrt(max(1.0 - a * a, 0.0))
             s = self._gps_noise_m
@@ -875,13 +875,12 @@ class Autopilot:
         if self._gps_lost:
             # no position: level attitude, descend
             vz = self._params.get("MPC_LAND_SPEED")
+            self._active_key = None
             if self._landed:
                 return None
             return ControlSetpoint((None, None, None), (None, None, vz), (0.0, 0.0, None), None)
         if self._mode == PX4Mode.OFFBOARD:
-            key = "offboard"
-            if key != self._active_key:
-                self._active_key = key
+            self._active_key = "offboard"
             sp = self._of_sp
             if sp is None:
                 return None
@@ -897,15 +896,19 @@ class Autopilot:
         tr = self._nav.triplet
         if tr is None:
             if self._landed:
+                self._active_key = None
                 return None
             self._nav.loiter_at(self._stop_point())
             tr = self._nav.triplet
-        key = (self._nav.behaviour, id(tr) if tr.kind == WP_LAND else self._nav.behaviour)
-        if key != self._active_key:
-            self._active_key = key
+        # One auto flight task for mission, hold, takeoff, land and RTL (as PX4's FlightTaskAuto):
+        # its trajectory continues across those switches; it restarts from the vehicle's state
+        # only when entered from offboard, from the ground or after GPS loss.
+        if self._active_key != "auto":
+            self._active_key = "auto"
             self._task.activate(pos, vel)
         sp = self._task.update(h, pos, vel, tr)
         if self._landed and not self._task.want_takeoff:
+            self._active_key = None
             return None
         return sp
 
