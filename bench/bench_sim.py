@@ -4,8 +4,10 @@
 
 For each N: the fleet runs as fast as possible (speedup inf) with telemetry at 10 Hz (position,
 local position, attitude; the other streams at their defaults), sending real UDP datagrams to
-loopback ports, for S seconds of vehicle time. Reported: real-time factor (vehicle s per wall s),
-CPU per vehicle (CPU ms per vehicle-second), the number of vehicles one core could keep at 1x,
+loopback ports, for S seconds of vehicle time. Reported: real-time factor against the wall clock
+and against this process's CPU time (= what one uncontended core gives; the wall figure also
+pays for whatever else runs on the machine), CPU per vehicle (CPU ms per vehicle-second), the
+number of vehicles one core could keep at 1x,
 and the ratio to a baseline in the same run: the same N autopilots stepped without MAVLink
 (physics + control only) — that ratio is the cost of the endpoint. Then the fleet of the largest
 N runs paced at speedup 1 for a few wall seconds: achieved factor and worst lag behind the wall
@@ -74,8 +76,10 @@ def baseline_cpu_s(n: int, seconds: float, dt_s: float) -> float:
     return time.process_time() - c0
 
 
-async def fleet_run(n: int, seconds: float, speedup: float) -> dict[str, float]:
-    fleet = Fleet(n, ports=_free_ports(n), speedup=speedup, telemetry_hz=10.0)
+async def fleet_run(n: int, seconds: float, speedup: float,
+                    dt_s: float | None = None) -> dict[str, float]:
+    kw = {"dt_s": dt_s} if dt_s else {}
+    fleet = Fleet(n, ports=_free_ports(n), speedup=speedup, telemetry_hz=10.0, **kw)
     for v in fleet.vehicles:
         _fly_square(v.autopilot, fleet.dt_s)
     t_start = fleet.t_s
@@ -98,44 +102,51 @@ def main() -> None:
     ap.add_argument("--vehicles", default="1,10,50,100")
     ap.add_argument("--seconds", type=float, default=10.0, help="vehicle seconds per N")
     ap.add_argument("--quick", action="store_true", help="shorter runs (3 vehicle s)")
+    ap.add_argument("--dt", type=float, default=None,
+                    help="physics step, s (default: the fleet's, 0.01)")
     args = ap.parse_args()
     ns = [int(x) for x in args.vehicles.split(",")]
     seconds = 3.0 if args.quick else args.seconds
-    dt = Fleet(1, ports=[9]).dt_s  # the fleet's default physics step
+    dt = args.dt or Fleet(1, ports=[9]).dt_s  # the fleet's default physics step
     rows = []
     for n in ns:
         secs = seconds if n <= 10 else max(seconds / 3, 2.0)
-        r = asyncio.run(fleet_run(n, secs, math.inf))
+        r = asyncio.run(fleet_run(n, secs, math.inf, dt))
         base = baseline_cpu_s(n, secs, dt)
         cpu_ms_per_vs = 1000.0 * r["cpu_s"] / (n * r["sim_s"])
         rows.append({
             "vehicles": n, "sim_s": round(r["sim_s"], 2), "rtf": round(r["sim_s"] / r["wall_s"], 2),
+            "rtf_one_core": round(r["sim_s"] / r["cpu_s"], 2),
             "cpu_ms_per_vehicle_s": round(cpu_ms_per_vs, 3),
             "vehicles_per_core_1x": round(1000.0 / cpu_ms_per_vs, 1),
             "msg_per_vehicle_s": round(r["messages"] / (n * r["sim_s"]), 1),
             "ratio_vs_physics_only": round(r["cpu_s"] / (base * r["sim_s"] / secs), 2),
         })
     n_max = max(ns)
-    paced = asyncio.run(fleet_run(n_max, 3.0 if args.quick else 5.0, 1.0))
+    paced = asyncio.run(fleet_run(n_max, 3.0 if args.quick else 5.0, 1.0, dt))
     paced_rtf = paced["sim_s"] / paced["wall_s"]
 
-    print(f"{'N':>4} {'sim s':>6} {'RTF':>8} {'CPU ms/veh-s':>13} {'veh/core@1x':>12} "
-          f"{'msg/veh-s':>10} {'x physics':>10}")
+    print(f"{'N':>4} {'sim s':>6} {'RTF wall':>9} {'RTF 1 core':>11} {'CPU ms/veh-s':>13} "
+          f"{'veh/core@1x':>12} {'msg/veh-s':>10} {'x physics':>10}")
     for r in rows:
-        print(f"{r['vehicles']:>4} {r['sim_s']:>6} {r['rtf']:>8} {r['cpu_ms_per_vehicle_s']:>13} "
-              f"{r['vehicles_per_core_1x']:>12} {r['msg_per_vehicle_s']:>10} "
-              f"{r['ratio_vs_physics_only']:>10}")
+        print(f"{r['vehicles']:>4} {r['sim_s']:>6} {r['rtf']:>9} {r['rtf_one_core']:>11} "
+              f"{r['cpu_ms_per_vehicle_s']:>13} {r['vehicles_per_core_1x']:>12} "
+              f"{r['msg_per_vehicle_s']:>10} {r['ratio_vs_physics_only']:>10}")
     print(f"paced at speedup 1 with {n_max} vehicles: factor {paced_rtf:.3f}, "
           f"worst lag {paced['lag_max_s'] * 1000:.1f} ms")
     ten = next((r for r in rows if r["vehicles"] == 10), None)
     result = {
         "bench": "sim",
+        "dt_s": dt,
         "rows": rows,
         "paced_1x": {"vehicles": n_max, "factor": round(paced_rtf, 3),
                      "lag_max_ms": round(paced["lag_max_s"] * 1000, 1)},
         "rtf_10_vehicles": ten["rtf"] if ten else None,
-        "target_100_at_1x_met": any(r["vehicles"] >= 100 and r["rtf"] >= 1.0 for r in rows),
-        "target_10_at_20x_met": bool(ten and ten["rtf"] >= 20.0),
+        "rtf_one_core_10_vehicles": ten["rtf_one_core"] if ten else None,
+        # Targets are "on one core": judged by CPU time (wall RTF also counts other processes).
+        "target_100_at_1x_met": any(
+            r["vehicles"] >= 100 and r["rtf_one_core"] >= 1.0 for r in rows),
+        "target_10_at_20x_met": bool(ten and ten["rtf_one_core"] >= 20.0),
     }
     print(json.dumps(result))
 
