@@ -158,3 +158,19 @@ def test_mission_upload_validation():
     ok = big[:10000]
     assert ap.set_items(0, ok) == 0 and len(ap.get_items(0)) == 10000
     assert ap.clear_items(255) == 0 and ap.get_items(0) == []
+
+
+def test_large_acceptance_radius_cuts_corners():
+    """param2 1 m cuts the square's corners (PX4: ~40 cm; the sim cuts at least that)."""
+    from sim_harness import fidelity as fid
+
+    sq = fid.square_ned()
+    cut = {}
+    for accept in (0.3, 1.0):
+        r = fid.fly_mission(fid.densify(sq, 0.25), speed_m_s=1.0, accept_m=accept)
+        cut[accept] = min(
+            np.linalg.norm(r.pos_ned_m - sq[1], axis=1).min(),
+            np.linalg.norm(r.pos_ned_m - sq[3], axis=1).min(),
+        )
+    assert cut[1.0] >= 0.35
+    assert cut[1.0] > cut[0.3] + 0.2
