@@ -64,6 +64,7 @@ _GPS_BIT = M.MAV_SYS_STATUS_SENSOR_GPS
 _PREARM_BIT = M.MAV_SYS_STATUS_PREARM_CHECK
 _TARGET_COMPONENTS = (0, 1, 190)  # broadcast, autopilot, mission planner
 _FORCE_ARM_MAGIC = 21196
+_INT32_MAX = 2**31 - 1
 _UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
 _ACCEPTED = M.MAV_RESULT_ACCEPTED
 
@@ -269,8 +270,10 @@ class VehicleEndpoint:
         p = [msg.param1, msg.param2, msg.param3, msg.param4]
         if msg.get_type() == "COMMAND_INT":
             frame = msg.frame
-            lat = msg.x * 1e-7 if msg.x != 0 or msg.y != 0 else math.nan
-            lon = msg.y * 1e-7 if msg.x != 0 or msg.y != 0 else math.nan
+            # x/y unset: INT32_MAX (MAVLink's "unused") or both 0 (older senders)
+            unset = msg.x == _INT32_MAX or msg.y == _INT32_MAX or (msg.x == 0 and msg.y == 0)
+            lat = math.nan if unset else msg.x * 1e-7
+            lon = math.nan if unset else msg.y * 1e-7
             alt = msg.z
         else:
             frame = M.MAV_FRAME_GLOBAL

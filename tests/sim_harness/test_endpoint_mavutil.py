@@ -163,3 +163,45 @@ def test_upload_under_20_percent_loss_needs_retries_and_succeeds() -> None:
         assert [(s.x, s.y) for s in stored] == [(i.x, i.y) for i in items]
 
     asyncio.run(_with_gcs({"speedup": 1.0, "faults": "1:loss=20", "seed": 3}, body))
+
+
+def test_mission_progress_messages_during_a_flight() -> None:
+    """MISSION_ITEM_REACHED per item, MISSION_CURRENT on change with total and state,
+    MISSION_SET_CURRENT; a mission started on the ground climbs, flies, holds at the end."""
+
+    async def body(fleet: Fleet, gcs: list[MavutilGcs]):
+        g = gcs[0]
+        items = _waypoints(3, rel_alt_m=6.0)
+        result, _ = await asyncio.to_thread(g.upload, items)
+        assert result == M.MAV_MISSION_ACCEPTED
+        cur = await asyncio.to_thread(g.recv, "MISSION_CURRENT", 5.0)
+        assert cur.total == 3 and cur.mission_state == M.MISSION_STATE_NOT_STARTED
+        # SET_CURRENT before the start: the mission begins at item 1.
+        g.conn.mav.mission_set_current_send(g.target, 1, 1)
+        cur = await asyncio.to_thread(g.recv, "MISSION_CURRENT", 5.0, lambda m: m.seq == 1)
+        assert cur is not None
+        assert await asyncio.to_thread(g.command, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert await asyncio.to_thread(g.command, M.MAV_CMD_MISSION_START, 1) == 0
+
+        def collect():
+            reached, states = [], set()
+            while True:
+                m = g.recv(["MISSION_ITEM_REACHED", "MISSION_CURRENT"], 30.0)
+                if m is None:
+                    return reached, states
+                if m.get_type() == "MISSION_ITEM_REACHED":
+                    if not reached or reached[-1] != m.seq:
+                        reached.append(m.seq)
+                else:
+                    states.add(m.mission_state)
+                    if m.mission_state == M.MISSION_STATE_COMPLETE:
+                        return reached, states
+
+        reached, states = await asyncio.to_thread(collect)
+        assert reached == [1, 2]
+        assert M.MISSION_STATE_ACTIVE in states and M.MISSION_STATE_COMPLETE in states
+        ap = fleet.vehicles[0].autopilot
+        assert ap.mode.name == "AUTO_LOITER" and ap.in_air  # PX4 holds at mission end
+        assert ap.alt_rel_home_m == pytest.approx(6.0, abs=0.3)
+
+    asyncio.run(_with_gcs({"speedup": 8.0}, body))
