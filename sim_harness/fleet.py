@@ -2,8 +2,8 @@
 
 `Fleet` is the in-process API (tests, demo, `dronepaint sim`)::
 
-    async with Fleet(3, ports=free_udp_ports(3), speedup=5) as fleet:
-        ...  # MAVSDK connects to udpin://0.0.0.0:<fleet.ports[i]>
+    async with Fleet(3, ports="free", speedup=5) as fleet:
+        ...  # MAVSDK connects to fleet.client_url(i) == udpin://127.0.0.1:<fleet.ports[i]>
 
 Vehicle i (0-based) has system id i + 1 and sends to 127.0.0.1:ports[i] (default
 `base_port + i`, base_port 14540 as PX4 SITL) and, if `gcs_port` is given, also to
@@ -37,6 +37,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import socket
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -53,10 +54,28 @@ from sim_harness.geodesy import ned2geodetic
 from sim_harness.mavlink_endpoint import VehicleEndpoint
 from sim_harness.transport import VehicleTransport, open_vehicle_transport
 
-__all__ = ["DEFAULT_ORIGIN", "Fleet", "SimVehicle", "grid_homes"]
+__all__ = ["DEFAULT_ORIGIN", "Fleet", "SimVehicle", "free_udp_ports", "grid_homes"]
 
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 DEFAULT_BASE_PORT = 14540
+
+
+def free_udp_ports(n: int, host: str = "127.0.0.1") -> list[int]:
+    """n distinct UDP ports that were free a moment ago (bound, then released, by the OS).
+
+    For `Fleet(ports="free")`: the client then binds them (`udpin://host:port`). Another program
+    could take one in between; tests accept that race, as every free-port helper does.
+    """
+    socks: list[socket.socket] = []
+    try:
+        for _ in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            socks.append(s)
+            s.bind((host, 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
 
 
 def grid_homes(
@@ -127,7 +146,7 @@ class Fleet:
         origin: tuple[float, float, float] = DEFAULT_ORIGIN,
         spacing_m: float = 5.0,
         base_port: int = DEFAULT_BASE_PORT,
-        ports: list[int] | None = None,
+        ports: list[int] | str | None = None,
         vehicle_ports: list[int] | None = None,
         gcs_port: int | None = None,
         host: str = "127.0.0.1",
@@ -149,6 +168,10 @@ class Fleet:
             )
         if not (0 < dt_s <= 0.05):
             raise SimConfigError(f"physics step dt_s must be in (0, 0.05] s, got {dt_s}")
+        if ports == "free":
+            ports = free_udp_ports(max(n_vehicles, 0), host)
+        elif isinstance(ports, str):
+            raise SimConfigError(f"ports must be a list of ints or 'free', got {ports!r}")
         if ports is not None and len(ports) != n_vehicles:
             raise SimConfigError(f"{len(ports)} ports given for {n_vehicles} vehicles")
         self.homes = grid_homes(n_vehicles, origin, spacing_m)

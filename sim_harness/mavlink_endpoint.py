@@ -325,7 +325,10 @@ class VehicleEndpoint:
             speed = p[0] if _finite(p[0]) and p[0] > 0 else None
             return ap.reposition(tgt_lat, tgt_lon, tgt_alt, speed)
         if cmd == M.MAV_CMD_DO_CHANGE_SPEED:
-            return ap.change_speed(p[1]) if _finite(p[1]) and p[1] > 0 else M.MAV_RESULT_DENIED
+            if _finite(p[1]) and p[1] > 0:
+                return ap.change_speed(p[1])
+            # -1 (or 0) means "no change" (MAVLink spec); anything else is not a speed
+            return _ACCEPTED if p[1] in (-1.0, 0.0) else M.MAV_RESULT_DENIED
         if cmd == M.MAV_CMD_DO_SET_SERVO:
             return ap.set_servo(_int(p[0]), _int(p[1]))
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:

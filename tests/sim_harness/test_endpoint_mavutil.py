@@ -75,6 +75,14 @@ def test_heartbeat_params_and_commands() -> None:
         assert hb is not None
         res = await asyncio.to_thread(g.command, M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
         assert res == M.MAV_RESULT_ACCEPTED
+        res = await asyncio.to_thread(g.command, M.MAV_CMD_DO_CHANGE_SPEED, 1, 3.5, -1)
+        assert res == M.MAV_RESULT_ACCEPTED
+        res = await asyncio.to_thread(g.command, M.MAV_CMD_DO_CHANGE_SPEED, 1, -1, -1)
+        assert res == M.MAV_RESULT_ACCEPTED  # -1: no change
+        res = await asyncio.to_thread(g.command, M.MAV_CMD_DO_CHANGE_SPEED, 1, -7, -1)
+        assert res == M.MAV_RESULT_DENIED
+        res = await asyncio.to_thread(g.command, M.MAV_CMD_DO_SET_MODE, 0, 4, 3)
+        assert res == M.MAV_RESULT_DENIED  # base mode without the custom-mode flag
 
         # Message interval and request.
         res = await asyncio.to_thread(

@@ -93,7 +93,9 @@ def test_each_vehicle_sends_to_its_port_and_all_to_the_gcs_port(tmp_path: Path) 
 def test_as_fast_as_possible_runs_ahead_of_wall_time() -> None:
     async def body() -> float:
         loop = asyncio.get_running_loop()
-        async with Fleet(2, ports=free_udp_ports(2), speedup=math.inf) as fleet:
+        async with Fleet(2, ports="free", speedup=math.inf) as fleet:
+            assert len(set(fleet.ports)) == 2
+            assert fleet.client_url(1) == f"udpin://127.0.0.1:{fleet.ports[1]}"
             w0 = loop.time()
             assert await fleet.run_until(lambda: fleet.t_s >= 20.0, 30.0)
             return fleet.t_s / (loop.time() - w0)
