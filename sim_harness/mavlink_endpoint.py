@@ -160,7 +160,6 @@ class VehicleEndpoint:
         self._next_due_s: dict[int, float] = dict.fromkeys(self._interval_s, 0.0)
         self._min_due_s = 0.0
         self._last_current_seq: int | None = None
-        self._last_mission_mode = False
         self.messages_sent = 0
         self.messages_received = 0
         self.gcs_heartbeats = 0
