@@ -27,6 +27,7 @@ import math
 
 _EPS = 1.1920929e-07  # float32 epsilon, as PX4
 _Z_DEADBAND_M = 1e-3
+_XY_SETTLED_M = 1e-4
 
 
 def max_speed_from_distance(
@@ -446,7 +447,8 @@ class PositionSmoother:
             self._max_speed_prev = xy_speed
         dx, dy, dz = cross[0] - p[0], cross[1] - p[1], cross[2] - p[2]
         nxy = math.hypot(dx, dy)
-        ux, uy = (dx / nxy, dy / nxy) if nxy > _EPS else (0.0, 0.0)
+        # settled within 0.1 mm horizontally: no speed (float32-like; lets hover idle cheaply)
+        ux, uy = (dx / nxy, dy / nxy) if nxy > _XY_SETTLED_M else (0.0, 0.0)
         # PX4 computes in float32: once the trajectory has settled on the target altitude the
         # difference is exactly 0 and no vertical speed is commanded; float64 needs a deadband
         # (otherwise a level leg towards a climbing corner would bang-bang in altitude).
