@@ -141,6 +141,12 @@ class Autopilot:
             a first-order Gauss-Markov process with 2 s correlation time.
         max_substep_s: internal control/physics step; `step(dt)` is split into pieces no longer
             than this (PX4's position loop runs at 50-100 Hz).
+        battery_endurance_s: flight time from full to empty (hover drain; 10 % of it on the
+            ground while armed).
+        home_alt_reestimation_m: bound of the home-altitude re-estimation error during the
+            first 120 s after take-off; items in a relative-altitude frame are flown relative to
+            the drifting estimate (PX4 on stock-noise GPS: up to +-1.5 m; on RTK none). None:
+            0 below 0.1 m of GPS noise, else min(1.5, 4 * gps_noise_m).
     """
 
     def __init__(
@@ -157,6 +163,7 @@ class Autopilot:
         gps_noise_m: float = 0.0,
         max_substep_s: float = 0.02,
         battery_endurance_s: float = 1200.0,
+        home_alt_reestimation_m: float | None = None,
     ) -> None:
         overrides = {"MAV_SYS_ID": float(system_id)}
         overrides.update(params or {})
@@ -186,6 +193,11 @@ class Autopilot:
         self._gps_lost = False
         self._gps_noise_m = float(gps_noise_m)
         self._noise_tau_s = 2.0
+        if home_alt_reestimation_m is None:
+            home_alt_reestimation_m = 0.0 if gps_noise_m < 0.1 else min(1.5, 4.0 * gps_noise_m)
+        self._home_alt_bound_m = float(home_alt_reestimation_m)
+        self._home_alt_err_m = 0.0
+        self._takeoff_t: float | None = None
         self._noise = [0.0, 0.0, 0.0]
         self._noise_buf = np.empty(0)
         self._noise_i = 0
@@ -829,12 +841,26 @@ class Autopilot:
         else:
             self._est = (d.pn, d.pe, d.pd)
 
+    def _update_home_alt_estimate(self, h: float) -> None:
+        """Random walk of the home-altitude estimate for 120 s after take-off, then frozen."""
+        if self._home_alt_bound_m <= 0.0 or self._takeoff_t is None:
+            return
+        if self._t - self._takeoff_t > 120.0:
+            return
+        b = self._home_alt_bound_m
+        tau = 30.0
+        a = math.exp(-h / tau)
+        step = math.sqrt(max(1.0 - a * a, 0.0)) * 0.5 * b * self._next_noise()
+        self._home_alt_err_m = min(max(a * self._home_alt_err_m + step, -b), b)
+        self._nav.home_alt_error_m = self._home_alt_err_m
+
     def _tick(self, h: float) -> None:
         self._t += h
         if self._params.version != self._params_version:
             self._params_version = self._params.version
             self._ctrl.configure(self._params.get)
         self._update_estimate(h)
+        self._update_home_alt_estimate(h)
         self._check_failsafes()
         if self._armed and self._mode != PX4Mode.OFFBOARD:
             self._nav.update(self._t, self._est)
@@ -925,6 +951,8 @@ class Autopilot:
                 self._landed = False
                 self._landed_since = None
                 self._took_off = True
+                if self._takeoff_t is None:
+                    self._takeoff_t = t
                 self._text("Takeoff detected")
         elif self._ground_contact_since is not None and t - self._ground_contact_since >= 0.5:
             self._landed = True

@@ -91,6 +91,10 @@ class Navigator:
         self.behaviour = B_IDLE
         self.triplet: Triplet | None = None
         self.cruise_speed_m_s: float | None = None
+        # error of the vehicle's home-altitude estimate (m, + = estimated too high): items in a
+        # relative-altitude frame are flown relative to the estimate, as on PX4
+        self.home_alt_error_m = 0.0
+        self._relative: list[bool] = []
         self.finished = False
         self.requested: str | None = (
             None  # "loiter" / "land" / "rtl", read and cleared by commander
@@ -109,6 +113,7 @@ class Navigator:
         """Store a validated mission; cache each position item's NED point."""
         self.items = list(items)
         self._points = [self._item_point(it) for it in self.items]
+        self._relative = [it.frame in mi.RELATIVE_FRAMES for it in self.items]
         self.current_seq = 0
         self._jump_counts = {}
         self.finished = False
@@ -233,10 +238,12 @@ class Navigator:
                 return None
         return None
 
-    def _resolve(self, p: Vec3, pos: Vec3) -> Vec3:
+    def _resolve(self, p: Vec3, pos: Vec3, seq: int) -> Vec3:
         n, e, d = p
         if math.isnan(n):
             n, e = pos[0], pos[1]
+        if self._relative[seq]:
+            d -= self.home_alt_error_m
         return (n, e, d)
 
     def _build_mission_triplet(self, pos: Vec3, t_s: float) -> None:
@@ -256,14 +263,14 @@ class Navigator:
         it = self.items[seq]
         if it.command not in mi.POSITION_COMMANDS:
             return
-        cur = self._resolve(self._points[seq], pos)
+        cur = self._resolve(self._points[seq], pos, seq)
         if it.command == mi.NAV_TAKEOFF:
             cur = (pos[0], pos[1], cur[2])
         nxt: Vec3 | None = None
         if it.command == mi.NAV_WAYPOINT and it.param1 <= 0.0 and it.autocontinue:
             ns = self._next_position_seq(seq + 1)
             if ns is not None and self.items[ns].command == mi.NAV_WAYPOINT:
-                nxt = self._resolve(self._points[ns], cur)
+                nxt = self._resolve(self._points[ns], cur, ns)
         kind = WP_POSITION
         if it.command == mi.NAV_LOITER_UNLIM:
             kind = WP_LOITER

@@ -174,3 +174,26 @@ def test_large_acceptance_radius_cuts_corners():
         )
     assert cut[1.0] >= 0.35
     assert cut[1.0] > cut[0.3] + 0.2
+
+
+@pytest.mark.parametrize("frame", [6, 5])
+def test_home_altitude_reestimation_shifts_relative_frame_only(frame):
+    """PX4 re-estimates home altitude for ~120 s after take-off on noisy GPS: relative-altitude
+    items move with it (up to +-1.5 m seen), AMSL items do not."""
+    from dataclasses import replace
+
+    from tests.sim_harness.autopilot_helpers import HOME
+
+    pts = [(k * 5.0, 0, 10) for k in range(25)]
+    items = mission(pts, speed_m_s=2.0, accept_m=1.0)
+    if frame == 5:
+        items = [replace(it, frame=5, z=it.z + HOME[2]) for it in items]
+    shifts = []
+    for seed in (1, 2, 3):
+        _, run = _fly(items, home_alt_reestimation_m=1.5, rng=np.random.default_rng(seed))
+        late = run.times > run.times[-1] - 20.0
+        shifts.append(abs(float(np.median(-run.positions[late, 2])) - 10.0))
+    if frame == 6:
+        assert max(shifts) > 0.3 and max(shifts) <= 1.55
+    else:
+        assert max(shifts) < 0.02
