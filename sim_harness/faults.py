@@ -161,11 +161,17 @@ def faults_for(spec: dict[int | str, VehicleFaults], system_id: int) -> VehicleF
 class LinkFaultFilter:
     """Decides per datagram whether it passes and how late. Seeded; vehicle time injected.
 
-    `passes(t_s)` is asked once per datagram in either direction with the vehicle time.
+    `passes(t_s, inbound)` is asked once per datagram with the vehicle time. Inbound (from the
+    ground station) and outbound datagrams draw from two independent generators spawned from
+    `rng`, so the fate of a ground station's datagrams does not depend on how much telemetry the
+    vehicle happened to send in between (the n-th inbound datagram always meets the same draw).
     """
 
     faults: VehicleFaults
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+
+    def __post_init__(self) -> None:
+        self._rng_in, self._rng_out = self.rng.spawn(2)
 
     def link_down(self, t_s: float) -> bool:
         """True while an outage window is open or after the vehicle went silent."""
@@ -174,11 +180,12 @@ class LinkFaultFilter:
             return True
         return any(t0 <= t_s < t1 for t0, t1 in f.outages_s)
 
-    def passes(self, t_s: float) -> bool:
+    def passes(self, t_s: float, inbound: bool = False) -> bool:
         if self.link_down(t_s):
             return False
         if self.faults.loss_pct > 0.0:
-            return bool(self.rng.random() * 100.0 >= self.faults.loss_pct)
+            rng = self._rng_in if inbound else self._rng_out
+            return bool(rng.random() * 100.0 >= self.faults.loss_pct)
         return True
 
     @property

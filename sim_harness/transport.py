@@ -50,7 +50,7 @@ class VehicleTransport(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         addr = (addr[0], addr[1])
-        if not self._filter.passes(self._vehicle_time_s()):
+        if not self._filter.passes(self._vehicle_time_s(), inbound=True):
             self.dropped_datagrams += 1
             return
         self.received_datagrams += 1

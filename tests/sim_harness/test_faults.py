@@ -68,3 +68,16 @@ def test_outage_and_silence_windows() -> None:
     assert flt.passes(9.99) and not flt.passes(10.0) and not flt.passes(19.9)
     assert flt.passes(20.0) and flt.passes(39.9)
     assert not flt.passes(40.0) and not flt.passes(1e6)
+
+
+def test_inbound_losses_do_not_depend_on_outbound_traffic() -> None:
+    f = VehicleFaults(loss_pct=30.0)
+    quiet = LinkFaultFilter(f, np.random.default_rng(7))
+    busy = LinkFaultFilter(f, np.random.default_rng(7))
+    seq_quiet, seq_busy = [], []
+    for i in range(300):
+        seq_quiet.append(quiet.passes(0.0, inbound=True))
+        for _ in range(i % 5):  # telemetry going out in between
+            busy.passes(0.0)
+        seq_busy.append(busy.passes(0.0, inbound=True))
+    assert seq_quiet == seq_busy
