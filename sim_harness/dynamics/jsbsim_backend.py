@@ -88,6 +88,7 @@ class JSBSimQuad:
             raise DynamicsError("JSBSim initial conditions failed")
         self._ltp = LocalTangentPlane(_REF[0], _REF[1], 0.0)
         self._motor_tau = motor_tau_s
+        self._debt_s = 0.0
         self._drag = drag_per_s
         self._t_max = thrust_to_weight * MASS_KG * G_M_S2 / 4.0
         wn, zeta = att_bandwidth_rad_s, 0.8
@@ -193,7 +194,10 @@ class JSBSimQuad:
         yaw_cmd_rad: float,
         motors_on: bool,
     ) -> None:
-        n = max(1, round(dt_s / self._frame_dt))
+        # JSBSim advances in fixed frames; carry the remainder so its clock keeps up exactly
+        self._debt_s += dt_s
+        n = int(self._debt_s / self._frame_dt + 1e-9)
+        self._debt_s -= n * self._frame_dt
         for _ in range(n):
             self._frame(thrust_cmd_ned_m_s2, yaw_cmd_rad, motors_on)
             if not self._fdm.run():

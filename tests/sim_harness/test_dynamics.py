@@ -121,3 +121,13 @@ def test_both_backends_fly_the_same_mission_alike():
     assert js.stroke_time_s == pytest.approx(pm.stroke_time_s, rel=0.15)
     mean_gap, _ = fid.trace_distance(js.pos_ned_m, pm.pos_ned_m)
     assert mean_gap < 0.08
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.02, 0.05])
+def test_jsbsim_clock_keeps_up_with_any_step(dt):
+    """JSBSim runs fixed 4 ms frames; steps that are not a multiple must not lose time."""
+    q = JSBSimQuad()
+    t0 = q._fdm.get_sim_time()
+    for _ in range(round(1.0 / dt)):
+        q.step(dt, (0.0, 0.0, 0.0), 0.0, False)
+    assert q._fdm.get_sim_time() - t0 == pytest.approx(1.0, abs=0.0041)

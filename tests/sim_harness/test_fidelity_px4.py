@@ -130,3 +130,22 @@ def test_flights_are_deterministic():
     a = fid.fly_mission(SQ, speed_m_s=1.0, accept_m=0.3, params=TUNED, seed=3)
     b = fid.fly_mission(SQ, speed_m_s=1.0, accept_m=0.3, params=TUNED, seed=3)
     np.testing.assert_array_equal(a.pos_ned_m, b.pos_ned_m)
+
+
+JSBSIM_FLIGHTS = {
+    "rtk_M_dense_a0.3_v1": lambda: fid.fly_mission(
+        fid.densify(SQ, 0.25), speed_m_s=1.0, accept_m=0.3, dynamics="jsbsim"
+    ),
+    "rtk_O_smooth_posvelacc_drag1_v1": lambda: fid.fly_offboard(
+        SQ, 1.0, profile="smooth", ff="posvelacc", drag_ff=1.0, dynamics="jsbsim"
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(JSBSIM_FLIGHTS))
+def test_jsbsim_backend_matches_px4_too(shared_data, name):
+    rec = fid.measure_recorded(fid.load_recorded(shared_data / "px4_sitl", name))
+    sim = JSBSIM_FLIGHTS[name]()
+    assert 0.75 * rec.mean_err_m <= sim.mean_err_m <= 1.4 * rec.mean_err_m
+    assert 0.75 * rec.max_err_m <= sim.max_err_m <= 1.4 * rec.max_err_m
+    assert abs(sim.stroke_time_s - rec.stroke_time_s) <= 0.15 * rec.stroke_time_s
