@@ -18,14 +18,20 @@ a_brake = 2·(max_accel − max_attraction) is what two drones braking against t
 achieve together; it grows linearly to `repulsion_m_s2` at the minimum separation (and beyond it
 inside), plus a damping term on the closing speed. Drones flying side by side at constant distance
 (c = 0) further apart than min_separation + buffer do not disturb each other, so a formation is
-not distorted. Its direction is the line between the drones plus a `swirl` share turned to the
-right (ẑ × u): two drones meeting head-on both keep right, which breaks the symmetric dead-lock of
-plain potential fields. Obstacles repel the same way from `obstacle_clearance_m`, and a drone that
-still ends a substep inside an obstacle's clearance is projected back onto it (a hard constraint).
+not distorted. Its direction is the line between the drones plus a `swirl` share sideways. While
+two drones close in, it is to the right (ẑ × u): meeting head-on both keep right, which breaks
+the symmetric dead-lock of plain potential fields. Once the encounter is quasi-static (a drone
+held up behind another, closing < 0.3 m/s), it is toward the side on which the drone's way back
+to its reference point passes the other one, so the push helps it round instead of letting it
+settle where attraction and repulsion balance. Obstacles repel
+the same way from `obstacle_clearance_m`, and a drone that still ends a substep inside an
+obstacle's clearance is projected back out of it (a hard constraint).
 
 A drone is stuck in a local minimum when a repulsion is active, its deviation exceeds
-`stuck_deviation_m` and it barely moves relative to its neighbours: it then gets a random
-horizontal push from a seeded numpy Generator (deterministic for a given seed).
+`stuck_deviation_m` and it barely moves (`stuck_speed_m_s`): it then gets a sideways push
+(horizontal, perpendicular to the way back to its reference point, left or right drawn from a
+seeded numpy Generator, so deterministic for a given seed) held for `escape_hold_s`, which walks
+it around whatever blocks it.
 
 Deviations that decayed below 1 mm (and 1 cm/s) with no repulsion active are snapped back to
 exactly zero, so strokes are returned unchanged after an encounter.
@@ -88,7 +94,8 @@ class DeconflictConfig:
     repulsion_m_s2: float = 3.0
     closing_damping_1_s: float = 3.0
     swirl: float = 0.6
-    escape_m_s2: float = 1.5
+    escape_m_s2: float = 1.0
+    escape_hold_s: float = 2.0
     stuck_deviation_m: float = 0.5
     stuck_speed_m_s: float = 0.15
     substeps: int = 2
@@ -161,6 +168,23 @@ def _right_of(u: np.ndarray) -> np.ndarray:
     return np.column_stack([-u[:, 1], u[:, 0], np.zeros(len(u))])
 
 
+def _around(u: np.ndarray, back: np.ndarray, closing: np.ndarray) -> np.ndarray:
+    """The sideways direction (unit, ⟂ u) to pass an obstacle at −u on the way back.
+
+    `back` is the way back to the reference point (−δ): its part perpendicular to the repulsion
+    direction u says which way round is shorter. That rule applies once the encounter is
+    quasi-static (closing speed below 0.3 m/s: a drone held up behind another); while closing
+    in, and where the perpendicular part is negligible, the rule is keep right.
+    """
+    t = back - np.einsum("ij,ij->i", back, u)[:, None] * u
+    tn = np.linalg.norm(t, axis=1)
+    use = (tn > 0.05 * np.maximum(np.linalg.norm(back, axis=1), 1e-9) + 1e-6) & (closing < 0.3)
+    right = _right_of(u)
+    rn = np.linalg.norm(right, axis=1, keepdims=True)
+    right = np.where(rn > 1e-9, right / np.maximum(rn, 1e-12), 0.0)
+    return np.where(use[:, None], t / np.maximum(tn, 1e-12)[:, None], right)
+
+
 class _Field:
     """One substep's forces; holds the config, obstacles, neighbour search and the RNG."""
 
@@ -172,8 +196,11 @@ class _Field:
         self.rng = np.random.default_rng(cfg.seed)
         self.n = n
         self.active_pairs = 0
+        self.escape_dir = np.zeros((n, 3))
+        self.escape_left_s = np.zeros(n)
 
-    def repulsion(self, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def repulsion(self, x: np.ndarray, v: np.ndarray, delta: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
         cfg, n = self.cfg, self.n
         acc = np.zeros((n, 3))
         active = np.zeros(n, dtype=bool)
@@ -198,9 +225,10 @@ class _Field:
                 i, j, u, d, d_act, closing = i[on], j[on], u[on], d[on], d_act[on], closing[on]
                 w = (d_act - d) / (d_act - cfg.min_separation_m)
                 mag = cfg.repulsion_m_s2 * w + cfg.closing_damping_1_s * np.maximum(closing, 0.0)
-                f = mag[:, None] * (u + cfg.swirl * _right_of(u))
+                fi = mag[:, None] * (u + cfg.swirl * _around(u, -delta[i], closing))
+                fj = mag[:, None] * (-u + cfg.swirl * _around(-u, -delta[j], closing))
                 for k in range(3):
-                    acc[:, k] += np.bincount(i, f[:, k], n) - np.bincount(j, f[:, k], n)
+                    acc[:, k] += np.bincount(i, fi[:, k], n) + np.bincount(j, fj[:, k], n)
                 active[i] = True
                 active[j] = True
         for ob in self.obstacles:
@@ -212,23 +240,36 @@ class _Field:
                 w = (d_act[on] - d[on]) / (d_act[on] - cfg.obstacle_clearance_m)
                 mag = cfg.repulsion_m_s2 * w + cfg.closing_damping_1_s * np.maximum(approach[on], 0)
                 nn = nrm[on]
-                acc[on] += mag[:, None] * (nn + cfg.swirl * _right_of(nn))
+                acc[on] += mag[:, None] * (nn + cfg.swirl * _around(nn, -delta[on], approach[on]))
                 active |= on
         return acc, active
 
-    def escape(self, active: np.ndarray, delta: np.ndarray, ddot: np.ndarray,
-               v: np.ndarray) -> np.ndarray:
+    def escape(self, active: np.ndarray, delta: np.ndarray, v: np.ndarray,
+               h: float) -> np.ndarray:
+        """Persistent sideways pushes for stuck drones (see the module docstring)."""
         cfg = self.cfg
         out = np.zeros_like(delta)
         if cfg.escape_m_s2 <= 0:
             return out
         stuck = (active & (np.linalg.norm(delta, axis=1) > cfg.stuck_deviation_m)
                  & (np.linalg.norm(v, axis=1) < cfg.stuck_speed_m_s))
-        m = int(stuck.sum())
-        if m:
-            r = self.rng.standard_normal((m, 3)) * np.array([1.0, 1.0, 0.2])
-            out[stuck] = cfg.escape_m_s2 * r / np.maximum(np.linalg.norm(r, axis=1, keepdims=True),
-                                                         1e-12)
+        new = np.flatnonzero(stuck & (self.escape_left_s <= 0))
+        if len(new):
+            # sideways to the way back to the reference point, left or right at random
+            back = -delta[new]
+            side = np.column_stack([-back[:, 1], back[:, 0], np.zeros(len(new))])
+            flat = np.linalg.norm(side, axis=1) < 1e-6 * np.maximum(
+                np.linalg.norm(back, axis=1), 1e-12)
+            if np.any(flat):  # straight above or below its point: any horizontal direction
+                a = self.rng.uniform(0.0, 2.0 * np.pi, int(flat.sum()))
+                side[flat] = np.column_stack([np.cos(a), np.sin(a), np.zeros(len(a))])
+            sign = self.rng.choice(np.array([-1.0, 1.0]), len(new))
+            side *= (sign / np.maximum(np.linalg.norm(side, axis=1), 1e-12))[:, None]
+            self.escape_dir[new] = side
+            self.escape_left_s[new] = cfg.escape_hold_s
+        on = (self.escape_left_s > 0) & active
+        out[on] = cfg.escape_m_s2 * self.escape_dir[on]
+        self.escape_left_s = np.where(active, self.escape_left_s - h, 0.0)
         return out
 
     def project(self, x: np.ndarray, delta: np.ndarray, ddot: np.ndarray, vref: np.ndarray) -> None:
@@ -297,10 +338,10 @@ def deconflict(
         for s in range(cfg.substeps):
             x = r0 + (s / cfg.substeps) * (r_next - r0) + delta
             v = vref + ddot
-            acc, active = field.repulsion(x, v)
+            acc, active = field.repulsion(x, v, delta)
             att = -cfg.attraction_gain_1_s2 * delta - cfg.attraction_damping_1_s * ddot
             acc += _clip_norm(att, cfg.max_attraction_m_s2)
-            acc += field.escape(active, delta, ddot, v)
+            acc += field.escape(active, delta, v, h)
             acc = _clip_norm(acc, cfg.max_accel_m_s2)
             ddot = _clip_norm(ddot + acc * h, cfg.max_dev_speed_m_s)
             moved = np.any(ddot != 0, axis=1) | np.any(delta != 0, axis=1)

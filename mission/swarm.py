@@ -16,7 +16,7 @@
    gets its reference back unchanged (the same object), a deviated one keeps the reference's
    samples outside its deviated stretches and grid samples inside them;
 5. verifies the result independently (`mission.separation.check_separation`); when it is below
-   the minimum it re-plans with a wider buffer and another seed (`attempts`), then raises
+   the minimum it re-plans reacting earlier and with another seed (`attempts`), then raises
    `SeparationError`: a failed plan is never returned.
 
 Vehicle ids are 1..N in the order of `SwarmPlan.trajectories` (the i-th home is vehicle i + 1).
@@ -56,7 +56,7 @@ class SwarmConfig:
     min_separation_m: the verified minimum distance between drones (1.5 outdoors, 0.3 indoors).
     obstacle_clearance_m: the verified minimum distance to obstacles; None → min_separation_m / 2.
     deconflict: gains and limits of the field; None → defaults scaled to min_separation_m.
-    attempts: how many times to re-plan (wider buffer, next seed) before a SeparationError
+    attempts: how many times to re-plan (earlier reaction, next seed) before a SeparationError
     from the independent check is raised; a conflict already present at t = 0 is raised at once.
     settle_s: how long a drone deviated at the end of its trajectory may hover to get back onto
     its last point exactly (the trajectory is extended by that time, light off).
@@ -76,7 +76,7 @@ class SwarmConfig:
     transit_acc_m_s2: float = 1.0
     landing_enu_m: np.ndarray | None = None
     deconflict: DeconflictConfig | None = None
-    settle_s: float = 20.0
+    settle_s: float = 40.0
     attempts: int = 3
     retime: Callable[[np.ndarray], np.ndarray] | None = None
     seed: int = 0
@@ -270,8 +270,11 @@ def plan_swarm(
     report: SeparationReport | None = None
     failure: SeparationError | None = None
     for attempt in range(cfg.attempts):
-        # later attempts: a wider margin and another seed for the escape pushes
-        fcfg = replace(base, buffer_m=base.buffer_m * (1.0 + attempt), seed=base.seed + attempt)
+        # later attempts: react earlier to closing drones (longer reaction time) and another
+        # seed for the escape pushes; the static buffer stays, so that drones parked at a
+        # formation's spacing never start pushing each other
+        fcfg = replace(base, reaction_time_s=base.reaction_time_s * (1.0 + attempt),
+                       seed=base.seed + attempt)
         devs: Deviations = deconflict(t_grid, lambda k: grid[k], n, fcfg, cfg.obstacles,
                                       settle_s=cfg.settle_s)
         dense = devs.dense()

@@ -9,6 +9,10 @@ centred on the plan's home (`PlanConfig.home_point`), `home_spacing_m` apart (de
 of the formation spacing and twice the minimum separation). Each vehicle's home is its own
 GeoPoint, converted from ENU through `mission.geo` (pymap3d).
 
+The field's correction acceleration is limited to what the safety limits leave over the
+pipeline's own timing (limits.max_acc_m_s2 − max_acc_m_s2 − 0.3 m/s², at least 0.5), its speed
+to limits.max_speed_m_s − 0.2.
+
 Split pieces are re-timed rest-to-rest with the pipeline's own timing (`mission.timing`), at
 `PlanConfig.speed_m_s` and `max_acc_m_s2`.
 
@@ -63,6 +67,15 @@ def plan_swarm_drawing(
     def retime(pos: np.ndarray) -> np.ndarray:
         return time_path(pos, cfg.speed_m_s, cfg.max_acc_m_s2)
 
+    if swarm.deconflict is None:
+        # corrections on top of the pipeline's timing must stay inside the safety limits: the
+        # reference uses up to max_acc_m_s2 itself, 0.3 m/s² margin for sampling effects
+        field = swarm.field_config()
+        acc = max(0.5, cfg.limits.max_acc_m_s2 - cfg.max_acc_m_s2 - 0.3)
+        field = replace(field, max_accel_m_s2=acc,
+                        max_attraction_m_s2=min(field.max_attraction_m_s2, 0.4 * acc),
+                        max_speed_m_s=max(0.5, cfg.limits.max_speed_m_s - 0.2))
+        swarm = replace(swarm, deconflict=field)
     plan = plan_swarm(trajs, n_vehicles, homes_enu_m, replace(swarm, retime=retime))
     lat, lon, alt = enu_to_geodetic(homes_enu_m, cfg.origin)
     homes = [GeoPoint(float(a), float(b), float(c)) for a, b, c in zip(lat, lon, alt, strict=True)]
