@@ -73,8 +73,11 @@ class DemoConfig:
     slip: bool = True
     seed: int = 7
     formation: str = "line"
-    formation_spacing_m: float = 3.0
+    formation_spacing_m: float = 7.0
     home_spacing_m: float = 5.0
+    transit_speed_m_s: float = 1.0
+    drag_coeff: float = 1.0
+    max_acc_m_s2: float = 2.0
     telemetry_hz: float = 20.0
     flight_timeout_s: float = 240.0
 
@@ -243,7 +246,7 @@ class VirtualOperator:
             await self.trace(path)
             if self.cfg.slip and i == 0:
                 self.log("operator: a slip, erased")
-                slip_start = np.array([path[:, 0].max() + 25.0, path[:, 1].min() + 20.0])
+                slip_start = np.array([path[:, 0].max() + 45.0, path[:, 1].min() + 20.0])
                 slip = np.vstack([slip_start, slip_start + np.array([18.0, 45.0])])
                 n_before = len(s.strokes)
                 await self.trace(slip)
@@ -402,8 +405,9 @@ async def run_demo(cfg: DemoConfig, out_dir: Path,
                               speed_m_s=cfg.speed_m_s, base_alt_m=5.0, takeoff=False,
                               end_action="hold")
         live_cfg = LiveConfig(plan=plan_cfg, swarm=SwarmConfig(
-            formation=cfg.formation, spacing_m=cfg.formation_spacing_m, share="copy"),
-            takeoff_alt_m=5.0)
+            formation=cfg.formation, spacing_m=cfg.formation_spacing_m, share="copy",
+            transit_speed_m_s=cfg.transit_speed_m_s),
+            takeoff_alt_m=5.0, drag_coeff=cfg.drag_coeff, max_acc_m_s2=cfg.max_acc_m_s2)
         with Journal(out_dir / "session.jsonl") as journal:
             session = Session(IMAGE_SIZE_PX, journal=journal, wall_clock=time.time,
                               formations=(cfg.formation, "line", "grid", "circle", "v"),

@@ -99,7 +99,7 @@ class LiveConfig:
     rate_hz: float = 20.0
     profile: str = "curvature"
     retime_rest_to_rest: bool = True
-    settle_s: float = 3.0
+    settle_s: float = 5.0
     max_acc_m_s2: float = 2.0
     drag_coeff: float = 0.0
     transit_speed_m_s: float = 1.0
