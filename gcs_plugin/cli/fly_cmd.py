@@ -60,8 +60,10 @@ def register(subparsers) -> None:
                    help="start every mission S seconds after arming, all at one instant")
     p.add_argument("--no-tune", action="store_true",
                    help="mission mode: do not set (and restore) the PX4 parameters for the stroke")
-    p.add_argument("--shared-mavsdk", action="store_true",
-                   help="one MAVSDK instance for all vehicles (default: one per vehicle)")
+    p.add_argument("--mavsdk", choices=("auto", "per_vehicle", "pooled"), default="auto",
+                   help="MAVSDK instances: one per vehicle up to 12 vehicles, else a pool of 8 "
+                        "shared ones (auto, default); pooled links take the plans' ids in order "
+                        "as system ids")
     p.set_defaults(func=run)
 
 
@@ -123,18 +125,19 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     from gcs_plugin.flight import FlyOptions, fly_swarm
-    from gcs_plugin.links.px4 import MavsdkHost, PX4Link
+    from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
 
-    host = MavsdkHost() if args.shared_mavsdk else None
     console = Console(stderr=True)
+    pooled = args.mavsdk == "pooled" or (args.mavsdk == "auto" and len(urls) > PER_VEHICLE_LIMIT)
+    pool = None
     try:
-        if host is not None:
-            # A shared instance tells vehicles apart by system id: take them from the plans.
+        if pooled:
+            # Shared instances tell vehicles apart by system id: the plans' ids, in order.
             ids = list(plans)[: len(urls)]
-            links = [PX4Link(u, system_id=i, host=host) for u, i in zip(urls, ids, strict=False)]
+            links, pool = px4_links(urls, ids, mavsdk="pooled")
             pairs = [(plans[i], link) for i, link in zip(ids, links, strict=False)]
         else:
-            links = [PX4Link(u) for u in urls]
+            links, _ = px4_links(urls, mavsdk="per_vehicle")
             console.print(f"connecting to {len(links)} vehicle(s)…")
             results = await asyncio.gather(*(link.connect(args.connect_timeout)
                                              for link in links), return_exceptions=True)
@@ -171,8 +174,8 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
             summary = await fly_swarm(pairs, opts, log_dir=log_dir, on_update=on_update)
         return summary
     finally:
-        if host is not None:
-            host.close()
+        if pool is not None:
+            pool.close()
 
 
 def run(args) -> int:
@@ -190,6 +193,9 @@ def run(args) -> int:
         raise UsageError(f"--corridor must be > 0 m, got {args.corridor}")
     DropoutPolicy.parse(args.policy)
     plans = load_plans(args.plan_dir)
+    from gcs_plugin.links.mavsdk_bridge import route_mavsdk_log
+
+    route_mavsdk_log("WARN")  # MAVSDK's own lines go to Python logging, not stdout
     args.connect_timeout = getattr(args, "connect_timeout", 30.0)
     log_dir = args.log or args.plan_dir
     summary = asyncio.run(_fly(args, urls, plans, log_dir))

@@ -3,12 +3,13 @@
 Connection URLs are MAVSDK's current form: `udpin://0.0.0.0:14541` (listen, as with PX4 SITL),
 `udpout://HOST:PORT`, `tcpout://HOST:PORT`, `serial:///dev/ttyUSB0:57600`.
 
-One `Mavsdk` instance per vehicle (the default) or one `MavsdkHost` shared by many links
-(`PX4Link(url, host=...)`). Per vehicle is the default: each instance owns its io/callback threads,
-so one slow vehicle (a mission transfer retrying under loss) never queues behind another's
-callbacks, system ids can never be confused between connections, and MAVSDK's per-instance
-MAVLink channel table (16 channels; one per connection) is no limit; `bench/bench_upload.py
---host shared` measures the alternative.
+One `Mavsdk` instance per vehicle, or `MavsdkHost`s shared by several links
+(`PX4Link(url, host=...)`, `MavsdkPool`); `px4_links` picks: per vehicle up to
+`PER_VEHICLE_LIMIT` (12) vehicles — each instance has its own io/callback threads, so one slow
+vehicle never queues behind another's callbacks, and a vehicle needs no known system id —
+and a pool of up to 8 shared instances beyond, because the MAVLink channel table is per process
+(16 channels, one per instance; see `MavsdkPool`). `bench/bench_upload.py --mavsdk ...`
+measures the three.
 
 Every step raises a `LinkError` subclass naming the vehicle (`name`, e.g. "px4:3") and the step;
 every wait has a timeout. Native `*_async` calls are bridged to asyncio (see `mavsdk_bridge`), so
@@ -146,6 +147,68 @@ class MavsdkHost:
 
     def close(self) -> None:
         self._mavsdk.destroy()
+
+
+class MavsdkPool:
+    """Spreads links over at most `max_instances` shared `MavsdkHost`s (round robin).
+
+    Why: the MAVLink C library behind MAVSDK has one channel table per process
+    (MAVLINK_COMM_NUM_BUFFERS = 16) and every `Mavsdk` instance takes a channel for itself.
+    Past ~16 instances MAVSDK logs "Could not get a MAVLink channel, using default 0" and
+    instances share channel 0's parser state; with 50 instances we saw `free(): invalid size`
+    at exit. One instance for all vehicles avoids that but funnels every callback through one
+    thread ("Dropping subscription callbacks ... a subscriber is not keeping up" at 50).
+    A few shared instances keep both in check.
+    """
+
+    def __init__(self, max_instances: int = 8) -> None:
+        if not 1 <= max_instances <= 12:
+            raise ValueError(f"max_instances must be 1..12 (MAVLink has 16 channels), "
+                             f"got {max_instances}")
+        self.max_instances = max_instances
+        self.hosts: list[MavsdkHost] = []
+        self._next = 0
+
+    def next_host(self) -> MavsdkHost:
+        i = self._next % self.max_instances
+        self._next += 1
+        if i == len(self.hosts):
+            self.hosts.append(MavsdkHost())
+        return self.hosts[i]
+
+    def close(self) -> None:
+        for h in self.hosts:
+            h.close()
+        self.hosts.clear()
+
+
+# One Mavsdk instance per vehicle up to this many vehicles; beyond, a MavsdkPool.
+PER_VEHICLE_LIMIT = 12
+
+
+def px4_links(urls: Sequence[str], system_ids: Sequence[int] | None = None, *,
+              mavsdk: str = "auto", pool_size: int = 8,
+              **link_kw) -> tuple[list[PX4Link], MavsdkPool | None]:
+    """Links for `urls`, and the pool to close after them (None when each has its own).
+
+    `mavsdk`: "per_vehicle", "pooled" or "auto" (per vehicle up to PER_VEHICLE_LIMIT
+    vehicles). Pooled links share instances and are told apart by system id, so
+    `system_ids` is required then.
+    """
+    kind = mavsdk
+    if kind == "auto":
+        kind = "per_vehicle" if len(urls) <= PER_VEHICLE_LIMIT else "pooled"
+    if kind == "per_vehicle":
+        ids = list(system_ids) if system_ids is not None else [None] * len(urls)
+        return [PX4Link(u, system_id=i, **link_kw) for u, i in zip(urls, ids, strict=True)], None
+    if kind != "pooled":
+        raise ValueError(f"mavsdk must be auto, per_vehicle or pooled, not {mavsdk!r}")
+    if system_ids is None:
+        raise ValueError("pooled MAVSDK instances need the vehicles' system ids")
+    pool = MavsdkPool(pool_size)
+    links = [PX4Link(u, system_id=i, host=pool.next_host(), **link_kw)
+             for u, i in zip(urls, system_ids, strict=True)]
+    return links, pool
 
 
 class PX4Link:

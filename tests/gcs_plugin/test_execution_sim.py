@@ -4,6 +4,7 @@ breach → hold; mission-mode params are covered in test_px4_link_sim."""
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 
 import numpy as np
 import pytest
@@ -73,3 +74,20 @@ async def test_offboard_corridor_breach_holds_and_reports():
         assert await fleet.run_until(lambda: ap.mode.name == "AUTO_LOITER", 5.0)
         north = ap.pos_ned_m[0]
         assert 1.0 < north < 3.5, ap.pos_ned_m
+
+
+@pytest.mark.slow
+@async_test
+async def test_offboard_link_cut_aborts_stream_and_vehicle_fails_safe():
+    async with sim_links(1, speedup=1.0) as (fleet, (link,)):
+        await _airborne(link)
+        sched = _schedule(SQUARE, speed=0.5)
+        streamer = OffboardStreamer(link, rate_hz=20.0, pre_stream_s=0.5, link_timeout_s=1.0)
+        t = fleet.t_s
+        filt = fleet.vehicles[0].transport._filter  # outage from 2 s into the stream, 20 s long
+        filt.faults = dataclasses.replace(filt.faults, outages_s=((t + 2.5, t + 22.5),))
+        with pytest.raises(OffboardAbortedError, match=r"no telemetry for .* hold"):
+            await streamer.fly(sched)
+        ap = fleet.vehicles[0].autopilot
+        # The hold could not reach it; PX4's own offboard-loss failsafe takes over.
+        assert await fleet.run_until(lambda: ap.mode.name != "OFFBOARD", 10.0), ap.mode
