@@ -198,8 +198,11 @@ def _compose(ref: Trajectory, t_grid: np.ndarray, dev: np.ndarray) -> Trajectory
     edges = np.diff(np.concatenate([[0], near.astype(int), [0]]))
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
     keep = np.ones(len(ref), dtype=bool)
+    # reference samples closer than a quarter grid step to a stretch are dropped too, so that no
+    # two samples end up a hair apart (finite differences would blow up there)
+    margin = 0.25 * float(np.min(np.diff(t_grid))) if len(t_grid) > 1 else 0.0
     for ka, kb in zip(starts, stops, strict=True):
-        keep &= ~((ref.t_s >= t_grid[ka] - 1e-9) & (ref.t_s <= t_grid[kb] + 1e-9))
+        keep &= ~((ref.t_s > t_grid[ka] - margin) & (ref.t_s < t_grid[kb] + margin))
     t = np.union1d(ref.t_s[keep], t_grid[near])
     pos = np.column_stack([np.interp(t, ref.t_s, ref.pos_enu_m[:, d]) for d in range(3)])
     pos += np.column_stack([np.interp(t, t_grid, dev[:, d]) for d in range(3)])

@@ -237,7 +237,7 @@ def test_a_random_shuffle_of_a_grid_with_feasible_legs_is_always_resolved(seed):
     plan = plan_swarm(trajs, n, cfg=SwarmConfig(share="split", seed=seed))
     assert _brute_min_separation(plan.trajectories, dt=0.02) >= 1.5 - 1e-6
     ends = sorted(tuple(np.round(tr.pos_enu_m[-1], 6)) for tr in plan.trajectories)
-    np.testing.assert_allclose(ends, sorted(tuple(g) for g in goals), atol=1e-3)
+    np.testing.assert_allclose(ends, sorted(tuple(np.round(g, 6)) for g in goals), atol=1e-3)
     for tr, ref in zip(plan.trajectories, plan.references, strict=True):
         np.testing.assert_array_equal(tr.pos_enu_m[-1], ref.pos_enu_m[-1])
 
@@ -263,3 +263,26 @@ def test_indoor_scale_head_on():
     sep = _brute_min_separation(plan.trajectories)
     assert INDOOR_MIN_SEPARATION_M - 1e-6 <= sep < 1.0
     assert max(plan.max_deviation_m) < 0.5  # scaled to the room, not to 1.5 m outdoors
+
+
+def test_compose_keeps_reference_samples_outside_deviated_stretches():
+    from mission.swarm import _compose
+
+    t = np.linspace(0.0, 10.0, 201)  # reference sampled every 0.05 s
+    ref = Trajectory(t, np.column_stack([t, np.sin(t), np.full_like(t, 10.0)]), t < 8.0)
+    grid = np.arange(0.0, 10.0 + 1e-9, 0.1)
+    dev = np.zeros((len(grid), 3))
+    dev[30:41, 2] = np.hanning(11)  # a bump between t = 3.0 and 4.0
+    out = _compose(ref, grid, dev)
+    assert np.all(np.diff(out.t_s) >= 0.025 - 1e-9)
+    outside = (out.t_s < 2.9 - 0.025) | (out.t_s > 4.1 + 0.025)
+    ref_at = {round(x, 9): i for i, x in enumerate(t)}
+    for k in np.flatnonzero(outside):
+        i = ref_at[round(float(out.t_s[k]), 9)]  # an original sample, unchanged
+        np.testing.assert_array_equal(out.pos_enu_m[k], ref.pos_enu_m[i])
+        assert out.light_on[k] == ref.light_on[i]
+    on_grid = np.isin(np.round(out.t_s, 9), np.round(grid[29:42], 9))
+    assert on_grid.sum() == 13
+    expect = np.column_stack([out.t_s, np.sin(out.t_s), 10.0 + np.interp(out.t_s, grid, dev[:, 2])])
+    np.testing.assert_allclose(out.pos_enu_m[on_grid], expect[on_grid], atol=2e-3)
+    assert _compose(ref, grid, np.zeros_like(dev)) is ref
