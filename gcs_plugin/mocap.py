@@ -181,6 +181,7 @@ class MocapBridge:
         self._last_sent_t: dict[str, float] = {}
         self._started_s: float | None = None
         self._task: asyncio.Task | None = None
+        self._stopping = False
         self._actions_running: set[asyncio.Task] = set()
 
     def start(self) -> None:
@@ -188,8 +189,10 @@ class MocapBridge:
         self._task = asyncio.get_running_loop().create_task(self._run())
 
     async def stop(self) -> None:
+        self._stopping = True
+        if self.reader.frame_event is not None:
+            self.reader.frame_event.set()
         if self._task is not None:
-            self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
         for t in list(self._actions_running):
@@ -199,11 +202,15 @@ class MocapBridge:
     async def _run(self) -> None:
         ev = self.reader.frame_event
         assert ev is not None, "start the reader first"
-        while True:
+        # a stop flag, not task.cancel(): Python 3.11's wait_for can swallow a cancellation
+        # that arrives as the awaited event fires (frames come at 100 Hz), hanging stop()
+        while not self._stopping:
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(ev.wait(), self.stale_after_s / 3)
+                async with asyncio.timeout(self.stale_after_s / 3):
+                    await ev.wait()
             ev.clear()
-            self._forward()
+            if not self._stopping:
+                self._forward()
 
     def _forward(self) -> None:
         now = self._clock()

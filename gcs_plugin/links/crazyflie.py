@@ -112,6 +112,8 @@ class CrazyflieLink:
         self._light_on = False
         self._mode = "IDLE"
         self._logs: list[LogConfig] = []
+        self._mem_waiters: dict[int, asyncio.Future] = {}  # start address -> write done
+        self._generation = 0  # bumped when a running plan is stopped
 
     # ----- connection -----
     async def connect(self, timeout_s: float = 20.0) -> None:
@@ -149,6 +151,12 @@ class CrazyflieLink:
             await self._abort_open()
             raise LinkError(self.name, "connect", msg.splitlines()[0] if msg else "failed")
         self._connected = True
+        cf.mem.mem_write_cb.add_callback(
+            lambda mem, addr: _post(loop, self._on_mem_written, addr, True)
+        )
+        cf.mem.mem_write_failed_cb.add_callback(
+            lambda mem, addr: _post(loop, self._on_mem_written, addr, False)
+        )
         cf.high_level_commander.set_group_mask(self.group_mask)
         self._start_logs()
 
@@ -156,6 +164,11 @@ class CrazyflieLink:
         cf, self.cf = self.cf, None
         if cf is not None:
             await asyncio.get_running_loop().run_in_executor(None, cf.close_link)
+
+    def _on_mem_written(self, addr: int, ok: bool) -> None:
+        fut = self._mem_waiters.get(addr)
+        if fut is not None and not fut.done():
+            fut.set_result(ok)
 
     def _start_logs(self) -> None:
         cf = self.cf
@@ -404,23 +417,21 @@ class CrazyflieLink:
         mem = mems[0]
         half = k % 2
         offset = half * DEFAULT_PIECES_PER_CHUNK * POLY4D_BYTES
-        mem.trajectory = [
-            Poly4D(p.duration_s, *(Poly4D.Poly([float(v) for v in row]) for row in p.coeffs))
+        data = b"".join(
+            Poly4D(p.duration_s, *(Poly4D.Poly([float(v) for v in row]) for row in p.coeffs)).pack()
             for p in chunk.pieces
-        ]
-        loop = asyncio.get_running_loop()
-        fut: asyncio.Future = loop.create_future()
-
-        def settle(ok: bool) -> None:
-            if not fut.done():
-                fut.set_result(ok)
-
-        mem.write_data(lambda *_: _post(loop, settle, True), lambda *_: _post(loop, settle, False),
-                       start_addr=offset)  # fmt: skip
+        )
+        fut: asyncio.Future = asyncio.get_running_loop().create_future()
+        self._mem_waiters[offset] = fut
+        # Not TrajectoryMemory.write_data: its done-callback is cleared *after* it is called, so a
+        # next write started from that callback loses its own callback (a race in cflib 0.1.28).
+        cf.mem.write(mem, offset, data, flush_queue=True)
         try:
             ok = await asyncio.wait_for(fut, timeout_s)
         except TimeoutError:
             raise LinkTimeout(self.name, f"upload_trajectory chunk {k}", timeout_s) from None
+        finally:
+            self._mem_waiters.pop(offset, None)
         if not ok:
             raise LinkError(self.name, f"upload_trajectory chunk {k}", "memory write failed")
         cf.high_level_commander.define_trajectory(1 + half, offset, len(chunk.pieces))
@@ -440,7 +451,8 @@ class CrazyflieLink:
             raise CommandDenied(self.name, "start_mission", "no trajectory uploaded")
         self._cancel_runner()
         t0 = self._clock() if at_unix_s is None else at_unix_s
-        self._runner = asyncio.get_running_loop().create_task(self._run_plan(t0, send_first))
+        gen = self._generation
+        self._runner = asyncio.get_running_loop().create_task(self._run_plan(t0, send_first, gen))
 
     async def wait_finished(self, timeout_s: float) -> None:
         if self._runner is None:
@@ -451,6 +463,9 @@ class CrazyflieLink:
             raise LinkTimeout(self.name, "trajectory", timeout_s) from None
 
     def _cancel_runner(self) -> None:
+        # The generation guards every command of a cancelled runner too: Python 3.11's wait_for
+        # can swallow a cancellation that coincides with its future completing.
+        self._generation += 1
         if self._runner is not None and not self._runner.done():
             self._runner.cancel()
         self._runner = None
@@ -460,14 +475,16 @@ class CrazyflieLink:
         if delay > 0:
             await asyncio.sleep(delay)
 
-    async def _run_plan(self, t0_unix_s: float, send_first: bool) -> None:
+    async def _run_plan(self, t0_unix_s: float, send_first: bool, gen: int) -> None:
         plan = self._plan
         assert plan is not None
-        lights = asyncio.get_running_loop().create_task(self._run_lights(plan, t0_unix_s))
+        lights = asyncio.get_running_loop().create_task(self._run_lights(plan, t0_unix_s, gen))
         try:
             done_pieces = 0
             for k, chunk in enumerate(plan.chunks):
                 await self._sleep_until(t0_unix_s + chunk.t0_s - plan.t0_s)
+                if gen != self._generation:
+                    return
                 if k > 0 or send_first:
                     if k not in self._uploaded:
                         raise LinkError(self.name, "trajectory", f"chunk {k} not uploaded in time")
@@ -488,9 +505,11 @@ class CrazyflieLink:
         finally:
             lights.cancel()
 
-    async def _run_lights(self, plan: CrazyflieTrajectoryPlan, t0_unix_s: float) -> None:
+    async def _run_lights(self, plan: CrazyflieTrajectoryPlan, t0_unix_s: float, gen: int) -> None:
         for ev in plan.light_events:
             await self._sleep_until(t0_unix_s + ev.t_s - plan.t0_s - self.light_lead_s)
+            if gen != self._generation:
+                return
             await self._set_light(ev.color_rgb)
 
     async def _set_light(self, rgb: tuple[int, int, int] | None) -> None:
