@@ -13,9 +13,16 @@ Commands return a MAV_RESULT: 0 accepted, 1 temporarily rejected, 2 denied, 3 un
 4 failed. Failsafes (data-link loss, offboard loss, low battery, geofence, GPS loss) act here
 from the PX4 parameters named in `sim_harness.params`; transport faults live in the endpoint.
 
-Deviations from PX4 that a user may notice (all documented, none makes flying easier):
-manual modes (MANUAL/ALTCTL/POSCTL) are refused as PX4 refuses them without RC; home stays at
-the construction position (PX4 re-sets it on arming); RTL ignores rally points and the RTL cone.
+Calibrated against the recorded PX4 SITL square flights (tests/sim_harness/
+test_fidelity_px4.py): errors and stroke times within the stated bands for dense/sparse/
+corner missions and position-only / feed-forward offboard, with either dynamics backend.
+
+Deviations from PX4 that a user may notice (none makes flying easier): manual modes
+(MANUAL/ALTCTL/POSCTL) are refused as PX4 refuses them without RC; home stays at the
+construction position (PX4 re-sets it on arming); RTL ignores rally points and the RTL cone;
+heading is held (PX4's MPC_YAW_MODE turning towards waypoints is not modelled); with
+stock-level GPS noise (>= 0.2 m) the sim flies dense missions faster than PX4 did (its
+estimator is simpler), so calibrated figures are for RTK-level noise.
 """
 
 from __future__ import annotations
