@@ -168,3 +168,38 @@ def test_long_trajectory_flies_in_chunks_uploaded_during_flight():
     ref = plan.position_m(tr[sel, 0] - t_start + plan.t0_s)
     err = np.linalg.norm(tr[sel, 1:] - ref, axis=1)
     assert err.max() < 0.05  # no jump where one chunk hands over to the next
+
+
+def test_swarm_controller_flies_crazyflies_like_px4():
+    """The same SwarmController fan-out, agreed-instant start and monitor as for PX4."""
+    from gcs_plugin.swarm import FlightState, SwarmController
+
+    ports = free_udp_ports(2)
+    trajs = [square(0.0, [True] * 4), square(1.0, [True] * 4)]
+    plans = {f"cf{i + 1}": plan_crazyflie_trajectory(t) for i, t in enumerate(trajs)}
+
+    async def run(srv):
+        links = [CrazyflieLink(u, name=f"cf{i + 1}") for i, u in enumerate(srv.uris)]
+        swarm = SwarmController(links)
+        try:
+            assert all(r.ok for r in (await swarm.connect_all(10)).values())
+            assert all(r.ok for r in (await swarm.wait_ready_all(10)).values())
+            assert all(r.ok for r in (await swarm.each(lambda k: k.takeoff(1.0))).values())
+            up = await swarm.each(lambda k: k.upload_trajectory(plans[k.name]))
+            assert all(r.ok for r in up.values())
+            refused = await swarm.upload_all({"cf1": []})
+            assert not refused["cf1"].ok and refused["cf1"].error_type == "CommandDenied"
+            report = await swarm.start_all(lead_s=0.3)
+            assert report.ack_spread_s < 0.05
+            tracks = await swarm.monitor(timeout_s=20)
+            assert {n: t.state for n, t in tracks.items()} == {
+                "cf1": FlightState.FINISHED, "cf2": FlightState.FINISHED}  # fmt: skip
+            assert all(r.ok for r in (await swarm.land_all()).values())
+            assert await asyncio.to_thread(
+                srv.wait_until, lambda: not any(v.motors_on for v in srv.vehicles), 10
+            )
+        finally:
+            await swarm.close_all()
+
+    with CrazyflieSimServer(ports, start_positions_m=[(0, 0, 0), (1, 0, 0)]) as srv:
+        asyncio.run(run(srv))
