@@ -16,8 +16,9 @@ Streams and default rates (Hz, vehicle time): HEARTBEAT 1, SYS_STATUS 1, EXTENDE
 GLOBAL_POSITION_INT / LOCAL_POSITION_NED / ATTITUDE `telemetry_hz` (default 10), VFR_HUD 4,
 ALTITUDE 2, GPS_RAW_INT 2, BATTERY_STATUS 1, HOME_POSITION 0.5, SYSTEM_TIME 1,
 MISSION_CURRENT 1 (and on change), SERVO_OUTPUT_RAW 1 (and on every light change).
-MAV_CMD_SET_MESSAGE_INTERVAL changes any of them (and starts others that have a builder);
-MAV_CMD_REQUEST_MESSAGE sends one at once.
+MAV_CMD_SET_MESSAGE_INTERVAL changes any of them (and starts others that have a builder:
+also ATTITUDE_QUATERNION, GPS_GLOBAL_ORIGIN = home, AUTOPILOT_VERSION); MAV_CMD_REQUEST_MESSAGE
+sends one at once.
 """
 
 from __future__ import annotations
@@ -137,6 +138,8 @@ class VehicleEndpoint:
             M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output_raw,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
+            M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: self._gps_global_origin,
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self._attitude_quaternion,
         }
         self.default_rates_hz: dict[int, float] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
@@ -464,6 +467,26 @@ class VehicleEndpoint:
             self._boot_ms(), ap.roll_rad, ap.pitch_rad, ap.yaw_rad,
             getattr(ap, "rollspeed_rad_s", 0.0), getattr(ap, "pitchspeed_rad_s", 0.0),
             getattr(ap, "yawspeed_rad_s", 0.0),
+        )
+
+    def _attitude_quaternion(self) -> Any:
+        ap = self.ap
+        cr, sr = math.cos(ap.roll_rad / 2), math.sin(ap.roll_rad / 2)
+        cp, sp = math.cos(ap.pitch_rad / 2), math.sin(ap.pitch_rad / 2)
+        cy, sy = math.cos(ap.yaw_rad / 2), math.sin(ap.yaw_rad / 2)
+        # Hamilton quaternion (w, x, y, z), body FRD -> NED, from ZYX Euler angles
+        return self.mav.attitude_quaternion_encode(
+            self._boot_ms(), cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+            getattr(ap, "rollspeed_rad_s", 0.0), getattr(ap, "pitchspeed_rad_s", 0.0),
+            getattr(ap, "yawspeed_rad_s", 0.0),
+        )
+
+    def _gps_global_origin(self) -> Any:
+        """The local NED frame's origin; the simulated EKF's origin is home."""
+        lat, lon, alt = self.ap.home
+        return self.mav.gps_global_origin_encode(
+            _rint(lat * 1e7), _rint(lon * 1e7), _rint(alt * 1000), int(self.ap.t_s * 1e6)
         )
 
     def _vfr_hud(self) -> Any:

@@ -107,6 +107,12 @@ def test_two_vehicles_take_off_goto_hold_land() -> None:
                 finally:
                     await agen.aclose()
                 assert count / (fleet.t_s - t0) == pytest.approx(50.0, rel=0.15)
+                origin = await tel.get_gps_global_origin()  # REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN)
+                assert origin.latitude_deg == pytest.approx(fleet.homes[0][0], abs=1e-7)
+                assert origin.altitude_m == pytest.approx(fleet.homes[0][2], abs=0.01)
+                await tel.set_rate_attitude_quaternion(20.0)
+                q = await _first(tel.subscribe_attitude_quaternion(), timeout_s=10)
+                assert q.w ** 2 + q.x ** 2 + q.y ** 2 + q.z ** 2 == pytest.approx(1.0, abs=1e-5)
                 epoch_us = await _first(tel.subscribe_unix_epoch_time(), timeout_s=10)
                 assert abs(epoch_us / 1e6 - time.time()) < 3600  # GPS-like, not boot time
                 await _fence_and_rally(fleet, s2)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import struct
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -174,3 +175,26 @@ def test_int32_bytewise_encoding_survives_the_wire(value: int) -> None:
     assert struct.unpack("<i", raw_param_bytes(wire))[0] == value
     if not math.isnan(encode_param_value(value, M.MAV_PARAM_TYPE_INT32)):
         assert decode_param_value(wire.param_value, M.MAV_PARAM_TYPE_INT32) == value
+
+
+def test_attitude_quaternion_matches_euler_angles() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from sim_harness.mavlink_endpoint import VehicleEndpoint
+
+    rig = Rig()
+    ap = rig.ap
+    ap.arm(True)
+    ap.takeoff(5.0)
+    for _ in range(600):
+        ap.step(0.01)
+    ap.reposition(LAT0 + 2e-4, LON0 + 3e-4, ALT0 + 8.0)
+    for _ in range(80):  # accelerating: tilted and turning
+        ap.step(0.01)
+    assert abs(ap.roll_rad) + abs(ap.pitch_rad) > 0.02
+    ep = VehicleEndpoint(ap, lambda _b: None, system_id=1, wall_clock_s=lambda: 0.0,
+                         unix_time_at_start_s=0.0)
+    q = ep._attitude_quaternion()
+    expect = Rotation.from_euler("ZYX", [ap.yaw_rad, ap.pitch_rad, ap.roll_rad]).as_quat()
+    got = np.array([q.q2, q.q3, q.q4, q.q1])  # scipy order x, y, z, w
+    assert min(np.abs(got - expect).max(), np.abs(got + expect).max()) < 1e-6
