@@ -306,7 +306,8 @@ def run_fly(args) -> int:
     bodies = tuple(args.mocap_bodies.split(",")) if getattr(args, "mocap_bodies", None) else None
     opts = CrazyflieFlyOptions(box=box, mocap=getattr(args, "mocap", None), mocap_bodies=bodies,
                                broadcast_uri=getattr(args, "cf_broadcast", None),
-                               land_at_end=not getattr(args, "no_land", False))  # fmt: skip
+                               land_at_end=not getattr(args, "no_land", False),
+                               on_lost=getattr(args, "mocap_lost", "land"))  # fmt: skip
     trajectories = load_indoor_trajectories(Path(args.plan_dir))
     try:
         summary = asyncio.run(fly_crazyflies(uris, trajectories, opts,

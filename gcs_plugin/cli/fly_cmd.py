@@ -39,6 +39,8 @@ def register(subparsers) -> None:
                         "vrpn:HOST | mock[:BODIES]; a lost body lands its drone")
     p.add_argument("--mocap-bodies", metavar="NAME[,NAME...]",
                    help="Crazyflie: rigid-body name per URI (default cf1,cf2,...)")
+    p.add_argument("--mocap-lost", choices=("land", "hold", "emergency_stop", "none"),
+                   default="land", help="Crazyflie: what a drone does when its body is lost")
     p.add_argument("--cf-broadcast", metavar="URI",
                    help="Crazyflie: broadcast URI for the synchronized start (simulator: udp://)")
     p.add_argument("--box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
