@@ -59,6 +59,11 @@ def test_gps_loss_battery_drop_and_silence_show_on_the_link() -> None:
             st = await asyncio.to_thread(gcs[0].recv, "SYS_STATUS", 5.0)
             assert not st.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
             assert not st.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+            res = await asyncio.to_thread(gcs[0].command, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            assert res == M.MAV_RESULT_TEMPORARILY_REJECTED
+            text = await asyncio.to_thread(gcs[0].recv, "STATUSTEXT", 5.0,
+                                           lambda m: "Arming denied" in m.text)
+            assert text is not None and text.severity <= M.MAV_SEVERITY_CRITICAL
             bat = await asyncio.to_thread(gcs[1].recv, "BATTERY_STATUS", 5.0,
                                           lambda m: m.battery_remaining <= 10)
             assert bat is not None
