@@ -2,6 +2,8 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mission.crazyflie_trajectory import (
     MAX_POLY4D_PIECES,
@@ -89,3 +91,29 @@ def test_bad_input_is_named():
         fit_poly7(Trajectory(t_s=[0, 1, 1], pos_enu_m=np.zeros((3, 3)), light_on=[True] * 3))
     with pytest.raises(PlanError, match="at least 2"):
         fit_poly7(Trajectory(t_s=[0], pos_enu_m=np.zeros((1, 3)), light_on=[True]))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    corners=st.lists(
+        st.tuples(st.floats(-1.5, 1.5), st.floats(0.5, 2.0)), min_size=2, max_size=6, unique=True
+    ),
+    speed=st.floats(0.3, 1.0),
+)
+def test_any_timed_polyline_fits_within_one_centimetre(corners, speed):
+    from mission.timing import time_path
+
+    c = np.array([[x, 0.0, z] for x, z in corners])
+    if np.min(np.linalg.norm(np.diff(c, axis=0), axis=1)) < 0.1:
+        return  # degenerate legs
+    pts = [c[0]]
+    for a, b in itertools.pairwise(c):
+        n = max(int(np.ceil(np.linalg.norm(b - a) / 0.05)), 1)
+        pts += [a + (b - a) * k / n for k in range(1, n + 1)]
+    p = np.array(pts)
+    traj = Trajectory(t_s=time_path(p, speed, 2.0), pos_enu_m=p, light_on=np.ones(len(p), bool))
+    plan = plan_crazyflie_trajectory(traj)
+    t = np.linspace(traj.t_s[0], traj.t_s[-1], 3000)
+    ref = np.column_stack([np.interp(t, traj.t_s, p[:, k]) for k in range(3)])
+    assert np.linalg.norm(plan.position_m(t) - ref, axis=1).max() < 0.01
+    assert plan.duration_s == pytest.approx(traj.duration_s)
