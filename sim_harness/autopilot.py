@@ -905,6 +905,9 @@ class Autopilot:
 
     def _setpoint(self, h: float, pos, vel) -> ControlSetpoint | None:
         """The controller setpoint for this tick, None to idle on the ground."""
+        if self._landed and self._t - self._armed_at < self._params.get("COM_SPOOLUP_TIME"):
+            self._active_key = None
+            return None  # motors spool up at idle after arming before any take-off
         if self._gps_lost:
             # no position: level attitude, descend
             vz = self._params.get("MPC_LAND_SPEED")

@@ -74,6 +74,7 @@ PX4_PARAMS: dict[str, ParamSpec] = {
     # commander: landing, failsafes
     "COM_DISARM_LAND": ParamSpec(2.0, _F, -1.0, 20.0),
     "COM_DISARM_PRFLT": ParamSpec(10.0, _F, -1.0, 20.0),
+    "COM_SPOOLUP_TIME": ParamSpec(1.0, _F, 0.0, 5.0),
     "COM_DL_LOSS_T": ParamSpec(10.0, _I, 5.0, 300.0),
     "NAV_DLL_ACT": ParamSpec(0, _I, 0, 6),  # 0 off, 1 hold, 2 RTL, 3 land, 5 terminate, 6 disarm
     "COM_OF_LOSS_T": ParamSpec(1.0, _F, 0.0, 60.0),
