@@ -102,8 +102,10 @@ async def _flight(start_mode: str) -> dict:
         trajs = []
         for x0 in (-1.0, 1.0):
             p = shape("square") * np.array([0.5, 1, 0.5]) + np.array([x0 - 0.4, 0, 0.5])
-            trajs.append(Trajectory(t_s=time_path(p, 0.5, 2.0), pos_enu_m=p,
-                                    light_on=np.ones(len(p), bool)))  # fmt: skip
+            lit = np.ones(len(p), bool)
+            n4 = len(p) // 4
+            lit[n4 + 1 : 2 * n4 + 1] = False  # pen up along the second side
+            trajs.append(Trajectory(t_s=time_path(p, 0.5, 2.0), pos_enu_m=p, light_on=lit))
         plans = [plan_crazyflie_trajectory(t) for t in trajs]
         await asyncio.gather(*(k.takeoff(float(t.pos_enu_m[0, 2])) for k, t in
                                zip(links, trajs, strict=True)))  # fmt: skip
@@ -137,10 +139,20 @@ async def _flight(start_mode: str) -> dict:
                                    for d in range(3)])  # fmt: skip
             errs.append(np.linalg.norm(tr[sel, 1:] - ref, axis=1))
         e = np.concatenate(errs)
+        led_err = []
+        for v, pl, st in zip(srv.vehicles, plans, starts, strict=True):
+            got = [(t - st, c is not None) for t, c in v.ring_history if t >= st - 0.5]
+            want = [(ev.t_s - pl.t0_s, ev.color_rgb is not None) for ev in pl.light_events]
+            if [g[1] for g in got] == [w[1] for w in want]:
+                led_err += [abs(g[0] - w[0]) for g, w in zip(got, want, strict=True)]
+            else:
+                led_err.append(float("nan"))
         return {"start": start_mode, "upload_ms_per_drone": round(upload_ms, 1),
                 "track_err_mean_cm": round(float(e.mean()) * 100, 2),
                 "track_err_max_cm": round(float(e.max()) * 100, 2),
                 "start_skew_ms": round(abs(starts[0] - starts[1]) * 1000, 1),
+                "led_err_mean_ms": round(float(np.mean(led_err)) * 1000, 1),
+                "led_err_max_ms": round(float(np.max(led_err)) * 1000, 1),
                 "pieces": [p.n_pieces for p in plans]}  # fmt: skip
     finally:
         srv.close()
@@ -164,7 +176,8 @@ def main() -> None:
             flights.append(f)
             print(f"flight {mode:9}: upload {f['upload_ms_per_drone']} ms/drone, tracking "
                   f"mean {f['track_err_mean_cm']} cm max {f['track_err_max_cm']} cm, "
-                  f"start skew {f['start_skew_ms']} ms")  # fmt: skip
+                  f"start skew {f['start_skew_ms']} ms, LED switch error mean "
+                  f"{f['led_err_mean_ms']} ms max {f['led_err_max_ms']} ms")  # fmt: skip
     print(json.dumps({"bench": "crazyflie", "fit": rows, "flights": flights,
                       "fit_err_max_cm_worst": max(r["err_max_cm"] for r in rows)}))  # fmt: skip
 
