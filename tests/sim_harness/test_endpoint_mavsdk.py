@@ -122,6 +122,8 @@ async def _flight(tmp_path: Path) -> None:
             assert it.relative_altitude_m == pytest.approx(ALT_M, abs=1e-3)
 
         action = ActionAsync(system)
+        await action.set_return_to_launch_altitude(12.0)  # param RTL_RETURN_ALT (default 60)
+        assert ap.params.get("RTL_RETURN_ALT") == pytest.approx(12.0)
         await action.arm()
         assert await _first(tel.subscribe_armed(), bool, 10.0)
         await mission.start_mission()

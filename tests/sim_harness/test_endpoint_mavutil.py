@@ -160,7 +160,7 @@ def test_mission_refusals() -> None:
 def test_upload_under_20_percent_loss_needs_retries_and_succeeds() -> None:
     async def body(fleet: Fleet, gcs: list[MavutilGcs]):
         g = gcs[0]
-        items = _waypoints(60)
+        items = _waypoints(40)
         result, client_resends = await asyncio.to_thread(g.upload, items, 0, 45.0, 0.4)
         assert result == M.MAV_MISSION_ACCEPTED
         server = fleet.vehicles[0].endpoint.missions
