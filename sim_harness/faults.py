@@ -30,7 +30,9 @@ import numpy as np
 
 from sim_harness.errors import SimConfigError
 
-__all__ = ["LinkFaultFilter", "VehicleFaults", "faults_for", "parse_fault_spec"]
+__all__ = [
+    "LinkFaultFilter", "VehicleFaults", "faults_for", "format_fault_spec", "parse_fault_spec",
+]
 
 
 @dataclass(frozen=True)
@@ -148,6 +150,35 @@ def parse_fault_spec(spec: str) -> dict[int | str, VehicleFaults]:
                 faults = _parse_fault(token.strip(), faults, where)
         result[target] = faults
     return result
+
+
+def _fmt(x: float) -> str:
+    """Plain decimal (the parser takes no exponents), up to microsecond/1e-6 resolution."""
+    text = f"{float(x):.6f}".rstrip("0").rstrip(".")
+    return text or "0"
+
+
+def format_fault_spec(spec: dict[int | str, VehicleFaults]) -> str:
+    """The SPEC text of a parsed spec (inverse of `parse_fault_spec`; "*" first, then by id)."""
+    entries = []
+    for target in sorted(spec, key=lambda k: (k != "*", k if k != "*" else 0)):
+        f, tokens = spec[target], []
+        if f.loss_pct:
+            tokens.append(f"loss={_fmt(f.loss_pct)}")
+        if f.latency_s:
+            tokens.append(f"latency={_fmt(f.latency_s)}s")
+        tokens += [f"outage={_fmt(a)}-{_fmt(b)}" for a, b in f.outages_s]
+        if f.gps_loss_at_s is not None:
+            tokens.append(f"gps_loss={_fmt(f.gps_loss_at_s)}")
+        if f.battery_frac is not None:
+            tokens.append(f"battery={_fmt(f.battery_frac)}@{_fmt(f.battery_at_s or 0.0)}")
+        if f.silent_at_s is not None:
+            tokens.append(f"silent={_fmt(f.silent_at_s)}")
+        if f.reject_mission:
+            tokens.append("reject_mission")
+        if tokens:
+            entries.append(f"{target}:{','.join(tokens)}")
+    return ";".join(entries)
 
 
 def faults_for(spec: dict[int | str, VehicleFaults], system_id: int) -> VehicleFaults:

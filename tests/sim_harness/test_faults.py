@@ -4,9 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from sim_harness.errors import SimConfigError
-from sim_harness.faults import LinkFaultFilter, VehicleFaults, faults_for, parse_fault_spec
+from sim_harness.faults import (
+    LinkFaultFilter,
+    VehicleFaults,
+    faults_for,
+    format_fault_spec,
+    parse_fault_spec,
+)
 
 
 def test_full_spec_parses_into_per_vehicle_faults() -> None:
@@ -81,3 +89,31 @@ def test_inbound_losses_do_not_depend_on_outbound_traffic() -> None:
             busy.passes(0.0)
         seq_busy.append(busy.passes(0.0, inbound=True))
     assert seq_quiet == seq_busy
+
+
+_times = st.floats(min_value=0, max_value=1e4, allow_nan=False).map(lambda x: round(x, 3))
+
+
+@st.composite
+def _vehicle_faults(draw) -> VehicleFaults:
+    outages = []
+    for _ in range(draw(st.integers(0, 2))):
+        a = draw(_times)
+        outages.append((a, round(a + draw(st.floats(0.001, 100)) + 0.001, 3)))
+    battery = draw(st.none() | st.floats(0, 1).map(lambda x: round(x, 3)))
+    return VehicleFaults(
+        loss_pct=draw(st.floats(0, 100).map(lambda x: round(x, 2))),
+        latency_s=draw(st.floats(0, 5).map(lambda x: round(x, 4))),
+        outages_s=tuple(outages),
+        gps_loss_at_s=draw(st.none() | _times),
+        battery_frac=battery,
+        battery_at_s=None if battery is None else draw(_times),
+        silent_at_s=draw(st.none() | _times),
+        reject_mission=draw(st.booleans()),
+    )
+
+
+@given(st.dictionaries(st.integers(1, 50) | st.just("*"), _vehicle_faults(), max_size=4))
+def test_format_then_parse_round_trips(spec) -> None:
+    spec = {k: v for k, v in spec.items() if v != VehicleFaults()}
+    assert parse_fault_spec(format_fault_spec(spec)) == spec
