@@ -169,3 +169,28 @@ def test_server_steps_in_real_time(server):
     w0 = time.monotonic()
     assert server.wait_until(lambda: server.vehicles[0].t_s - t0 >= 0.5, 5)
     assert time.monotonic() - w0 >= 0.45
+
+
+def test_broadcast_start_respects_group_masks():
+    from gcs_plugin.links.crazyflie import CrazyflieBroadcaster
+
+    ports = free_udp_ports(3)
+    srv = CrazyflieSimServer(ports[:2], broadcast_port=ports[2])
+    one_piece = struct.pack("<33f", *([0.0, 0.2] + [0.0] * 6), *([0.0] * 8),
+                            *([1.0] + [0.0] * 7), *([0.0] * 8), 1.0)  # fmt: skip
+    hl = crtp.PORT_SETPOINT_HL
+    with srv:
+        with srv.lock:
+            for mask, v in zip((0b01, 0b10), srv.vehicles, strict=True):
+                v.memory[0:132] = one_piece
+                v.handle(crtp.Packet(hl, 0, struct.pack("<BBBBIB", 6, 1, 1, 0, 0, 1)))
+                v.handle(crtp.Packet(hl, 0, struct.pack("<BB", 0, mask)))
+                v.handle(crtp.Packet(hl, 0, struct.pack("<BBff?f", 7, 0, 1.0, 0.0, True, 0.5)))
+        assert srv.wait_until(lambda: all(v.flying and v.pos_m[2] > 0.99 for v in srv.vehicles), 5)
+        bc = CrazyflieBroadcaster(srv.broadcast_uri)
+        bc.open()
+        bc.start_trajectory(1, group_mask=0b10)
+        bc.close()
+        v1, v2 = srv.vehicles
+        assert srv.wait_until(lambda: any(e.kind == "start_trajectory" for e in v2.events), 5)
+    assert not any(e.kind == "start_trajectory" for e in v1.events)
