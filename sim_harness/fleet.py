@@ -339,6 +339,9 @@ class Fleet:
         """Wait (wall time) until `predicate()` holds, checking after each batch of steps."""
         deadline = self._wall() + timeout_s
         while not predicate():
+            task = self._task
+            if task is not None and task.done() and not task.cancelled() and task.exception():
+                raise task.exception()  # the stepping task died: say why, do not wait on
             if self._wall() > deadline:
                 return False
             await asyncio.sleep(0.01)
