@@ -13,6 +13,13 @@ from sim_harness.mocap_feed import SimMocapFeed
 from tests.conftest import free_udp_ports
 
 
+async def until(condition, timeout_s: float) -> None:
+    """Wait for `condition()` to become true, failing after `timeout_s`."""
+    async with asyncio.timeout(timeout_s):
+        while not condition():
+            await asyncio.sleep(0.01)
+
+
 def extpose_rate_hz(v, t_from, t_to):
     n = sum(1 for t in v.extpose_times_s if t_from <= t <= t_to)
     return n / (t_to - t_from)
@@ -86,7 +93,7 @@ def test_sim_feed_occluded_body_lands_only_that_drone():
             assert v1.flying and np.allclose(v1.last_extpose[:3], v1.pos_m, atol=0.01)
             assert [(e.body, e.kind) for e in bridge.events] == [("cf2", "lost")]
             feed.reveal("cf2")
-            await asyncio.sleep(0.3)
+            await until(lambda: len(bridge.events) >= 2, timeout_s=5.0)
             assert [e.kind for e in bridge.events] == ["lost", "recovered"]
         finally:
             await bridge.stop()
