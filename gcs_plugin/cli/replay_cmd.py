@@ -1,0 +1,147 @@
+"""`dronepaint replay JOURNAL [--out DIR] [--sim N [--speed M_S]]`
+
+Rebuilds a session from its journal: the journaled commands (gestures, mouse, buttons) and the
+live loop's feedback go through a fresh session, which ends in the state the original had. Prints
+what happened (states, strokes, refusals, plans, vehicle results) and checks that every drawing
+the operator confirmed is rebuilt point for point.
+
+--out DIR writes each confirmed drawing as `DIR/drawing_<k>.json` (and the drawing left on the
+canvas at the end as `DIR/drawing_open.json`) in the project's drawing format, ready for
+`dronepaint plan DIR/drawing_0.json --origin ... --out PLAN` and `dronepaint fly PLAN ...`
+(re-plan, re-fly). --sim N re-flies the last confirmed drawing straight away on N simulated
+vehicles (take off, plan, paint in offboard mode, land) and prints the flown-vs-processed errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gcs_plugin.errors import SessionError, UsageError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("replay", help="rebuild a session from its journal; re-plan/re-fly",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("journal", type=Path, metavar="JOURNAL")
+    p.add_argument("--out", type=Path, metavar="DIR", help="write the rebuilt drawings here")
+    p.add_argument("--sim", type=int, metavar="N", help="re-fly on N simulated vehicles")
+    p.add_argument("--speed", type=float, default=1.0, metavar="M_S",
+                   help="painting speed when re-flying (default 1 m/s)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from gcs_plugin.journal import confirmed_drawings, read_journal, replay
+    from mission.files import write_drawing
+
+    read = read_journal(args.journal)
+    events = read.events
+    session = replay(events)
+    confirmed = confirmed_drawings(events)
+    for k, d in enumerate(confirmed):
+        rebuilt = session.flown + ([session.pending] if session.pending is not None else [])
+        if k < len(rebuilt) and not _same(d, rebuilt[k]):
+            raise SessionError(f"{args.journal}: confirmed drawing {k} does not replay to the "
+                               "same strokes")
+    counts: dict[str, int] = {}
+    for e in events:
+        counts[e["type"]] = counts.get(e["type"], 0) + 1
+    transitions = [f"{e['from_state']}→{e['to_state']}" for e in events
+                   if e["type"] == "transition"]
+    refusals = [f"{e['kind']}: {e['reason']}" for e in events if e["type"] == "refusal"]
+    info = {
+        "journal": str(args.journal), "events": len(events),
+        "truncated_tail": read.truncated_tail, "state": str(session.state),
+        "confirmed_drawings": len(confirmed), "flown_drawings": len(session.flown),
+        "open_strokes": len(session.strokes), "refusals": refusals,
+        "transitions": transitions, "vehicle_results": session.vehicle_results,
+        "event_counts": counts,
+    }
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        for k, d in enumerate(confirmed):
+            write_drawing(args.out / f"drawing_{k}.json", d)
+        if session.strokes:
+            write_drawing(args.out / "drawing_open.json", session.drawing())
+        info["written"] = sorted(p.name for p in args.out.glob("drawing_*.json"))
+    out = sys.stdout
+    print(f"{args.journal}: {len(events)} events"
+          f"{' (incomplete last line dropped)' if read.truncated_tail else ''}", file=out)
+    print("states: " + (" ".join(transitions) or "(none)"), file=out)
+    print(f"confirmed drawings: {len(confirmed)}, flown: {len(session.flown)}, "
+          f"strokes left open: {len(session.strokes)}, final state: {session.state}", file=out)
+    for r in refusals:
+        print(f"refused {r}", file=out)
+    if args.sim:
+        if not confirmed:
+            raise UsageError(f"{args.journal}: no confirmed drawing to re-fly")
+        if not 1 <= args.sim <= 50:
+            raise UsageError(f"--sim must be 1..50, got {args.sim}")
+        info["refly"] = asyncio.run(_refly(confirmed[-1], args.sim, args.speed))
+    print(json.dumps(info, default=str))
+    return 0 if not info.get("refly") or info["refly"]["ok"] else 1
+
+
+def _same(a, b) -> bool:
+    if len(a.strokes) != len(b.strokes):
+        return False
+    return all(np.array_equal(x.points_px, y.points_px) and np.array_equal(x.t_s, y.t_s)
+               for x, y in zip(a.strokes, b.strokes, strict=True))
+
+
+async def _refly(drawing, n: int, speed_m_s: float) -> dict:
+    """Take off, paint `drawing`, land on n simulated vehicles; flown-vs-processed errors."""
+    from gcs_plugin.demo import ThreadedFleet, free_udp_ports
+    from gcs_plugin.links.px4 import PX4Link
+    from gcs_plugin.live import LiveConfig, SwarmExecutor
+    from gcs_plugin.session import OperatorCommand, PlanAndFly, Session
+    from mission.config import PlanConfig
+    from mission.evaluation import path_errors
+    from mission.model import GeoPoint
+    from mission.swarm import SwarmConfig
+
+    ports = free_udp_ports(n)
+    with ThreadedFleet(n_vehicles=n, ports=ports, speedup=1.0, telemetry_hz=20.0) as fleet:
+        cfg = LiveConfig(plan=PlanConfig(origin=GeoPoint(*fleet.homes[0]), speed_m_s=speed_m_s,
+                                         takeoff=False, end_action="hold"),
+                         swarm=SwarmConfig(formation="line", spacing_m=7.0,
+                                           transit_speed_m_s=1.0), drag_coeff=1.0)
+        session = Session(drawing.image_size_px)
+        links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=20.0) for p in ports]
+        ex = SwarmExecutor(links, cfg, session)
+        try:
+            await ex.connect()
+            session.handle(OperatorCommand("takeoff", 0.0, source="replay"))
+            await ex.takeoff()
+            t = 0.0
+            for st in drawing.strokes:  # redraw it, sample by sample, as the operator did
+                depth = [None] * len(st) if st.depth_m is None else st.depth_m.tolist()
+                for tt, p, d in zip(st.t_s, st.points_px, depth, strict=True):
+                    t = float(tt)
+                    session.handle(OperatorCommand("draw", t, (float(p[0]), float(p[1])), d,
+                                                   source="replay"))
+                session.handle(OperatorCommand("pen_up", t, source="replay"))
+            eff = session.handle(OperatorCommand("confirm", t + 0.1, source="replay"))
+            if not eff or not isinstance(eff[0], PlanAndFly):
+                raise SessionError(f"re-fly: the drawing was not accepted: {session.last_refusal}")
+            await ex.plan_and_fly(eff[0])
+            session.handle(OperatorCommand("land", t + 0.2, source="replay"))
+            await ex.land()
+        finally:
+            await ex.close()
+    painting = ex.paintings[-1]
+    result = {"ok": painting.ok, "vehicles": {}}
+    for name, vf in painting.vehicles.items():
+        runs = vf.light_runs()
+        flown = [ex.recorders[name].enu_between(t0, t1) for t0, t1, _ in runs]
+        errs = [path_errors(f, ref).as_cm() for f, (_, _, ref) in zip(flown, runs, strict=True)
+                if len(f) >= 3]
+        result["vehicles"][name] = {"error": vf.error, "strokes": errs}
+    return result

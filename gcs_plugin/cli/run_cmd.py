@@ -1,0 +1,229 @@
+"""`dronepaint run (--camera N | --video FILE | --recording FILE) (--sim N | --connect URL[,URL…])
+[--console-port P] [--journal FILE]`: the whole system, live.
+
+Frames (webcam, video file, or a recorded landmark stream) → MediaPipe hand tracking →
+gesture classifier → command recognizer → operator session → mission pipeline and swarm planner
+→ vehicles (simulated with --sim N, or PX4 over MAVLink with --connect). The web console is
+served on http://127.0.0.1:P/ (default P 8765; 0 turns it off); bound elsewhere with
+--console-host it needs the printed token. Every event goes to the session journal (default
+`sessions/<UTC time>.jsonl`); `dronepaint replay` rebuilds it.
+
+A webcam is shown as a selfie (mirrored) image, so the drawing appears the way the operator moves;
+a video or recording is used as it is unless --mirror. Videos and recordings are played at their
+own pace (--fast: as fast as possible). When the input ends, the swarm lands (--at-end land,
+default) or holds (--at-end hold), and the command exits once that is done.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+from gcs_plugin.errors import UsageError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("run", help="the live system: camera -> gestures -> swarm",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--camera", type=int, metavar="N", help="webcam device index")
+    src.add_argument("--video", type=Path, metavar="FILE", help="a video file")
+    src.add_argument("--recording", type=Path, metavar="FILE",
+                     help="a recorded landmark stream (dronepaint gesture record)")
+    veh = p.add_mutually_exclusive_group(required=True)
+    veh.add_argument("--sim", type=int, metavar="N", help="N in-process simulated PX4 vehicles")
+    veh.add_argument("--connect", metavar="URL[,URL...]",
+                     help="MAVSDK URLs of PX4 vehicles, e.g. udpin://0.0.0.0:14540")
+    p.add_argument("--console-port", type=int, default=8765, metavar="P",
+                   help="web console port (default 8765; 0: no console)")
+    p.add_argument("--console-host", default="127.0.0.1", metavar="HOST",
+                   help="console address (default 127.0.0.1; elsewhere a token is required)")
+    p.add_argument("--journal", type=Path, metavar="FILE", help="session journal (JSON lines)")
+    p.add_argument("--origin", metavar="LAT,LON,ALT",
+                   help="plan origin (default: the first vehicle's home)")
+    p.add_argument("--speed", type=float, default=1.0, metavar="M_S", help="painting speed")
+    p.add_argument("--canvas-width", type=float, default=6.0, metavar="M")
+    p.add_argument("--mirror", action="store_true", help="mirror video/recording frames")
+    p.add_argument("--fast", action="store_true", help="do not pace videos and recordings")
+    p.add_argument("--at-end", choices=("land", "hold"), default="land")
+    p.set_defaults(func=run)
+
+
+def _parse_origin(text: str | None):
+    from mission.model import GeoPoint
+
+    if text is None:
+        return None
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--origin: expected LAT,LON,ALT_AMSL, got {text!r}") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise UsageError(f"--origin: {lat}, {lon} is not a latitude/longitude")
+    return GeoPoint(lat, lon, alt)
+
+
+def run(args) -> int:
+    from gcs_plugin.cli.fly_cmd import parse_urls
+
+    if args.sim is not None and not 1 <= args.sim <= 50:
+        raise UsageError(f"--sim must be 1..50, got {args.sim}")
+    if not args.speed > 0 or not args.canvas_width > 0:
+        raise UsageError("--speed and --canvas-width must be > 0")
+    if not 0 <= args.console_port < 65536:
+        raise UsageError(f"--console-port must be 0..65535, got {args.console_port}")
+    urls = parse_urls(args.connect, None) if args.connect else None
+    origin = _parse_origin(args.origin)
+    journal = args.journal or Path("sessions") / (
+        datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + ".jsonl")
+    if args.sim:
+        from gcs_plugin.demo import ThreadedFleet, free_udp_ports
+
+        ports = free_udp_ports(args.sim)
+        with ThreadedFleet(n_vehicles=args.sim, ports=ports, speedup=1.0,
+                           telemetry_hz=20.0) as _fleet:
+            urls = [f"udpin://0.0.0.0:{p}" for p in ports]
+            return asyncio.run(_run(args, urls, origin, journal))
+    return asyncio.run(_run(args, urls, origin, journal))
+
+
+def _frames(args):
+    """(t_s, image or None, hands or None) per frame; hands given only for recordings."""
+    from gesture.sources import CameraSource, VideoSource, read_recording
+
+    if args.recording is not None:
+        for t, hands in read_recording(args.recording):
+            yield t, None, hands
+        return
+    src = CameraSource(args.camera) if args.camera is not None else VideoSource(args.video)
+    with src:
+        for fr in src:
+            yield fr.t_s, fr.image_bgr, None
+
+
+async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
+    import cv2
+    import numpy as np
+
+    from gcs_plugin.console import ConsoleModel, ConsoleServer
+    from gcs_plugin.journal import Journal
+    from gcs_plugin.links.px4 import PX4Link
+    from gcs_plugin.live import LiveConfig, LiveLoop, Perception, SwarmExecutor
+    from gcs_plugin.session import OperatorCommand, Session, SessionState
+    from gesture.classifier import GestureClassifier
+    from gesture.commands import CommandConfig, CommandRecognizer
+    from gesture.hand import HandLandmarks
+    from mission.config import PlanConfig
+    from mission.model import GeoPoint
+    from mission.swarm import SwarmConfig
+
+    def log(msg: str) -> None:
+        print(f"dronepaint run: {msg}", file=sys.stderr)
+
+    links = [PX4Link(u, telemetry_rate_hz=20.0) for u in urls]
+    mirror = args.camera is not None or args.mirror
+    frames = _frames(args)
+    first = next(frames, None)
+    if first is None:
+        raise UsageError("the input has no frames")
+    t_first, img, hands = first
+    if img is not None:
+        size = (img.shape[1], img.shape[0])
+    elif hands:
+        size = hands[0].image_size_px
+    else:
+        size = (640, 480)
+    tracker = None
+    if args.recording is None:
+        from gesture.tracking import MediaPipeHandTracker
+
+        tracker = MediaPipeHandTracker(static_image_mode=False)
+    with Journal(journal_path) as journal:
+        session = Session(size, journal=journal, wall_clock=time.time,
+                          meta={"source": str(args.camera if args.camera is not None
+                                              else args.video or args.recording),
+                                "canvas_width_m": args.canvas_width, "mirrored": mirror})
+        model = ConsoleModel(session, canvas_width_m=args.canvas_width)
+        t0_wall = time.monotonic()
+        clock = [0.0]
+        # connect first: the plan origin defaults to the first vehicle's home
+        probe_origin = origin or GeoPoint(0.0, 0.0, 0.0)
+        cfg = LiveConfig(plan=PlanConfig(origin=probe_origin, speed_m_s=args.speed,
+                                         canvas_width_m=args.canvas_width, takeoff=False,
+                                         end_action="hold"),
+                         swarm=SwarmConfig(formation="line", spacing_m=7.0,
+                                           transit_speed_m_s=1.0), drag_coeff=1.0)
+        executor = SwarmExecutor(links, cfg, session, model=model, now=lambda: clock[0], log=log)
+        if origin is None:
+            for link in links:
+                await link.connect(30.0)
+            await links[0].wait_ready(30.0)
+            home = await links[0].home()
+            from dataclasses import replace
+
+            executor.cfg = replace(cfg, plan=replace(cfg.plan, origin=home))
+        perception = Perception(GestureClassifier.load_default(),
+                                CommandRecognizer(CommandConfig.from_toml()))
+        loop = LiveLoop(session, executor, perception, model)
+        server = None
+        pump = None
+        try:
+            await executor.connect(30.0)
+            loop.start()
+            if args.console_port:
+                server = ConsoleServer(model, host=args.console_host, port=args.console_port,
+                                       clock=lambda: clock[0])
+                log(f"console: {await server.start()}")
+                pump = asyncio.create_task(loop.pump_console(server.commands))
+            last_jpeg = -1.0
+            frame = first
+            pace = args.camera is None and not args.fast
+            while frame is not None:
+                t, img, hands = frame
+                t_rel = t - t_first
+                if pace:
+                    await asyncio.sleep(max(0.0, t_rel - (time.monotonic() - t0_wall)))
+                clock[0] = t_rel
+                if img is not None:
+                    if mirror:
+                        img = cv2.flip(img, 1)
+                    hands = await asyncio.to_thread(tracker.process, img, t_rel)
+                    if t_rel - last_jpeg >= 0.1:
+                        ok, jpg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 70])
+                        if ok:
+                            model.set_frame(jpg.tobytes())
+                            last_jpeg = t_rel
+                elif mirror and hands:
+                    hands = [HandLandmarks(
+                        landmarks_norm=np.column_stack([1.0 - h.landmarks_norm[:, 0],
+                                                        h.landmarks_norm[:, 1:]]),
+                        world_landmarks_m=h.world_landmarks_m, handedness=h.handedness,
+                        score=h.score, t_s=h.t_s, image_size_px=h.image_size_px)
+                        for h in hands]
+                loop.frame(hands[0] if hands else None, t_rel)
+                await asyncio.sleep(0)
+                frame = next(frames, None)
+            log(f"input ended after {clock[0]:.1f} s")
+            await loop.wait_idle(600.0)
+            if session.state not in (SessionState.IDLE, SessionState.LANDED):
+                kind = "land_all" if args.at_end == "land" else "hold_all"
+                loop.command(OperatorCommand(kind, clock[0] + 0.01, source="button"), "button")
+                await loop.wait_idle(300.0)
+        finally:
+            if pump is not None:
+                pump.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await pump
+            if server is not None:
+                await server.stop()
+            await loop.stop()
+            await executor.close()
+    log(f"session {session.state}; journal {journal_path}; "
+        f"{len(session.flown)} painting(s) flown")
+    return 0 if not loop.errors else 1
