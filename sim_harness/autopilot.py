@@ -707,6 +707,10 @@ class Autopilot:
             self._text("GPS lost: no position estimate", SEV_CRITICAL)
         self._gps_lost = bool(lost)
 
+    def inject_wind(self, wind_ned_m_s: tuple[float, float, float]) -> None:
+        """Change the steady wind (the air's velocity, NED m/s) from now on, e.g. a gust."""
+        self._dyn.set_wind(tuple(float(w) for w in wind_ned_m_s))
+
     def inject_battery(self, remaining_frac: float) -> None:
         """Set the remaining battery fraction (0..1); failsafes follow from BAT_*_THR."""
         self._battery = min(max(float(remaining_frac), 0.0), 1.0)

@@ -357,3 +357,18 @@ def test_mission_start_needs_a_mission():
     ap.set_items(0, mission([(5, 0, 5)]))
     assert ap.start_mission(3) == 2 and ap.start_mission(0) == 0
     assert ap.mode == PX4Mode.AUTO_MISSION and not ap.armed
+
+
+def test_wind_gust_pushes_the_vehicle_off_a_leg_until_the_integrator_catches_up():
+    ap, run = _airborne()
+    from sim_harness.geodesy import ned2geodetic
+
+    tlat, tlon, talt = ned2geodetic(60.0, 0.0, -5.0, *HOME)
+    ap.reposition(tlat, tlon, talt, speed_m_s=2.0)
+    run.for_(5.0)
+    ap.inject_wind((0.0, 8.0, 0.0))
+    start = len(run.t)
+    run.for_(25.0)
+    east = run.positions[start:, 1]
+    assert east.max() > 0.3  # blown sideways ...
+    assert abs(ap.true_pos_ned_m[1]) < 0.1  # ... and back on the line later
