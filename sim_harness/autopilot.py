@@ -29,13 +29,14 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import MappingProxyType
 
 import numpy as np
 
 from sim_harness import mission_items as mi
 from sim_harness.dynamics import make_dynamics
+from sim_harness.errors import SimConfigError
 from sim_harness.flight_task import FlightTaskAuto
 from sim_harness.geodesy import LocalTangentPlane
 from sim_harness.mission_items import SimMissionItem
@@ -250,7 +251,7 @@ class Autopilot:
         if self._mode != PX4Mode.OFFBOARD and b == B_LAND:
             return LANDED_LANDING
         if self._mode != PX4Mode.OFFBOARD and (
-            b == B_TAKEOFF or (b == B_MISSION and self._nav._mission_takeoff_alt_d is not None)
+            b == B_TAKEOFF or (b == B_MISSION and self._nav.in_mission_takeoff)
         ):
             return LANDED_TAKEOFF
         return LANDED_IN_AIR
@@ -586,8 +587,6 @@ class Autopilot:
         self._nav.cruise_speed_m_s = float(speed_m_s) if speed_m_s > 0 else None
         tr = self._nav.triplet
         if tr is not None:
-            from dataclasses import replace
-
             self._nav.triplet = replace(tr, cruise_speed_m_s=self._nav.cruise_speed_m_s)
         return ACCEPTED
 
@@ -819,8 +818,6 @@ class Autopilot:
     def step(self, dt_s: float) -> list[AutopilotEvent]:
         """Advance the vehicle by `dt_s` seconds of virtual time; returns the events."""
         if dt_s < 0.0 or not math.isfinite(dt_s):
-            from sim_harness.errors import SimConfigError
-
             raise SimConfigError(f"step dt_s must be finite and >= 0, got {dt_s}")
         n = max(1, math.ceil(dt_s / self._max_substep_s - 1e-9))
         h = dt_s / n

@@ -128,9 +128,10 @@ class Navigator:
         n, e, d = self.ltp.to_ned(it.lat_deg, it.lon_deg, alt_amsl)
         return (n, e, d)
 
-    def item_alt_d(self, seq: int) -> float | None:
-        p = self._points[seq] if 0 <= seq < len(self._points) else None
-        return None if p is None else p[2]
+    @property
+    def in_mission_takeoff(self) -> bool:
+        """True while a mission started on the ground is still climbing to its first altitude."""
+        return self._mission_takeoff_alt_d is not None
 
     # ------------------------------------------------------------------ behaviours
     def _accept_radius(self, it: SimMissionItem | None) -> float:
