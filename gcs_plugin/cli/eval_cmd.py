@@ -112,7 +112,8 @@ def run(args) -> int:
     rows, trials, plots = [], [], []
     for label, stroke, size, meta in _strokes(args):
         near = _nearest_target(stroke, meta)
-        if near is not None and near.get("shape") != args.target and not args.fit:
+        if args.target in SHAPES and near is not None and near.get("shape") != args.target \
+                and not args.fit:
             continue  # a stroke traced over another target of the session
         pts_m = pixels_to_canvas(stroke.points_px, size, args.canvas_width)
         tgt_px = _target_px(args, stroke, meta)

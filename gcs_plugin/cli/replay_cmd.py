@@ -68,7 +68,7 @@ def run(args) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         for k, d in enumerate(confirmed):
             write_drawing(args.out / f"drawing_{k}.json", d)
-        if session.strokes:
+        if session.strokes and session.pending is None:  # not the confirmed one again
             write_drawing(args.out / "drawing_open.json", session.drawing())
         info["written"] = sorted(p.name for p in args.out.glob("drawing_*.json"))
     out = sys.stdout
