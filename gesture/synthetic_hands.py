@@ -102,7 +102,8 @@ def _pose(fingers: dict[str, FingerPose], thumb: ThumbPose, **kw: float | bool) 
 
 _S, _C = STRAIGHT, CURLED
 POSES: dict[str, HandPose] = {
-    "one": _pose({"index": _S, "middle": _C, "ring": _C, "pinky": _C}, THUMB_ACROSS),
+    "one": _pose({"index": _S, **{f: FingerPose(75.0, 95.0, 50.0) for f in
+                                  ("middle", "ring", "pinky")}}, THUMB_ACROSS, yaw_deg=15.0),
     "two": _pose({"index": replace(_S, splay_deg=8), "middle": replace(_S, splay_deg=-6),
                   "ring": _C, "pinky": _C}, THUMB_ACROSS),
     "three": _pose({"index": replace(_S, splay_deg=6), "middle": _S,

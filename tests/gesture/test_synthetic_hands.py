@@ -109,3 +109,16 @@ def test_the_pen_itself_trembles_around_the_path():
                      for k in range(120)])
     err = np.linalg.norm(tips - [300.0, 200.0], axis=1)
     assert 0.3 < err.mean() < 6.0  # pixels: a steady human fingertip, not a plotter
+
+
+@pytest.mark.parametrize("gesture", [g for g in GESTURES if g != "none"])
+def test_every_virtual_person_holds_a_recognizable_pose(gesture):
+    """A held pose is one draw per person: it must pass the recognizer's enter threshold for
+    (almost) every person, or the demo's operator could never trigger that command."""
+    from gesture.classifier import GestureClassifier
+
+    clf = GestureClassifier.load_default()
+    pts = [HandSynthesizer(np.random.default_rng(s)).hand(gesture, (320, 300), 0.55, 0.0)
+           .landmarks_px() for s in range(40)]
+    p = clf.probs_from_points(np.array(pts))[:, clf.classes.index(gesture)]
+    assert (p >= 0.85).mean() >= 0.95, np.sort(p)[:5]
