@@ -247,6 +247,8 @@ class PX4Link:
         self._light_on = False
         self._connected = False
         self.last_heard_s: float | None = None
+        self.upload_attempts = 3        # whole-transfer attempts on a MAVSDK transfer timeout
+        self.transfer_retries = 0       # how many whole transfers were started again
 
     # ----------------------------------------------------------------- connection
     async def connect(self, timeout_s: float = 20.0) -> None:
@@ -501,6 +503,9 @@ class PX4Link:
 
     async def _upload(self, step: str, items: Sequence[MissionItem], mission_type: int,
                       timeout_s: float) -> None:
+        """Upload, download, compare. A transfer that MAVSDK gives up on (its per-message
+        retries exhausted, e.g. on a lossy radio) is started again from scratch, up to
+        `upload_attempts` times within `timeout_s`; a refusal by the vehicle is final."""
         self._require(step)
         if not items:
             raise MissionRejected(self.name, step, "no items to upload")
@@ -508,25 +513,40 @@ class PX4Link:
         mr = self._mission
         upload = mr.upload_mission_async if mission_type == 0 else mr.upload_geofence_async
         download = mr.download_mission_async if mission_type == 0 else mr.download_geofence_async
-        deadline = asyncio.get_running_loop().time() + timeout_s
-        try:
-            (result,) = await call_native(lambda cb: upload(raw, cb), timeout_s)
-        except TimeoutError:
-            with contextlib.suppress(Exception):
-                mr.cancel_mission_upload()
-            raise LinkTimeout(self.name, step, timeout_s) from None
-        self._check_mission_result(step, result, len(raw))
-        remaining = max(1.0, deadline - asyncio.get_running_loop().time())
-        try:
-            result, got = await call_native(download, remaining)
-        except TimeoutError:
-            with contextlib.suppress(Exception):
-                mr.cancel_mission_download()
-            raise LinkTimeout(self.name, f"{step} (verify download)", timeout_s) from None
-        self._check_mission_result(f"{step} (verify download)", result, len(raw))
-        mismatch = _first_mismatch(raw, got)
-        if mismatch is not None:
-            raise MissionRejected(self.name, f"{step} (verify)", mismatch)
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        retryable = (MissionRawResult.TIMEOUT, MissionRawResult.PROTOCOL_ERROR,
+                     MissionRawResult.BUSY)
+        for attempt in range(1, self.upload_attempts + 1):
+            last = attempt == self.upload_attempts
+            remaining = deadline - loop.time()
+            if remaining <= 0:
+                raise LinkTimeout(self.name, step, timeout_s)
+            try:
+                (result,) = await call_native(lambda cb: upload(raw, cb), remaining)
+            except TimeoutError:
+                with contextlib.suppress(Exception):
+                    mr.cancel_mission_upload()
+                raise LinkTimeout(self.name, step, timeout_s) from None
+            if result in retryable and not last:
+                self.transfer_retries += 1
+                continue
+            self._check_mission_result(step, result, len(raw))
+            remaining = max(1.0, deadline - loop.time())
+            try:
+                result, got = await call_native(download, remaining)
+            except TimeoutError:
+                with contextlib.suppress(Exception):
+                    mr.cancel_mission_download()
+                raise LinkTimeout(self.name, f"{step} (verify download)", timeout_s) from None
+            if result in retryable and not last:
+                self.transfer_retries += 1
+                continue
+            self._check_mission_result(f"{step} (verify download)", result, len(raw))
+            mismatch = _first_mismatch(raw, got)
+            if mismatch is not None:
+                raise MissionRejected(self.name, f"{step} (verify)", mismatch)
+            break
         if mission_type == 0:
             self._mission_total = len(raw)
 

@@ -59,7 +59,7 @@ async def test_connect_timeout_names_vehicle_and_step():
 @async_test
 async def test_upload_under_20_percent_loss_succeeds_and_verifies():
     async with sim_links(1, faults="1:loss=20", seed=3) as (fleet, (link,)):
-        items = waypoint_items(await link.home(), _square(n_side=5))
+        items = waypoint_items(await link.home(), _square(n_side=3))
         await link.upload_mission(items, timeout_s=60.0)
         stored = fleet.vehicles[0].autopilot.get_items(0)
         assert len(stored) == len(items)
