@@ -329,7 +329,9 @@ def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
         if tr is not None and tr.state is not FlightState.FINISHED and not reason:
             reason = tr.state.value
         entry.update(ok=ok, state=state if v.ok else "failed", reason=reason)
-        entry["items_reached"] = tr.items_reached if tr else 0
+        # Offboard flights upload no mission: items reached has no meaning there.
+        entry["items_reached"] = None if opts.mode == "offboard" else (
+            tr.items_reached if tr else 0)
         t0 = tr.started_s if tr else None
         t1 = tr.finished_s if tr else None
         entry["duration_s"] = _r(t1 - t0) if (t0 and t1) else None

@@ -203,9 +203,11 @@ def run(args) -> int:
     summary = asyncio.run(_fly(args, urls, plans, log_dir))
     for v in summary["vehicles"]:
         dev = v["deviation_mean_m"]
-        line = (f"vehicle {v['id']}: {v['state']}, items {v['items_reached']}/{v['items_total']}"
-                + (f", deviation mean {dev:.3f} m max {v['deviation_max_m']:.3f} m"
-                   if dev is not None else ""))
+        line = f"vehicle {v['id']}: {v['state']}"
+        if v["items_reached"] is not None:
+            line += f", items {v['items_reached']}/{v['items_total']}"
+        if dev is not None:
+            line += f", deviation mean {dev:.3f} m max {v['deviation_max_m']:.3f} m"
         if not v["ok"]:
             line += f" — FAILED: {v['reason']}"
         print(line, file=sys.stderr if not v["ok"] else sys.stdout)
