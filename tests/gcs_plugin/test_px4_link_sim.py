@@ -27,7 +27,7 @@ def _square(n_side: int = 5, size_m: float = 4.0, up_m: float = 5.0):
 
 @async_test
 async def test_connect_ready_upload_verify_download_and_telemetry():
-    async with sim_links(1) as (_fleet, (link,)):
+    async with sim_links(1) as (fleet, (link,)):
         assert isinstance(link, VehicleLink)
         assert link.name == "px4:1" and link.system_id == 1
         home = await link.home()
@@ -37,6 +37,15 @@ async def test_connect_ready_upload_verify_download_and_telemetry():
         got = await link.download_mission()
         assert [(i.seq, i.command, i.x, i.y) for i in got] == \
             [(i.seq, i.command, i.x, i.y) for i in items]
+        from mission.items import fence_items
+
+        d = 50 / 111_111.0
+        fence = fence_items(((home.lat_deg - d, home.lon_deg - d), (home.lat_deg - d,
+                             home.lon_deg + d), (home.lat_deg + d, home.lon_deg + d),
+                             (home.lat_deg + d, home.lon_deg - d)))
+        await link.upload_geofence(fence)
+        stored = fleet.vehicles[0].autopilot.get_items(1)
+        assert [(f.command, f.x, f.y) for f in stored] == [(f.command, f.x, f.y) for f in fence]
         pos = await asyncio.wait_for(anext(link.positions()), 5.0)
         assert pos.pos_enu_m is not None and abs(pos.pos_enu_m[2]) < 0.5
         st = await asyncio.wait_for(anext(link.statuses()), 5.0)
