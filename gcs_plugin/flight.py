@@ -69,7 +69,7 @@ class FlyOptions:
     offboard_rate_hz: float = 20.0
     offboard_max_acc_m_s2: float = 2.0
     transit_speed_m_s: float = 1.0        # offboard: take-off point -> first point
-    drag_coeff: float = 0.0
+    drag_coeff: float = 0.0               # offboard: acc feed-forward += drag_coeff * vel (1/s)
     dropout_after_s: float = 3.0
 
 
@@ -343,6 +343,7 @@ def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
         entry["planned_duration_s"] = _r(planned_s)
         flown_s = (p1 - p0) if (p0 is not None and p1 is not None) else None
         entry["painted_duration_s"] = _r(flown_s)
+        entry["behind_schedule_max_s"] = _r(_behind_schedule_max_s(v, tr))
         entry["time_vs_plan"] = _r(flown_s / planned_s) if (flown_s and planned_s) else None
         dev = None
         if v.recorder is not None and v.path_enu_m is not None and len(v.path_enu_m):
@@ -376,6 +377,30 @@ def _painted_window(v: _Vehicle, tr: VehicleTrack | None) -> tuple[float | None,
     t0 = min(after_first) if after_first else None
     t1 = min(after_last) if after_last else (tr.finished_s if t0 is not None else None)
     return t0, t1
+
+
+def _behind_schedule_max_s(v: _Vehicle, tr: VehicleTrack | None) -> float | None:
+    """Mission mode: the largest lag of a waypoint's reach time behind the plan, counted from
+    the first waypoint (reached = MAVSDK's `current` moved past it)."""
+    if tr is None or v.stream_start_s is not None or v.origin is None:
+        return None
+    wp_seq = [it.seq for it in v.plan.items if it.command == NAV_WAYPOINT]
+    if len(wp_seq) < 2:
+        return None
+    wp = waypoint_plan_from_items(v.plan.items, v.origin, v.origin, v.plan.cruise_speed_m_s)
+    seg = np.linalg.norm(np.diff(wp.pos_enu_m, axis=0), axis=1)
+    planned = np.concatenate([[0.0], np.cumsum(seg / np.maximum(wp.leg_speed_m_s, 1e-3))])
+
+    def reached(seq: int) -> float | None:
+        after = [t for k, t in tr.progress_times.items() if k > seq]
+        return min(after) if after else None
+
+    t0 = reached(wp_seq[0])
+    if t0 is None:
+        return None
+    lags = [reached(q) - t0 - planned[k] for k, q in enumerate(wp_seq)
+            if k > 0 and reached(q) is not None]
+    return max(lags) if lags else None
 
 
 def _planned_duration_s(v: _Vehicle) -> float | None:

@@ -58,6 +58,9 @@ def register(subparsers) -> None:
                    help="give up on a mission after S seconds (default 600)")
     p.add_argument("--offboard-rate", type=float, default=20.0, metavar="HZ",
                    help="offboard setpoint rate, 20..50 Hz (default 20)")
+    p.add_argument("--drag", type=float, default=0.0, metavar="PER_S",
+                   help="offboard: drag feed-forward coefficient of the vehicle type, "
+                        "acc += PER_S * vel (PX4 SIH quadrotor: 1.0; default 0)")
     p.add_argument("--start-lead", type=float, default=0.5, metavar="S",
                    help="start every mission S seconds after arming, all at one instant")
     p.add_argument("--no-tune", action="store_true",
@@ -160,7 +163,8 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
         opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
                           policy=DropoutPolicy.parse(args.policy), corridor_m=args.corridor,
                           timeout_s=args.timeout, offboard_rate_hz=args.offboard_rate,
-                          tune=not args.no_tune, start_lead_s=args.start_lead)
+                          tune=not args.no_tune, start_lead_s=args.start_lead,
+                          drag_coeff=args.drag)
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[state]}"), console=console) as progress:
             bars = {link.name: progress.add_task(f"vehicle {plan.vehicle_id} ({link.name})",
@@ -191,6 +195,8 @@ def run(args) -> int:
     if not 0.0 <= args.start_lead <= 10.0:
         raise UsageError(f"--start-lead must be 0..10 s (PX4 disarms after ~10 s), "
                          f"got {args.start_lead}")
+    if not 0.0 <= args.drag <= 5.0:
+        raise UsageError(f"--drag must be 0..5 per second, got {args.drag}")
     if args.corridor <= 0:
         raise UsageError(f"--corridor must be > 0 m, got {args.corridor}")
     DropoutPolicy.parse(args.policy)

@@ -50,6 +50,7 @@ def test_fly_mission_mode_two_vehicles_one_rejects(tmp_path, capsys):
     assert v1["deviation_mean_m"] < 0.3 and v1["deviation_max_m"] < 1.0, v1
     # Ground-station (wall) time; the simulated vehicles live `speedup` times faster.
     assert 0.8 < v1["time_vs_plan"] * speedup < 1.6, v1
+    assert v1["behind_schedule_max_s"] * speedup < 10.0, v1
     assert summary["start_spread_s"] == 0.0  # one vehicle started
     # The PX4 parameters set for the stroke were put back afterwards; land-at-end landed it.
     assert restored == (pytest.approx(3.0), pytest.approx(0.8))
