@@ -92,3 +92,12 @@ async def test_link_cut_continue_lets_the_others_finish():
     cut = tracks["px4:2"]
     assert cut.reconnects >= 1
     assert cut.state is FlightState.FINISHED, (cut.state, cut.events)
+
+
+@async_test
+async def test_link_cut_return_all_sends_the_others_home():
+    fleet, tracks = await _fly_with_cut(DropoutPolicy.RETURN_ALL)
+    for name in ("px4:1", "px4:3"):
+        assert tracks[name].state is FlightState.RETURNING, (name, tracks[name].state)
+    modes = {fleet.vehicles[i].autopilot.mode.name for i in (0, 2)}
+    assert modes <= {"AUTO_RTL", "AUTO_LAND"}, modes
