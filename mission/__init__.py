@@ -1,6 +1,6 @@
 """mission: pure geometry and planning, from drawn strokes to checked per-vehicle missions.
 
-No I/O (except `mission.files`), no asyncio. The single-vehicle pipeline is in
+No I/O (except `mission.files` and `mission.obstacle_files`), no asyncio. The single-vehicle pipeline is in
 `mission.pipeline`; see its docstring for the order of the steps.
 """
 
