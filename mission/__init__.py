@@ -1,7 +1,9 @@
 """mission: pure geometry and planning, from drawn strokes to checked per-vehicle missions.
 
-No I/O (except `mission.files` and `mission.obstacle_files`), no asyncio. The single-vehicle pipeline is in
-`mission.pipeline`; see its docstring for the order of the steps.
+No I/O (except `mission.files` and `mission.obstacle_files`), no asyncio. The single-vehicle
+pipeline is in `mission.pipeline`; see its docstring for the order of the steps. The swarm step
+(formations, sharing, deconfliction, separation check) is `mission.swarm.plan_swarm`, and the
+whole multi-vehicle pipeline `mission.swarm_pipeline.plan_swarm_drawing`.
 """
 
 from mission.config import (
