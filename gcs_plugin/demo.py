@@ -80,6 +80,8 @@ class DemoConfig:
     max_acc_m_s2: float = 2.0
     telemetry_hz: float = 20.0
     flight_timeout_s: float = 240.0
+    console_port: int | None = None
+    """Serve the web console on 127.0.0.1:<port> while the demo runs (0: any free port)."""
 
 
 def free_udp_ports(n: int) -> list[int]:
@@ -426,12 +428,21 @@ async def run_demo(cfg: DemoConfig, out_dir: Path,
             operator = VirtualOperator(loop, session, cfg, log)
             # the session's clock is the operator's (frame) clock
             executor.now = lambda: operator.t
+            server = None
             try:
                 await executor.connect(timeout_s=30.0)
                 loop.start()
+                if cfg.console_port is not None:
+                    from gcs_plugin.console.server import ConsoleServer
+
+                    server = ConsoleServer(model, port=cfg.console_port,
+                                           clock=lambda: operator.t)
+                    log(f"console: {await server.start()}")
                 targets = [(s, shape_path_px(s, c, cfg.shape_size_px)) for s, c in layout(cfg)]
                 await operator.perform(targets)
             finally:
+                if server is not None:
+                    await server.stop()
                 await loop.stop()
                 await executor.close()
             for link in links:

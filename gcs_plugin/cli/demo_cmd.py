@@ -32,6 +32,8 @@ def register(subparsers) -> None:
                    help="painting speed (default 1 m/s)")
     p.add_argument("--no-slip", action="store_true", help="do not draw and erase a slip")
     p.add_argument("--seed", type=int, default=7, help="seed of the virtual operator")
+    p.add_argument("--console-port", type=int, metavar="P",
+                   help="watch it in the web console at http://127.0.0.1:P/")
     p.set_defaults(func=run)
 
 
@@ -47,7 +49,7 @@ def run(args) -> int:
         raise UsageError(f"--speed must be > 0, got {args.speed}")
     shapes = tuple(s.strip() for s in args.shapes.split(",") if s.strip())
     cfg = DemoConfig(vehicles=args.vehicles, shapes=shapes, speed_m_s=args.speed,
-                     slip=not args.no_slip, seed=args.seed)
+                     slip=not args.no_slip, seed=args.seed, console_port=args.console_port)
     err = Console(stderr=True)
     t0 = time.monotonic()
 
@@ -57,10 +59,10 @@ def run(args) -> int:
     result = asyncio.run(run_demo(cfg, args.out, log))
     rep = result.report
     table = Table(title=f"DronePaint demo: {cfg.vehicles} vehicle(s), offboard at "
-                        f"{cfg.speed_m_s:g} m/s (errors in cm, times in s)")
-    for col in ("shape", "drawn max", "drawn mean", "drawn RMSE", "draw time",
-                "flown max", "flown mean", "flown RMSE", "flight time"):
-        table.add_column(col, justify="right")
+                        f"{cfg.speed_m_s:g} m/s\ndrawn vs target | flown vs processed "
+                        "(cm; time s)")
+    for col in ("shape", "max", "mean", "RMSE", "time", "max", "mean", "RMSE", "time"):
+        table.add_column(col, justify="right", no_wrap=True)
     for row in table_rows(rep):
         table.add_row(*row)
     Console(file=sys.stdout).print(table)
