@@ -173,3 +173,27 @@ def test_obstacle_file(tmp_path):
         p.write_text(json.dumps(doc))
         with pytest.raises(MissionFileError, match=what):
             load_obstacles(p)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(2, 60))
+def test_k_d_tree_pruning_finds_the_same_minimum_as_all_pairs(seed, n):
+    """The grid check's candidate pruning (nearest midpoints + longest step) loses no pair: its
+    minimum equals the all-pairs closest approach over every step, exactly."""
+    from mission.separation import check_separation_grid
+
+    rng = np.random.default_rng(seed)
+    steps = 12
+    pos = np.cumsum(rng.normal(0, float(rng.uniform(0.1, 3.0)), (steps, n, 3)), axis=0)
+    pos += rng.uniform(-20, 20, (1, n, 3))
+    t = np.arange(steps) * 0.1
+    rep = check_separation_grid(t, lambda k: pos[k], n, 0.0, raise_on_violation=False)
+    best = np.inf
+    for k in range(steps - 1):
+        for i in range(n):
+            for j in range(i + 1, n):
+                r0 = pos[k, i] - pos[k, j]
+                w = pos[k + 1, i] - pos[k + 1, j] - r0
+                s = np.clip(-(r0 @ w) / (w @ w), 0, 1) if w @ w > 0 else 0.0
+                best = min(best, float(np.linalg.norm(r0 + s * w)))
+    assert rep.min_separation_m == pytest.approx(best, rel=1e-12, abs=1e-12)
