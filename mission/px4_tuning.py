@@ -1,23 +1,46 @@
-"""The PX4 parameters a painted stroke needs in mission mode (the link sets and restores them).
+"""The PX4 parameters a painted stroke needs in mission mode (the link sets and restores them),
+and the time PX4 will really take to fly the waypoints with them.
 
-From the PX4 SITL measurements in DESIGN.md:
+From the PX4 SITL measurements in DESIGN.md and the simulator calibrated against them
+(bench/bench_fidelity.py; PX4 parameter ranges as in sim_harness/params.py / PX4's parameter
+reference):
 
 - DO_CHANGE_SPEED sets the horizontal speed only; vertical legs fly at MPC_Z_V_AUTO_UP/DN
-  (defaults 3 / 1.5 m/s) and overshoot: both are set to the fastest lit leg's speed.
-- The vertical acceptance is NAV_MC_ALT_RAD (0.8 m default): 0.2 m for painting.
+  (defaults 3 / 1.5 m/s) and overshoot: both are set to the fastest lit leg's speed, clipped to
+  [0.5, 3] m/s (the documented minimum is 0.5; 3 is PX4's own climb default).
+- The vertical acceptance is NAV_MC_ALT_RAD (0.8 m default): 0.2 m for painting (range 0.05–5).
 - MPC_XY_CRUISE is the speed used before the first DO_CHANGE_SPEED: the plan's fastest leg.
-- PX4 caps the horizontal speed at a waypoint so that it could stop at the next one:
+- MPC_XY_P (horizontal position gain, default 0.95, range 0–2) → 1.8. After every corner the
+  cross-track error decays at this rate; with 0.95 it stays ~10 cm for seconds (sim at 1 m/s:
+  10.0/21.4 cm → 5.1/12.8 cm with this and the two below). Only the outer position loop is
+  changed: the velocity loop (MPC_XY_VEL_*_ACC) and the attitude loops — the airframe-specific
+  tuning — are left alone, and 1.8 keeps a margin below the documented maximum of 2.
+- MPC_ACC_HOR (default 3, range 2–15) → 4: below MPC_ACC_HOR_MAX's default 5, so it never
+  asks more of the airframe than its own manual-mode limit.
+- MPC_JERK_AUTO (default 4, range 1–80) → at least `base_jerk_m_s3` = 6: each stop at a corner
+  costs ~√(v/j) s, so 4 → 6 brings the square at 1 m/s from 1.34× to 1.19× of length/speed.
+  PX4 also caps the horizontal speed at a waypoint so that it could stop at the next one:
   v_max(d) = (−b + sqrt(b² + 8·a·d)) / 2 with b = 4a²/j, a = MPC_ACC_HOR, j = MPC_JERK_AUTO
   (0.16 m/s at 0.25 m, 0.62 at 1 m, 3.0 at 6 m with the defaults a = 3, j = 4 — the measured
   figures). For every leg that does not end at a forced stop (corner, pen change, end) the jerk
   needed to reach the leg's planned speed is j = 4a²v / (2ad − v²); MPC_JERK_AUTO is raised to
-  the largest such value, within [default 4, `max_jerk_m_s3` = 8] (a conservative cap: the
-  measured 9/21 cm flight used the default 4; a real airframe should not be made twice as
-  jerky without a test flight). Legs that still cannot reach their speed are counted in
-  `speed_capped_legs` (reported in summary.json, informational: PX4 flies them slower).
+  the largest such value, up to `max_jerk_m_s3` = 8 (a conservative cap: no airframe should be
+  made twice as jerky as PX4's default without a test flight). Legs that still cannot reach
+  their speed are counted in `speed_capped_legs` (informational: PX4 flies them slower).
+  Stiffer settings (velocity gain 4, jerk 20, acc 5) fly the sim a little tighter but change
+  the airframe's velocity-loop tuning: not used.
+
+`px4_stroke_time_s` is the honest planned time of a waypoint stroke: every forced waypoint is a
+stop, each run between stops a jerk-limited rest-to-rest motion (PX4's velocity smoothing) at
+the leg speed horizontally and MPC_Z_V_AUTO_UP/DN vertically, the axes time-synchronized. Use
+it for "time vs plan": length / speed ignores the stops (at 2 m/s on a 6 m square PX4 needs
+~1.7× that, whatever the tuning).
 """
 
 from __future__ import annotations
+
+import itertools
+import math
 
 import numpy as np
 
@@ -30,7 +53,15 @@ PX4_DEFAULTS: dict[str, float] = {
     "MPC_XY_CRUISE": 5.0,
     "MPC_ACC_HOR": 3.0,
     "MPC_JERK_AUTO": 4.0,
+    "MPC_XY_P": 0.95,
+    "MPC_ACC_UP_MAX": 4.0,
+    "MPC_ACC_DOWN_MAX": 3.0,
 }
+
+#: painting values of the horizontal position gain and acceleration (see module doc)
+PAINT_XY_P = 1.8
+PAINT_ACC_HOR_M_S2 = 4.0
+PAINT_JERK_M_S3 = 6.0
 
 
 def px4_waypoint_speed_cap(distance_m: np.ndarray | float, acc_m_s2: float = 3.0,
@@ -42,7 +73,9 @@ def px4_waypoint_speed_cap(distance_m: np.ndarray | float, acc_m_s2: float = 3.0
 
 
 def px4_params_for(wp: WaypointPlan, alt_acceptance_m: float = 0.2,
-                   max_jerk_m_s3: float = 8.0) -> dict[str, float]:
+                   max_jerk_m_s3: float = 8.0, base_jerk_m_s3: float = PAINT_JERK_M_S3,
+                   xy_pos_gain: float = PAINT_XY_P,
+                   acc_hor_m_s2: float = PAINT_ACC_HOR_M_S2) -> dict[str, float]:
     """The PX4 parameters to set before flying the waypoints `wp` in mission mode."""
     lit = wp.leg_speed_m_s[wp.leg_light_on] if wp.leg_light_on.any() else wp.leg_speed_m_s
     stroke_v = float(lit.max()) if lit.size else 1.0
@@ -53,9 +86,11 @@ def px4_params_for(wp: WaypointPlan, alt_acceptance_m: float = 0.2,
         "NAV_MC_ALT_RAD": float(alt_acceptance_m),
         "MPC_XY_CRUISE": round(float(np.clip(wp.leg_speed_m_s.max(initial=stroke_v), 0.5, 20)),
                                3),
+        "MPC_XY_P": float(np.clip(xy_pos_gain, 0.0, 2.0)),
+        "MPC_ACC_HOR": float(np.clip(acc_hor_m_s2, 2.0, 5.0)),
     }
-    a = PX4_DEFAULTS["MPC_ACC_HOR"]
-    j_needed = PX4_DEFAULTS["MPC_JERK_AUTO"]
+    a = params["MPC_ACC_HOR"]
+    j_needed = max(PX4_DEFAULTS["MPC_JERK_AUTO"], base_jerk_m_s3)
     if len(wp) >= 3:
         d_h = np.linalg.norm(np.diff(wp.pos_enu_m[:, :2], axis=0), axis=1)
         v = wp.leg_speed_m_s
@@ -64,8 +99,8 @@ def px4_params_for(wp: WaypointPlan, alt_acceptance_m: float = 0.2,
         ok = flowing & (den > 0) & (v > 0)
         if ok.any():
             j_needed = max(j_needed, float((4 * a * a * v[ok] / den[ok]).max()))
-    j = float(min(j_needed, max_jerk_m_s3))
-    if j > PX4_DEFAULTS["MPC_JERK_AUTO"]:
+    j = float(min(j_needed, max(max_jerk_m_s3, base_jerk_m_s3)))
+    if j != PX4_DEFAULTS["MPC_JERK_AUTO"]:
         params["MPC_JERK_AUTO"] = round(j, 2)
     return params
 
@@ -80,3 +115,48 @@ def speed_capped_legs(wp: WaypointPlan, params: dict[str, float]) -> int:
     cap = px4_waypoint_speed_cap(d_h, a, j)
     flowing = ~wp.corner[1:] & (d_h > 0)
     return int((flowing & (cap < wp.leg_speed_m_s * 0.999)).sum())
+
+
+def _ramp(v: float, acc: float, jerk: float) -> tuple[float, float]:
+    """(time, distance) of a jerk-limited ramp from rest to `v` (symmetric S-curve)."""
+    t = v / acc + acc / jerk if v * jerk >= acc * acc else 2.0 * math.sqrt(v / jerk)
+    return t, 0.5 * v * t
+
+
+def rest_to_rest_time_s(length_m: float, speed_m_s: float, acc_m_s2: float,
+                        jerk_m_s3: float) -> float:
+    """Shortest time to move `length_m` from rest to rest under speed, acceleration and jerk
+    limits (PX4's VelocitySmoothing, one axis)."""
+    if length_m <= 0.0 or speed_m_s <= 0.0:
+        return 0.0
+    t, d = _ramp(speed_m_s, acc_m_s2, jerk_m_s3)
+    if 2.0 * d <= length_m:
+        return 2.0 * t + (length_m - 2.0 * d) / speed_m_s
+    lo, hi = 0.0, speed_m_s  # the peak speed a short run reaches: bisection on 2·d(v) = L
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if 2.0 * _ramp(mid, acc_m_s2, jerk_m_s3)[1] <= length_m else (lo, mid)
+    return 2.0 * _ramp(lo, acc_m_s2, jerk_m_s3)[0] if lo > 0 else 0.0
+
+
+def px4_stroke_time_s(wp: WaypointPlan, params: dict[str, float] | None = None) -> float:
+    """Time PX4 needs from the first to the last waypoint of `wp` with `params` set (see
+    module doc); holds (param1) included. `params` default: `px4_params_for(wp)`."""
+    if len(wp) < 2:
+        return float(wp.hold_s.sum()) if len(wp) else 0.0
+    p = dict(PX4_DEFAULTS, **(px4_params_for(wp) if params is None else params))
+    j = p["MPC_JERK_AUTO"]
+    stops = np.flatnonzero(wp.corner | (wp.hold_s > 0))
+    stops = np.unique(np.concatenate([[0, len(wp) - 1], stops]))
+    total = float(wp.hold_s.sum())
+    for a, b in itertools.pairwise(stops.tolist()):
+        d = np.diff(wp.pos_enu_m[a:b + 1], axis=0)
+        d_h = float(np.linalg.norm(d[:, :2], axis=1).sum())
+        d_up = float(np.clip(d[:, 2], 0.0, None).sum())
+        d_dn = float(np.clip(-d[:, 2], 0.0, None).sum())
+        v_h = float(wp.leg_speed_m_s[a:b].max())
+        t_h = rest_to_rest_time_s(d_h, v_h, p["MPC_ACC_HOR"], j)
+        t_up = rest_to_rest_time_s(d_up, p["MPC_Z_V_AUTO_UP"], p["MPC_ACC_UP_MAX"], j)
+        t_dn = rest_to_rest_time_s(d_dn, p["MPC_Z_V_AUTO_DN"], p["MPC_ACC_DOWN_MAX"], j)
+        total += max(t_h, t_up + t_dn)
+    return total

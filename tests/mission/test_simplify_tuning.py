@@ -34,7 +34,8 @@ def test_speed_cap_matches_measured_px4_figures():
 def test_params_for_square_and_dense_curve():
     p = px4_params_for(choose_waypoints(timed(SQUARE_ENU, speed=1.0)))
     assert p == {"MPC_Z_V_AUTO_UP": 1.0, "MPC_Z_V_AUTO_DN": 1.0, "NAV_MC_ALT_RAD": 0.2,
-                 "MPC_XY_CRUISE": 1.0}
+                 "MPC_XY_CRUISE": 1.0, "MPC_XY_P": 1.8, "MPC_ACC_HOR": 4.0,
+                 "MPC_JERK_AUTO": 6.0}
     # a horizontal circle at 1.5 m/s with waypoints ~0.6 m apart needs a higher jerk limit
     flat = circle_enu(6.0, n=4000, center=(0, 0, 10))[:, [0, 2, 1]]
     flat[:, 2] = 10.0
