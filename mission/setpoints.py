@@ -16,8 +16,15 @@ velocity and acceleration feed-forward from a schedule it can actually fly. Two 
 
 Velocity feed-forward is the path tangent × speed; acceleration is tangent × along-path
 acceleration + path curvature × speed². `drag_coeff` adds a drag feed-forward:
-acc += drag_coeff · vel (PX4 SIH needed 1.0 s⁻¹). Frames: ENU metres from the plan origin
-(the link converts to NED).
+acc += drag_coeff · vel(t + drag_lead_s) (PX4 SIH needed 1.0 s⁻¹). The lead (default 0.25 s)
+is there because a thrust command takes effect only after the attitude loop and the motors
+(~0.1 s) and PX4's velocity loop have responded: it must balance the drag of the velocity the
+vehicle will have then, not the one it has now. With the lag-free drag term the vehicle falls
+behind when it speeds up and runs ahead when it brakes — at the corners, where the path turns,
+that shows as overshoot (sim, vertical 6 m square, settled start: 1 m/s 2.8/11.5 → 2.4/6.1 cm,
+2 m/s 4.7/21.6 → 2.5/7.4 cm; the optimum there is 0.25–0.3 s, beyond 0.4 s it gets worse
+again; 0.25 s keeps to the safe side). Frames: ENU metres from the plan origin (the link
+converts to NED).
 """
 
 from __future__ import annotations
@@ -165,13 +172,15 @@ def _curvature(traj: Trajectory, rate_hz: float) -> tuple[np.ndarray, ...]:
 
 def offboard_setpoints(traj: Trajectory, rate_hz: float = 20.0, profile: str = "rest_to_rest",
                        max_acc_m_s2: float = 2.0, drag_coeff: float = 0.0,
-                       corner_angle_deg: float = 30.0, corner_window_m: float = 0.3
-                       ) -> SetpointSchedule:
+                       corner_angle_deg: float = 30.0, corner_window_m: float = 0.3,
+                       drag_lead_s: float = 0.25) -> SetpointSchedule:
     """A setpoint schedule for streaming `traj` at `rate_hz` (see module doc)."""
     if not 1.0 <= rate_hz <= 200.0:
         raise PlanError(f"rate_hz must be within 1..200 Hz (PX4 needs > 2 Hz), got {rate_hz!r}")
     if profile not in PROFILES:
         raise PlanError(f"profile must be one of {PROFILES}, got {profile!r}")
+    if not 0.0 <= drag_lead_s <= 1.0:
+        raise PlanError(f"drag_lead_s must be within 0..1 s, got {drag_lead_s!r}")
     if not max_acc_m_s2 > 0 or not drag_coeff >= 0:
         raise PlanError(f"max_acc_m_s2 must be > 0 and drag_coeff ≥ 0, got {max_acc_m_s2!r}, "
                         f"{drag_coeff!r}")
@@ -182,6 +191,9 @@ def offboard_setpoints(traj: Trajectory, rate_hz: float = 20.0, profile: str = "
                                        corner_window_m)
     else:
         t, p, v, a, lo = _curvature(traj, rate_hz)
-    a = a + drag_coeff * v
+    if drag_coeff > 0:
+        v_ahead = (np.column_stack([np.interp(t + drag_lead_s, t, v[:, k]) for k in range(3)])
+                   if drag_lead_s > 0 and len(t) > 1 else v)
+        a = a + drag_coeff * v_ahead
     return SetpointSchedule(t_s=t, pos_enu_m=p, vel_enu_m_s=v, acc_enu_m_s2=a,
                             light_on=np.asarray(lo, dtype=bool))

@@ -48,7 +48,7 @@ def test_circle_feed_forward_is_consistent_and_within_limits():
 def test_drag_feed_forward_adds_velocity_term():
     traj = timed(SQUARE_ENU)
     a = offboard_setpoints(traj, 20, max_acc_m_s2=2.0)
-    b = offboard_setpoints(traj, 20, max_acc_m_s2=2.0, drag_coeff=1.0)
+    b = offboard_setpoints(traj, 20, max_acc_m_s2=2.0, drag_coeff=1.0, drag_lead_s=0.0)
     assert np.allclose(b.acc_enu_m_s2 - a.acc_enu_m_s2, a.vel_enu_m_s)
     assert np.array_equal(a.pos_enu_m, b.pos_enu_m)
 
