@@ -34,7 +34,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gcs_plugin.console.model import ConsoleModel, VehicleView
-from gcs_plugin.errors import DRONEPAINT_ERRORS, DronePaintError, LinkError
+from gcs_plugin.errors import DRONEPAINT_ERRORS, LinkError, UsageError
 from gcs_plugin.execution import Corridor, OffboardStreamer, Schedule
 from gcs_plugin.flight_record import FlightRecorder
 from gcs_plugin.links.base import VehicleLink
@@ -80,6 +80,9 @@ class LiveConfig:
     """How the swarm flies what the session asks.
 
     plan: the mission pipeline's configuration (origin = ENU origin of every link).
+    mode: "offboard" (stream setpoints: the most precise, needs the link) or "mission" (upload
+        PX4 missions with the PX4 tuning of `mission.px4_tuning`, one agreed start, monitored
+        with a corridor: survives link loss). Both start from the hover after take-off.
     swarm: formation, spacing and separation (the formation name comes from the session).
     takeoff_alt_m: hover altitude above home after take-off.
     rate_hz / profile / max_acc_m_s2 / drag_coeff: the offboard schedule and stream. The
@@ -87,7 +90,8 @@ class LiveConfig:
         separation at those times, so re-timing one drone (e.g. "rest_to_rest", which stops at
         every kink a deconflicted path has) would void that check. retime_rest_to_rest: give
         the drawing PX4-feasible timing (stop at corners, `mission.setpoints` "rest_to_rest")
-        *before* the swarm planner, so the verified times are the flown ones. settle_s: hover
+        *before* the swarm planner, so the verified times are the flown ones (offboard only:
+        in mission mode PX4 times the flight itself, the pipeline's timing is kept). settle_s: hover
         at the drawing's first point before painting (all drones, after their transits).
     transit_speed_m_s: the light-off leg from the hover point to the trajectory start.
     corridor_m: a drone farther than this from its path is put into hold (execution.Corridor).
@@ -95,6 +99,7 @@ class LiveConfig:
 
     plan: PlanConfig
     swarm: SwarmConfig = field(default_factory=SwarmConfig)
+    mode: str = "offboard"
     takeoff_alt_m: float = 5.0
     rate_hz: float = 20.0
     profile: str = "curvature"
@@ -107,6 +112,10 @@ class LiveConfig:
     start_lead_s: float = 1.5
     step_timeout_s: float = 60.0
 
+    def __post_init__(self) -> None:
+        if self.mode not in ("offboard", "mission"):
+            raise UsageError(f"mode must be 'offboard' or 'mission', got {self.mode!r}")
+
 
 @dataclass
 class VehicleFlight:
@@ -114,15 +123,17 @@ class VehicleFlight:
 
     name: str
     trajectory: Trajectory              # the deconflicted plan (ENU, from plan_swarm)
-    schedule: SetpointSchedule          # what was streamed, incl. the lead-in leg
+    schedule: SetpointSchedule | None   # what was streamed, incl. the lead-in (offboard only)
     lead_in_s: float                    # schedule time at which `trajectory` begins
     started_unix_s: float | None = None
     finished_unix_s: float | None = None
     error: str = ""
 
     def light_runs(self) -> list[tuple[float, float, np.ndarray]]:
-        """Painted runs of the schedule: (t0 unix, t1 unix, positions (M, 3) ENU)."""
-        if self.started_unix_s is None:
+        """Painted runs of the streamed schedule: (t0 unix, t1 unix, positions (M, 3) ENU).
+
+        Offboard only: in mission mode PX4 sets its own timing, so there is no schedule."""
+        if self.started_unix_s is None or self.schedule is None:
             return []
         lo = np.asarray(self.schedule.light_on, dtype=bool)
         t = self.schedule.t_s - self.schedule.t_s[0]
@@ -240,7 +251,7 @@ class SwarmExecutor:
         for t in self._tasks:
             t.cancel()
         for t in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError, DronePaintError):
+            with contextlib.suppress(asyncio.CancelledError, *DRONEPAINT_ERRORS):
                 await t
         self._tasks.clear()
         for link in self.links:
@@ -341,7 +352,7 @@ class SwarmExecutor:
         from mission.pipeline import trajectories_for_drawing
 
         base = trajectories_for_drawing(drawing, self.cfg.plan)[0]
-        if self.cfg.retime_rest_to_rest:
+        if self.cfg.retime_rest_to_rest and self.cfg.mode == "offboard":
             base = _rest_to_rest(base, self.cfg.rate_hz, self.cfg.max_acc_m_s2)
         base = _hold_first(base, self.cfg.settle_s)
         homes = np.array([self.homes_enu_m[link.name] for link in self.links])
@@ -357,6 +368,7 @@ class SwarmExecutor:
         s.planning_started(self.now())
         try:
             base, trajs, summary = self.plan(eff.drawing, eff.formation)
+            missions = await self._missions(trajs) if self.cfg.mode == "mission" else None
         except DRONEPAINT_ERRORS as exc:
             s.plan_failed(self.now(), str(exc))
             return
@@ -365,6 +377,18 @@ class SwarmExecutor:
             self.model.planned_enu_m = [np.round(t.pos_enu_m[::4], 3).tolist() for t in trajs]
         rec = PaintingRecord(len(eff.drawing.strokes), eff.formation, summary, base, {})
         self.paintings.append(rec)
+        if self.cfg.mode == "mission":
+            ok = await self._fly_mission(rec, trajs, missions)
+        else:
+            ok = await self._fly_offboard(rec, trajs)
+        rec.ok = ok
+        for name, vf in rec.vehicles.items():
+            s.vehicle_result(self.now(), name, {"ok": not vf.error, "error": vf.error,
+                                                "mode": self.cfg.mode})
+        s.flight_finished(self.now(), ok, "" if ok else "; ".join(
+            f"{n}: {v.error}" for n, v in rec.vehicles.items() if v.error))
+
+    async def _fly_offboard(self, rec: PaintingRecord, trajs: list[Trajectory]) -> bool:
         here = {link.name: self._position(link) for link in self.links}
         lead_s = max(2.0, *(float(np.linalg.norm(t.pos_enu_m[0] - here[link.name]))
                             / self.cfg.transit_speed_m_s * 1.5
@@ -394,10 +418,71 @@ class SwarmExecutor:
                 if not isinstance(r, Exception):
                     raise r
                 vf.error, ok = str(r), False
-            s.vehicle_result(self.now(), link.name, {"ok": not vf.error, "error": vf.error})
-        rec.ok = ok
-        s.flight_finished(self.now(), ok, "" if ok else "; ".join(
-            f"{n}: {v.error}" for n, v in rec.vehicles.items() if v.error))
+        return ok
+
+    async def _missions(self, trajs: list[Trajectory]):
+        """Checked PX4 missions (from the hover: no take-off item, hold at the end)."""
+        from mission.pipeline import plan_missions
+
+        homes = [await link.home() for link in self.links]
+        plan_cfg = replace(self.cfg.plan, takeoff=False, end_action="hold")
+        return plan_missions(trajs, plan_cfg, homes)
+
+    async def _fly_mission(self, rec: PaintingRecord, trajs: list[Trajectory], pr) -> bool:
+        """Mission mode: PX4 tuning, verified upload, one agreed start, corridor monitor."""
+        from gcs_plugin.execution import apply_params, restore_params
+        from gcs_plugin.swarm import FlightState, SwarmController
+        for link, traj in zip(self.links, trajs, strict=True):
+            rec.vehicles[link.name] = VehicleFlight(link.name, traj, None, 0.0)
+        swarm = SwarmController(self.links, clock=self.unix)
+        here = {link.name: self._position(link) for link in self.links}
+        previous: dict[str, dict[str, float]] = {}
+
+        async def tune(link: VehicleLink, params: dict[str, float]) -> None:
+            previous[link.name] = await apply_params(link, params)
+
+        try:
+            errors = await self._all_with("set PX4 parameters", tune,
+                                          dict(zip([x.name for x in self.links],
+                                                   pr.px4_params, strict=True)))
+            up = await swarm.upload_all({link.name: vm.items for link, vm in
+                                         zip(self.links, pr.missions, strict=True)
+                                         if link.name not in errors})
+            errors |= {n: f"upload: {r.error}" for n, r in up.items() if not r.ok}
+            names = [x.name for x in self.links if x.name not in errors]
+            if names:
+                start = await swarm.start_all(names, lead_s=self.cfg.start_lead_s)
+                errors |= {n: f"start: {r.error}" for n, r in start.results.items() if not r.ok}
+                names = [n for n in names if n not in errors]
+                # the corridor starts at the hover point: PX4 flies from there to the first item
+                corridors = {n: Corridor(np.vstack([here[n], rec.vehicles[n].trajectory.pos_enu_m]),
+                                         self.cfg.corridor_m).check for n in names}
+                tracks = await swarm.monitor(names, timeout_s=600.0, corridors=corridors)
+                for n, tr in tracks.items():
+                    vf = rec.vehicles[n]
+                    vf.started_unix_s, vf.finished_unix_s = tr.started_s, tr.finished_s
+                    if tr.state is not FlightState.FINISHED:
+                        errors[n] = f"{tr.state.value}: {tr.reason}".rstrip(": ")
+        finally:
+            for link in self.links:
+                if link.name in previous:
+                    with contextlib.suppress(*DRONEPAINT_ERRORS):
+                        await restore_params(link, previous[link.name])
+        for n, e in errors.items():
+            rec.vehicles[n].error = e
+        return not errors
+
+    async def _all_with(self, step: str, fn, args: dict) -> dict[str, str]:
+        res = await asyncio.gather(*(asyncio.wait_for(fn(link, args[link.name]),
+                                                      self.cfg.step_timeout_s)
+                                     for link in self.links), return_exceptions=True)
+        errors = {}
+        for link, r in zip(self.links, res, strict=True):
+            if isinstance(r, BaseException):
+                if not isinstance(r, Exception):
+                    raise r
+                errors[link.name] = f"{step}: {r}"
+        return errors
 
     def _position(self, link: VehicleLink) -> np.ndarray:
         rows = self.recorders[link.name].rows
@@ -473,7 +558,7 @@ class SwarmExecutor:
         self._follow_queue.put_nowait(None)
         try:
             await asyncio.wait_for(self._follow_task, 10.0)
-        except (TimeoutError, DronePaintError) as exc:
+        except (TimeoutError, *DRONEPAINT_ERRORS) as exc:
             self.log(f"live following ended: {exc}")
         self._follow_task = self._follow_queue = None
 

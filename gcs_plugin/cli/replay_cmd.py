@@ -9,7 +9,8 @@ the operator confirmed is rebuilt point for point.
 canvas at the end as `DIR/drawing_open.json`) in the project's drawing format, ready for
 `dronepaint plan DIR/drawing_0.json --origin ... --out PLAN` and `dronepaint fly PLAN ...`
 (re-plan, re-fly). --sim N re-flies the last confirmed drawing straight away on N simulated
-vehicles (take off, plan, paint in offboard mode, land) and prints the flown-vs-processed errors.
+vehicles (take off, plan, paint — offboard, or --mode mission — land) and prints the
+flown-vs-processed errors.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ def register(subparsers) -> None:
     p.add_argument("--sim", type=int, metavar="N", help="re-fly on N simulated vehicles")
     p.add_argument("--speed", type=float, default=1.0, metavar="M_S",
                    help="painting speed when re-flying (default 1 m/s)")
+    p.add_argument("--mode", choices=("offboard", "mission"), default="offboard",
+                   help="how to re-fly: offboard (default) or mission")
     p.set_defaults(func=run)
 
 
@@ -84,7 +87,7 @@ def run(args) -> int:
             raise UsageError(f"{args.journal}: no confirmed drawing to re-fly")
         if not 1 <= args.sim <= 50:
             raise UsageError(f"--sim must be 1..50, got {args.sim}")
-        info["refly"] = asyncio.run(_refly(confirmed[-1], args.sim, args.speed))
+        info["refly"] = asyncio.run(_refly(confirmed[-1], args.sim, args.speed, args.mode))
     print(json.dumps(info, default=str))
     return 0 if not info.get("refly") or info["refly"]["ok"] else 1
 
@@ -96,7 +99,7 @@ def _same(a, b) -> bool:
                for x, y in zip(a.strokes, b.strokes, strict=True))
 
 
-async def _refly(drawing, n: int, speed_m_s: float) -> dict:
+async def _refly(drawing, n: int, speed_m_s: float, mode: str) -> dict:
     """Take off, paint `drawing`, land on n simulated vehicles; flown-vs-processed errors."""
     from gcs_plugin.demo import ThreadedFleet, free_udp_ports
     from gcs_plugin.links.px4 import PX4Link
@@ -112,7 +115,8 @@ async def _refly(drawing, n: int, speed_m_s: float) -> dict:
         cfg = LiveConfig(plan=PlanConfig(origin=GeoPoint(*fleet.homes[0]), speed_m_s=speed_m_s,
                                          takeoff=False, end_action="hold"),
                          swarm=SwarmConfig(formation="line", spacing_m=7.0,
-                                           transit_speed_m_s=1.0), drag_coeff=1.0)
+                                           transit_speed_m_s=1.0), drag_coeff=1.0,
+                         mode=mode)
         session = Session(drawing.image_size_px)
         links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=20.0) for p in ports]
         ex = SwarmExecutor(links, cfg, session)
@@ -139,9 +143,14 @@ async def _refly(drawing, n: int, speed_m_s: float) -> dict:
     painting = ex.paintings[-1]
     result = {"ok": painting.ok, "vehicles": {}}
     for name, vf in painting.vehicles.items():
-        runs = vf.light_runs()
+        runs = vf.light_runs()  # offboard: per stroke, timed by the streamed schedule
         flown = [ex.recorders[name].enu_between(t0, t1) for t0, t1, _ in runs]
         errs = [path_errors(f, ref).as_cm() for f, (_, _, ref) in zip(flown, runs, strict=True)
                 if len(f) >= 3]
-        result["vehicles"][name] = {"error": vf.error, "strokes": errs}
+        entry = {"error": vf.error, "strokes": errs}
+        if not runs and vf.started_unix_s is not None:  # mission: the whole flight vs its path
+            whole = ex.recorders[name].enu_between(vf.started_unix_s, vf.finished_unix_s)
+            if len(whole) >= 3:
+                entry["whole_flight"] = path_errors(whole, vf.trajectory.pos_enu_m).as_cm()
+        result["vehicles"][name] = entry
     return result

@@ -52,6 +52,9 @@ def register(subparsers) -> None:
     p.add_argument("--mirror", action="store_true", help="mirror video/recording frames")
     p.add_argument("--fast", action="store_true", help="do not pace videos and recordings")
     p.add_argument("--at-end", choices=("land", "hold"), default="land")
+    p.add_argument("--mode", choices=("mission", "offboard"), default="mission",
+                   help="mission (default: PX4 missions, survive link loss) or offboard "
+                        "(streamed setpoints, most precise, needs the link)")
     p.set_defaults(func=run)
 
 
@@ -158,7 +161,8 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
                                          canvas_width_m=args.canvas_width, takeoff=False,
                                          end_action="hold"),
                          swarm=SwarmConfig(formation="line", spacing_m=7.0,
-                                           transit_speed_m_s=1.0), drag_coeff=1.0)
+                                           transit_speed_m_s=1.0), drag_coeff=1.0,
+                         mode=args.mode)
         executor = SwarmExecutor(links, cfg, session, model=model, now=lambda: clock[0], log=log)
         if origin is None:
             for link in links:

@@ -1,4 +1,5 @@
-"""`dronepaint run`: recordings and video through the whole live path to simulated vehicles."""
+"""`dronepaint run`: recordings and video through the whole live path to simulated vehicles
+(the full show flies in the default mission mode)."""
 
 from __future__ import annotations
 
