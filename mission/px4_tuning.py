@@ -30,11 +30,17 @@ reference):
   Stiffer settings (velocity gain 4, jerk 20, acc 5) fly the sim a little tighter but change
   the airframe's velocity-loop tuning: not used.
 
-`px4_stroke_time_s` is the honest planned time of a waypoint stroke: every forced waypoint is a
-stop, each run between stops a jerk-limited rest-to-rest motion (PX4's velocity smoothing) at
-the leg speed horizontally and MPC_Z_V_AUTO_UP/DN vertically, the axes time-synchronized. Use
-it for "time vs plan": length / speed ignores the stops (at 2 m/s on a 6 m square PX4 needs
-~1.7× that, whatever the tuning).
+`px4_stroke_time_s` is the honest planned time of a waypoint stroke, modelled on how PX4's
+auto trajectory flies each run between forced waypoints (corners, pen changes, holds, ends):
+a jerk-limited ramp from rest to the leg speed (PX4's VelocitySmoothing), cruise, then braking
+along PX4's waypoint speed cap v_max(d) above (so braking is slower than the time-optimal
+profile: the approach to a corner takes (V − v_r)/a + b/(2a)·ln(V/v_r) with v_r the cap at the
+acceptance radius), until the acceptance radius (horizontal legs, param2) or NAV_MC_ALT_RAD
+(vertical legs, at MPC_Z_V_AUTO_UP/DN and MPC_ACC_UP/DOWN_MAX) is reached; the axes of a
+diagonal run are time-synchronized (the slower one counts). On the simulator calibrated against
+PX4 SITL this predicts the 6 m square's legs within ~0.2 s (7.2 s at 1 m/s, 5.4 s at 2 m/s).
+Use it for "time vs plan": length / speed ignores the stops (at 2 m/s on a 6 m square PX4
+needs ~1.7× that, whatever the tuning).
 """
 
 from __future__ import annotations
@@ -139,9 +145,44 @@ def rest_to_rest_time_s(length_m: float, speed_m_s: float, acc_m_s2: float,
     return 2.0 * _ramp(lo, acc_m_s2, jerk_m_s3)[0] if lo > 0 else 0.0
 
 
-def px4_stroke_time_s(wp: WaypointPlan, params: dict[str, float] | None = None) -> float:
+def px4_run_time_s(length_m: float, speed_m_s: float, acc_m_s2: float, jerk_m_s3: float,
+                   accept_m: float) -> float:
+    """Time PX4's auto mode takes from rest to accepting a waypoint `length_m` away: S-curve
+    ramp to `speed_m_s`, cruise, braking along the waypoint speed cap down to the acceptance
+    radius `accept_m` (see module doc)."""
+    if length_m <= accept_m or speed_m_s <= 0.0:
+        return 0.0
+    a, j = acc_m_s2, jerk_m_s3
+    b = 4.0 * a * a / j
+    v_r = float(px4_waypoint_speed_cap(accept_m, a, j))
+
+    def brake(v: float) -> tuple[float, float]:  # (time, distance) from v down to v_r
+        if v <= v_r:
+            return 0.0, 0.0
+        d_v = (v * v + b * v) / (2.0 * a)
+        return (v - v_r) / a + b / (2.0 * a) * math.log(v / v_r), d_v - accept_m
+
+    def run(v: float) -> tuple[float, float]:
+        t_a, d_a = _ramp(v, a, j)
+        t_b, d_b = brake(v)
+        return t_a + t_b, d_a + d_b
+
+    span = length_m - accept_m
+    t, d = run(speed_m_s)
+    if d <= span:
+        return t + (span - d) / speed_m_s
+    lo, hi = 0.0, speed_m_s  # too short to reach the speed: the peak speed it reaches
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if run(mid)[1] <= span else (lo, mid)
+    return run(lo)[0] + (span - run(lo)[1]) / max(lo, 1e-6)
+
+
+def px4_stroke_time_s(wp: WaypointPlan, params: dict[str, float] | None = None,
+                      accept_radius_m: float = 0.3) -> float:
     """Time PX4 needs from the first to the last waypoint of `wp` with `params` set (see
-    module doc); holds (param1) included. `params` default: `px4_params_for(wp)`."""
+    module doc); holds (param1) included. `params` default: `px4_params_for(wp)`;
+    `accept_radius_m`: the items' param2."""
     if len(wp) < 2:
         return float(wp.hold_s.sum()) if len(wp) else 0.0
     p = dict(PX4_DEFAULTS, **(px4_params_for(wp) if params is None else params))
@@ -155,8 +196,9 @@ def px4_stroke_time_s(wp: WaypointPlan, params: dict[str, float] | None = None) 
         d_up = float(np.clip(d[:, 2], 0.0, None).sum())
         d_dn = float(np.clip(-d[:, 2], 0.0, None).sum())
         v_h = float(wp.leg_speed_m_s[a:b].max())
-        t_h = rest_to_rest_time_s(d_h, v_h, p["MPC_ACC_HOR"], j)
-        t_up = rest_to_rest_time_s(d_up, p["MPC_Z_V_AUTO_UP"], p["MPC_ACC_UP_MAX"], j)
-        t_dn = rest_to_rest_time_s(d_dn, p["MPC_Z_V_AUTO_DN"], p["MPC_ACC_DOWN_MAX"], j)
+        alt_r = p["NAV_MC_ALT_RAD"]
+        t_h = px4_run_time_s(d_h, v_h, p["MPC_ACC_HOR"], j, accept_radius_m)
+        t_up = px4_run_time_s(d_up, p["MPC_Z_V_AUTO_UP"], p["MPC_ACC_UP_MAX"], j, alt_r)
+        t_dn = px4_run_time_s(d_dn, p["MPC_Z_V_AUTO_DN"], p["MPC_ACC_DOWN_MAX"], j, alt_r)
         total += max(t_h, t_up + t_dn)
     return total

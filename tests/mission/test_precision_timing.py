@@ -9,7 +9,9 @@ from mission.errors import PlanError
 from mission.px4_tuning import (
     PX4_DEFAULTS,
     px4_params_for,
+    px4_run_time_s,
     px4_stroke_time_s,
+    px4_waypoint_speed_cap,
     rest_to_rest_time_s,
 )
 from mission.setpoints import offboard_setpoints
@@ -42,13 +44,30 @@ def test_rest_to_rest_short_runs_are_continuous_and_monotonic():
     assert rest_to_rest_time_s(0.0, 1.0, 3.0, 4.0) == 0.0
 
 
+def test_run_time_brakes_along_the_px4_speed_cap():
+    v, a, j, r = 1.0, 4.0, 6.0, 0.3
+    b = 4 * a * a / j
+    v_r = px4_waypoint_speed_cap(r, a, j)
+    d_brake = (v * v + b * v) / (2 * a)  # where the cap curve meets v
+    t_brake = (v - v_r) / a + b / (2 * a) * math.log(v / v_r)
+    t_ramp, d_ramp = 2 * math.sqrt(v / j), math.sqrt(v / j) * v
+    expect = t_ramp + (6.0 - d_ramp - d_brake) / v + t_brake
+    assert px4_run_time_s(6.0, v, a, j, r) == pytest.approx(expect)
+    # slower than the time-optimal rest-to-rest profile, and continuous for short runs
+    assert px4_run_time_s(6.0, v, a, j, r) > rest_to_rest_time_s(6.0 - r, v, a, j)
+    d = np.linspace(0.31, 3.0, 200)
+    t = np.array([px4_run_time_s(x, v, a, j, r) for x in d])
+    assert np.all(np.diff(t) > 0) and np.max(np.diff(t)) < 0.2
+    assert px4_run_time_s(0.2, v, a, j, r) == 0.0  # already within the acceptance radius
+
+
 def test_square_stroke_time_counts_four_stops():
     wp = choose_waypoints(timed(SQUARE_ENU, speed=1.0))
     p = px4_params_for(wp)
-    j, a = p["MPC_JERK_AUTO"], p["MPC_ACC_HOR"]
-    side = rest_to_rest_time_s(6.0, 1.0, a, j)
-    up = rest_to_rest_time_s(6.0, p["MPC_Z_V_AUTO_UP"], PX4_DEFAULTS["MPC_ACC_UP_MAX"], j)
-    dn = rest_to_rest_time_s(6.0, p["MPC_Z_V_AUTO_DN"], PX4_DEFAULTS["MPC_ACC_DOWN_MAX"], j)
+    j, a, r_z = p["MPC_JERK_AUTO"], p["MPC_ACC_HOR"], p["NAV_MC_ALT_RAD"]
+    side = px4_run_time_s(6.0, 1.0, a, j, 0.3)
+    up = px4_run_time_s(6.0, p["MPC_Z_V_AUTO_UP"], PX4_DEFAULTS["MPC_ACC_UP_MAX"], j, r_z)
+    dn = px4_run_time_s(6.0, p["MPC_Z_V_AUTO_DN"], PX4_DEFAULTS["MPC_ACC_DOWN_MAX"], j, r_z)
     assert px4_stroke_time_s(wp) == pytest.approx(2 * side + up + dn)
     # more than length / speed, and PX4's default jerk makes it slower still
     assert px4_stroke_time_s(wp) > 24.0
