@@ -26,14 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in SUBCOMMANDS:
-        modname = f"gcs_plugin.cli.{name}_cmd"
-        try:
-            module = importlib.import_module(modname)
-        except ModuleNotFoundError as exc:
-            if exc.name == modname:
-                continue  # subcommand not built into this checkout
-            raise
-        module.register(sub)
+        importlib.import_module(f"gcs_plugin.cli.{name}_cmd").register(sub)
     return parser
 
 
