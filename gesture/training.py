@@ -12,8 +12,17 @@ Augmentation (fresh each epoch, on the points before features): small out-of-pla
 (rows with z); in-plane rotation by any angle, except at most `small_rot_deg` for thumbs up and
 `none` (thumbs up and thumbs down, a `none`, differ only by their orientation); scale; anisotropic
 aspect (wide for rows whose image size is unknown); landmark jitter; random mirroring; dropping z.
-The loss weights every (source, label) cell equally so that no source's
-largest class dominates. Temperature scaling is fitted on the validation split (min NLL).
+Out-of-plane tilt (up to `tilt_deg`) followed by dropping z (`drop_z_p`) turns the 3-D HaGRID
+rows into 2-D views from other angles, like the webcam rows; optional `foreshorten_deg` squashes
+2-D rows along a random direction (the affine stand-in for tilting a flat hand; measured neutral,
+off by default). The loss weights every (source, label) cell equally so that no source's largest
+class dominates, with label smoothing (the shared data has real annotation noise: runs of frames
+recorded under one label while the hand was changing pose). Temperature scaling is fitted on the
+validation split (min NLL), so smoothing does not leave the confidences too low.
+
+`leave_one_out` is the honest check for new people: one training per webcam author (and one
+without the whole hagrid_landmarks_train file), measured on the rows left out
+(`dronepaint gesture train --report-loso`).
 """
 
 from __future__ import annotations
@@ -40,14 +49,18 @@ class TrainConfig:
     hidden: tuple[int, int] = (256, 128)
     dropout: float = 0.3
     jitter_palm: float = 0.04        # landmark noise, std as a fraction of the palm size
-    tilt_deg: float = 20.0           # out-of-plane rotation range (rows with z)
+    tilt_deg: float = 40.0           # out-of-plane rotation range (rows with z)
     aspect_known: float = 0.08       # +- log-aspect range, rows with a known image size
     aspect_unknown: float = 0.30     # +- log-aspect range, rows with unknown image size
-    drop_z_p: float = 0.3
+    drop_z_p: float = 0.6            # then seen as 2-D only, like the webcam rows
     small_rot_deg: float = 25.0      # in-plane rotation range for orientation-bound classes
     orientation_bound: tuple[str, ...] = ("thumbs up", "none")  # labels ...
     orientation_bound_orig: tuple[str, ...] = ()                # ... and source labels
     threads: int = 1
+    label_smoothing: float = 0.1     # annotation noise (see module)
+    foreshorten_deg: float = 0.0     # 2-D rows: affine stand-in for an out-of-plane tilt
+    inverted_negatives: tuple[str, ...] = ()  # labels whose upside-down copies are `none`
+    inverted_range_deg: float = 60.0          # ... turned by 180 +- this
 
 
 def validation_mask(data: LandmarkSet, rng: np.random.Generator) -> np.ndarray:
@@ -70,9 +83,11 @@ def validation_mask(data: LandmarkSet, rng: np.random.Generator) -> np.ndarray:
 
 
 def augment(points: np.ndarray, aspect_known: np.ndarray, cfg: TrainConfig,
-            rng: np.random.Generator, small_rot: np.ndarray | None = None) -> np.ndarray:
+            rng: np.random.Generator, small_rot: np.ndarray | None = None,
+            inverted: np.ndarray | None = None) -> np.ndarray:
     """A randomly perturbed copy of (N, 21, 3) isotropic points (z may be NaN). Rows flagged in
-    `small_rot` are rotated in-plane by at most `cfg.small_rot_deg`, the others by any angle."""
+    `small_rot` are rotated in-plane by at most `cfg.small_rot_deg`, rows flagged in `inverted`
+    by 180 +- `cfg.inverted_range_deg` degrees, the others by any angle."""
     p = points - points[:, :1]
     n = p.shape[0]
     has_z = np.all(np.isfinite(p[..., 2]), axis=1)
@@ -88,11 +103,23 @@ def augment(points: np.ndarray, aspect_known: np.ndarray, cfg: TrainConfig,
     rngw = np.where(aspect_known, cfg.aspect_known, cfg.aspect_unknown)
     a = np.exp(rng.uniform(-1, 1, n) * rngw)
     p[..., 1] *= a[:, None]
+    if cfg.foreshorten_deg > 0:
+        # a plane tilted by t about an in-plane axis at angle phi, seen from afar: the component
+        # across that axis shrinks by cos t (rows without z, which cannot be tilted in 3-D)
+        phi = rng.uniform(-np.pi, np.pi, n)
+        f = np.cos(np.deg2rad(rng.uniform(0, cfg.foreshorten_deg, n)))
+        f = np.where(has_z, 1.0, f)
+        u = np.stack([np.cos(phi), np.sin(phi)], axis=1)  # direction that shrinks
+        along = np.einsum("nkd,nd->nk", p[..., :2], u)
+        p[..., :2] -= ((1.0 - f)[:, None] * along)[..., None] * u[:, None, :]
     # in-plane rotation, scale, mirror
     th = rng.uniform(-np.pi, np.pi, n)
     if small_rot is not None:
         lim = np.deg2rad(cfg.small_rot_deg)
         th = np.where(small_rot, rng.uniform(-lim, lim, n), th)
+    if inverted is not None and inverted.any():
+        lim = np.deg2rad(cfg.inverted_range_deg)
+        th = np.where(inverted, np.pi + rng.uniform(-lim, lim, n), th)
     c, s = np.cos(th)[:, None], np.sin(th)[:, None]
     x, y = c * p[..., 0] - s * p[..., 1], s * p[..., 0] + c * p[..., 1]
     sc = np.exp(rng.uniform(-0.5, 0.5, n))[:, None]
@@ -132,10 +159,22 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     tr = data.subset(~val)
-    y_tr = torch.from_numpy(tr.label_idx())
-    w_tr = torch.from_numpy(sample_weights(tr)).float()
+    w = sample_weights(tr)
     small_rot = np.isin(tr.labels, cfg.orientation_bound) | np.isin(tr.orig_label,
                                                                     cfg.orientation_bound_orig)
+    inverted = np.zeros(len(tr), dtype=bool)
+    if cfg.inverted_negatives:
+        # an upside-down thumbs up is a thumbs down, a `none`: teach it with turned copies
+        src = np.isin(tr.labels, cfg.inverted_negatives)
+        neg = tr.subset(src)
+        neg = LandmarkSet(neg.points, np.full(len(neg), "none"), neg.source, neg.group,
+                          neg.split, neg.aspect_known, neg.orig_label)
+        tr = LandmarkSet.concat([tr, neg])
+        w = np.concatenate([w, w[src]])
+        small_rot = np.concatenate([small_rot, np.zeros(len(neg), dtype=bool)])
+        inverted = np.concatenate([inverted, np.ones(len(neg), dtype=bool)])
+    y_tr = torch.from_numpy(tr.label_idx())
+    w_tr = torch.from_numpy(w).float()
     f0 = features_from_points(tr.points)
     net = GestureNet(hidden=cfg.hidden, dropout=cfg.dropout)
     net.mean.copy_(torch.from_numpy(f0.mean(axis=0)))
@@ -143,10 +182,10 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps = cfg.epochs * int(np.ceil(len(tr) / cfg.batch_size))
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=steps)
-    loss_fn = nn.CrossEntropyLoss(reduction="none")
+    loss_fn = nn.CrossEntropyLoss(reduction="none", label_smoothing=cfg.label_smoothing)
     t0 = time.perf_counter()
     for epoch in range(cfg.epochs):
-        aug = augment(tr.points, tr.aspect_known, cfg, rng, small_rot)
+        aug = augment(tr.points, tr.aspect_known, cfg, rng, small_rot, inverted)
         x = torch.from_numpy(features_from_points(aug))
         perm = torch.from_numpy(rng.permutation(len(tr)))
         net.train()
@@ -169,7 +208,7 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
         logits = clf.logits_from_features(features_from_points(va.points))
         clf.temperature = fit_temperature(logits, va.label_idx())
     metrics = evaluate_by_source(clf, va) if len(va) else {}
-    metrics["train_rows"] = len(tr)
+    metrics["train_rows"] = int((~val).sum())  # real rows, without the turned copies
     metrics["val_rows"] = len(va)
     metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
     return clf, metrics
@@ -188,4 +227,43 @@ def evaluate_by_source(clf: GestureClassifier, data: LandmarkSet) -> dict:
     for a in np.unique(data.group[kz]):
         m = kz & (data.group == a)
         out["per_author"][str(a)] = {"accuracy": float(ok[m].mean()), "n": int(m.sum())}
+    return out
+
+
+def leave_one_out_units(data: LandmarkSet) -> list[tuple[str, np.ndarray]]:
+    """Held-out units for `leave_one_out`: each webcam author, and the whole
+    hagrid_landmarks_train file (a MediaPipe version and a set of people never seen). The
+    hagrid512 file is never held out whole: it alone has `three` and `four`, and its train rows
+    carry no user ids (its val rows are person-disjoint already)."""
+    units = []
+    kz = data.source == "kazuhito_format_keypoints.csv"
+    for a in np.unique(data.group[kz]):
+        units.append((f"author:{a}", kz & (data.group == a)))
+    ht = data.source == "hagrid_landmarks_train.csv"
+    if ht.any():
+        units.append(("source:hagrid_landmarks_train.csv", ht))
+    return units
+
+
+def leave_one_out(data: LandmarkSet, cfg: TrainConfig, log=None,
+                  units: list[tuple[str, np.ndarray]] | None = None,
+                  keep_probs: bool = False) -> dict:
+    """Train once per unit on all rows outside it and measure on it: {unit: {accuracy, n,
+    errors: {"true->pred": count}}} (plus the unit's out-of-fold `probs` (n, classes) array if
+    keep_probs). One full training per unit (a minute or so each)."""
+    out: dict = {}
+    for name, mask in (leave_one_out_units(data) if units is None else units):
+        clf, _ = train(data, mask, cfg)
+        held = data.subset(mask)
+        probs = clf.probs_from_points(held.points)
+        pred = np.argmax(probs, axis=1)
+        y = held.label_idx()
+        pairs = [f"{CLASSES[a]}->{CLASSES[b]}" for a, b in zip(y, pred, strict=True) if a != b]
+        keys, counts = np.unique(np.array(pairs, dtype=str), return_counts=True)
+        out[name] = {"accuracy": float(np.mean(pred == y)), "n": int(mask.sum()),
+                     "errors": {str(k): int(c) for k, c in zip(keys, counts, strict=True)}}
+        if keep_probs:
+            out[name]["probs"] = probs
+        if log is not None:
+            log(f"leave out {name}: accuracy {out[name]['accuracy']:.4f} on {out[name]['n']}")
     return out

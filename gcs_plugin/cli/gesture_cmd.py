@@ -23,6 +23,9 @@ def register(subparsers) -> None:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--epochs", type=int, default=80)
     t.add_argument("--threads", type=int, default=1, choices=(1, 2))
+    t.add_argument("--report-loso", action="store_true",
+                   help="also train once per webcam author / HaGRID source left out and record "
+                        "its accuracy (metadata metrics_leave_one_out; ~1 min per unit)")
     t.set_defaults(func=_guarded(run_train))
 
     e = sub.add_parser("eval", help="accuracy, per-class precision/recall, confusion matrix")
@@ -76,7 +79,7 @@ def run_train(args: argparse.Namespace) -> int:
     import torch
 
     from gesture.datasets import read_shared_data
-    from gesture.training import TrainConfig, train, validation_mask
+    from gesture.training import TrainConfig, leave_one_out, train, validation_mask
 
     cfg = TrainConfig(seed=args.seed, epochs=args.epochs, threads=args.threads)
     data, hashes = read_shared_data(args.data)
@@ -93,11 +96,16 @@ def run_train(args: argparse.Namespace) -> int:
         "metrics_validation": metrics,
         "torch": torch.__version__, "python": platform.python_version(),
     }
+    if args.report_loso:
+        meta["metrics_leave_one_out"] = leave_one_out(
+            data, cfg, log=lambda s: print(s, file=sys.stderr))
     clf.save(args.out, meta)
     print(json.dumps({"model": str(args.out), "val_accuracy": metrics.get("accuracy"),
                       "per_source": metrics.get("per_source"),
                       "per_author": metrics.get("per_author"),
-                      "temperature": clf.temperature}))
+                      "temperature": clf.temperature,
+                      "leave_one_out": {k: v["accuracy"] for k, v in
+                                        meta.get("metrics_leave_one_out", {}).items()}}))
     return 0
 
 

@@ -54,13 +54,14 @@ def test_validation_accuracy_per_source(probs, data_val):
     for author in ("0xSamantha", "CharlesCai7 (caiysh)", "Federico Ribaldi",
                    "Nikita Kiselov (kinivi)"):
         assert _acc(probs, data, val & (data.group == author)) >= 0.97, author
-    # Kazuhito's last 20 % per class: new poses and label noise (see README); measured 0.89
-    assert _acc(probs, data, val & (data.group == "Kazuhito Takahashi")) >= 0.87
+    # Kazuhito's last 20 % per class: new poses and label noise (see README); measured 0.895
+    assert _acc(probs, data, val & (data.group == "Kazuhito Takahashi")) >= 0.88
 
 
 def test_every_webcam_authors_rows_including_rotated_hands(probs, data_val):
     """All rows of each author (80 % of them were trained on). Kazuhito's held-out 20 % holds
-    pointers aimed at the camera that look like fists in 2-D, and mislabelled runs: 0.973."""
+    pointers aimed at the camera that look like fists in 2-D, and mislabelled runs: 0.972
+    (label smoothing fits the noisy training rows a little less than plain cross-entropy)."""
     data, _ = data_val
     for author in np.unique(data.group[data.source == KZ]):
         need = 0.97 if author == "Kazuhito Takahashi" else 0.99
@@ -93,3 +94,15 @@ def test_model_file_errors(tmp_path):
     (tmp_path / "m.pt").write_bytes(b"garbage")
     with pytest.raises(ModelError, match="cannot load"):
         GestureClassifier.load(tmp_path / "m.pt")
+
+
+def test_metadata_records_leave_one_author_out(clf):
+    """Trained with --report-loso: every webcam author (and the hagrid_landmarks_train file)
+    left out once, measured on its rows. The recomputation is the slow test in test_training."""
+    loo = clf.metadata["metrics_leave_one_out"]
+    assert set(loo) == {"author:0xSamantha", "author:CharlesCai7 (caiysh)",
+                        "author:Federico Ribaldi", "author:Kazuhito Takahashi",
+                        "author:Nikita Kiselov (kinivi)", "source:hagrid_landmarks_train.csv"}
+    for unit in loo.values():
+        wrong = sum(unit["errors"].values())
+        assert wrong == round((1 - unit["accuracy"]) * unit["n"])
