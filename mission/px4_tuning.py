@@ -37,8 +37,12 @@ along PX4's waypoint speed cap v_max(d) above (so braking is slower than the tim
 profile: the approach to a corner takes (V − v_r)/a + b/(2a)·ln(V/v_r) with v_r the cap at the
 acceptance radius), until the acceptance radius (horizontal legs, param2) or NAV_MC_ALT_RAD
 (vertical legs, at MPC_Z_V_AUTO_UP/DN and MPC_ACC_UP/DOWN_MAX) is reached; the axes of a
-diagonal run are time-synchronized (the slower one counts). On the simulator calibrated against
-PX4 SITL this predicts the 6 m square's legs within ~0.2 s (7.2 s at 1 m/s, 5.4 s at 2 m/s).
+diagonal run are time-synchronized (the slower one counts). Waypoints inside a run (curves) are
+passed no faster than PX4 could still stop at the next one and than the turn allows
+(sqrt(MPC_XY_TRAJ_P·a·r·tan(α/2)), PX4's computeMaxSpeedInWaypoint), taken at each leg's
+middle. On the simulator calibrated against PX4 SITL: the 6 m square within 4 % (legs within
+~0.2 s: 7.2 s at 1 m/s, 5.4 s at 2 m/s), a horizontal 2 m circle within 6 %; a vertical circle
+is over-estimated by up to 25 % at 1 m/s (PX4 cuts those waypoints' corners).
 Use it for "time vs plan": length / speed ignores the stops (at 2 m/s on a 6 m square PX4
 needs ~1.7× that, whatever the tuning).
 """
@@ -190,15 +194,39 @@ def px4_stroke_time_s(wp: WaypointPlan, params: dict[str, float] | None = None,
     stops = np.flatnonzero(wp.corner | (wp.hold_s > 0))
     stops = np.unique(np.concatenate([[0, len(wp) - 1], stops]))
     total = float(wp.hold_s.sum())
+    a_h, alt_r = p["MPC_ACC_HOR"], p["NAV_MC_ALT_RAD"]
+    turn_acc = p.get("MPC_XY_TRAJ_P", 0.5) * a_h
     for a, b in itertools.pairwise(stops.tolist()):
-        d = np.diff(wp.pos_enu_m[a:b + 1], axis=0)
-        d_h = float(np.linalg.norm(d[:, :2], axis=1).sum())
-        d_up = float(np.clip(d[:, 2], 0.0, None).sum())
-        d_dn = float(np.clip(-d[:, 2], 0.0, None).sum())
-        v_h = float(wp.leg_speed_m_s[a:b].max())
-        alt_r = p["NAV_MC_ALT_RAD"]
-        t_h = px4_run_time_s(d_h, v_h, p["MPC_ACC_HOR"], j, accept_radius_m)
-        t_up = px4_run_time_s(d_up, p["MPC_Z_V_AUTO_UP"], p["MPC_ACC_UP_MAX"], j, alt_r)
-        t_dn = px4_run_time_s(d_dn, p["MPC_Z_V_AUTO_DN"], p["MPC_ACC_DOWN_MAX"], j, alt_r)
-        total += max(t_h, t_up + t_dn)
+        pts = wp.pos_enu_m[a:b + 1]
+        d = np.diff(pts, axis=0)
+        h = np.linalg.norm(d[:, :2], axis=1)
+        v_h = wp.leg_speed_m_s[a:b].astype(float).copy()
+        # flowing waypoints: PX4 passes them no faster than it could stop at the one after,
+        # and than the turn allows (computeMaxSpeedInWaypoint); along the leg the speed may
+        # rise above that: take it at the leg's middle
+        for k in range(len(h) - 1):
+            u, w = pts[k, :2] - pts[k + 1, :2], pts[k + 2, :2] - pts[k + 1, :2]
+            nu, nw = float(np.linalg.norm(u)), float(np.linalg.norm(w))
+            alpha = (math.acos(float(np.clip(u @ w / (nu * nw), -1.0, 1.0)))
+                     if nu > 1e-6 and nw > 1e-6 else math.pi)
+            turn = math.sqrt(max(turn_acc * accept_radius_m * math.tan(min(alpha, 3.1) / 2),
+                                 0.0))
+            at_wp = min(float(px4_waypoint_speed_cap(h[k + 1], a_h, j)), turn)
+            bb = 4.0 * a_h * a_h / j
+            mid = 0.5 * (-bb + math.sqrt(bb * bb + 4.0 * a_h * h[k] + 4.0 * at_wp * at_wp))
+            v_h[k] = min(v_h[k], max(mid, at_wp, 1e-3))
+        v_z = np.where(d[:, 2] >= 0, p["MPC_Z_V_AUTO_UP"], p["MPC_Z_V_AUTO_DN"])
+        legs_t = float(np.maximum(h / v_h, np.abs(d[:, 2]) / v_z).sum())
+        big_h, big_z = float(h.sum()), float(np.abs(d[:, 2]).sum())
+        vp = float(v_h.max())
+        over_h = px4_run_time_s(big_h, vp, a_h, j, accept_radius_m) - (
+            (big_h - accept_radius_m) / vp if big_h > accept_radius_m else 0.0)
+        up = d[:, 2].sum() >= 0
+        vz = p["MPC_Z_V_AUTO_UP"] if up else p["MPC_Z_V_AUTO_DN"]
+        acc_z = p["MPC_ACC_UP_MAX"] if up else p["MPC_ACC_DOWN_MAX"]
+        over_z = px4_run_time_s(big_z, vz, acc_z, j, alt_r) - (
+            (big_z - alt_r) / vz if big_z > alt_r else 0.0)
+        # the legs' own time counts the acceptance radius too: the overheads replace it
+        legs_t -= min(accept_radius_m / vp, legs_t) if big_h >= big_z else min(alt_r / vz, legs_t)
+        total += legs_t + max(over_h, over_z, 0.0)
     return total

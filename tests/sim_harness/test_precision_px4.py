@@ -96,6 +96,21 @@ def test_px4_stroke_time_tracks_the_simulated_vehicle():
     assert abs(res.stroke_time_s - planned_s) < abs(res.stroke_time_s - naive_s)
 
 
+def test_px4_stroke_time_of_a_curve_with_flowing_waypoints():
+    """A horizontal 2 m circle at 1 m/s: PX4 caps the speed at every waypoint so that it could
+    stop at the next one (~0.7 m/s here); the estimate knows it, length / speed does not."""
+    th = np.linspace(0, 2 * np.pi, 1200)
+    pts = np.column_stack([2 * np.cos(th), 10 + 2 * np.sin(th), np.full_like(th, 10.0)])
+    traj = Trajectory(t_s=_timed(pts, SPEED), pos_enu_m=pts, light_on=np.ones(len(pts), bool))
+    wp = choose_waypoints(traj, acceptance_radius_m=0.3)
+    params = px4_params_for(wp)
+    res = fid.fly_mission(_enu_to_ned(wp.pos_enu_m), speed_m_s=SPEED, accept_m=0.3,
+                          params={k: v for k, v in params.items() if k in PX4_PARAMS})
+    planned = px4_stroke_time_s(wp, params)
+    assert abs(res.stroke_time_s / planned - 1.0) <= 0.15, (res.stroke_time_s, planned)
+    assert res.stroke_time_s > 1.3 * traj.duration_s
+
+
 @pytest.mark.parametrize("seed", [7, 3])
 def test_offboard_mode_meets_the_targets_at_1_m_s(seed):
     mean, mx = _fly_offboard(_from_hover(), seed=seed, rate_hz=20.0, max_acc_m_s2=2.0,
