@@ -69,7 +69,9 @@ class FlyOptions:
     offboard_rate_hz: float = 20.0
     offboard_max_acc_m_s2: float = 2.0
     transit_speed_m_s: float = 1.0        # offboard: take-off point -> first point
-    drag_coeff: float = 0.0               # offboard: acc feed-forward += drag_coeff * vel (1/s)
+    # offboard: acc feed-forward += drag_coeff * vel (1/s), stroke and transit alike. 1.0 suits
+    # SIH-like quadrotors (the sim leaves ~14 cm mean without it); set 0 for other airframes.
+    drag_coeff: float = 1.0
     dropout_after_s: float = 3.0
 
 
@@ -282,9 +284,7 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
         first = np.asarray(schedules[link.name].pos_enu_m[0], dtype=float)
         if np.linalg.norm(first - start) < 0.1:
             return
-        traj = trajectory_from_path(np.vstack([start, first]), opts.transit_speed_m_s)
-        sched = Schedule.of(offboard_setpoints(traj, rate_hz=opts.offboard_rate_hz,
-                                               max_acc_m_s2=opts.offboard_max_acc_m_s2))
+        sched = transit_schedule(start, first, opts)
         await OffboardStreamer(link, rate_hz=opts.offboard_rate_hz, clock=clock).fly(
             sched, hold_at_end=False)
 
@@ -314,6 +314,19 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
         await _land(swarm, [n for n in names if vs[n].ok])
     starts = [vs[n].stream_start_s for n in names if vs[n].stream_start_s is not None]
     return (max(starts) - min(starts)) if len(starts) >= 2 else 0.0
+
+
+def transit_schedule(start_enu_m, first_enu_m, opts: FlyOptions) -> Schedule:
+    """Offboard: the rest-to-rest move from where the take-off ended to the stroke's first point,
+    with the same rate, acceleration limit and drag feed-forward as the stroke."""
+    from mission.setpoints import offboard_setpoints
+
+    traj = trajectory_from_path(np.vstack([np.asarray(start_enu_m, dtype=float),
+                                           np.asarray(first_enu_m, dtype=float)]),
+                                opts.transit_speed_m_s)
+    return Schedule.of(offboard_setpoints(traj, rate_hz=opts.offboard_rate_hz,
+                                          max_acc_m_s2=opts.offboard_max_acc_m_s2,
+                                          drag_coeff=opts.drag_coeff))
 
 
 def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,

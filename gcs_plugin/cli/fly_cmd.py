@@ -58,9 +58,10 @@ def register(subparsers) -> None:
                    help="give up on a mission after S seconds (default 600)")
     p.add_argument("--offboard-rate", type=float, default=20.0, metavar="HZ",
                    help="offboard setpoint rate, 20..50 Hz (default 20)")
-    p.add_argument("--drag", type=float, default=0.0, metavar="PER_S",
+    p.add_argument("--drag", type=float, default=1.0, metavar="PER_S",
                    help="offboard: drag feed-forward coefficient of the vehicle type, "
-                        "acc += PER_S * vel (PX4 SIH quadrotor: 1.0; default 0)")
+                        "acc += PER_S * vel, stroke and transit (default 1.0, for SIH-like "
+                        "quadrotors; set 0 for other airframes)")
     p.add_argument("--start-lead", type=float, default=0.5, metavar="S",
                    help="start every mission S seconds after arming, all at one instant")
     p.add_argument("--no-tune", action="store_true",
