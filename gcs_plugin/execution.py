@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import time
 from collections.abc import AsyncIterator, Callable, Mapping
 from dataclasses import dataclass
@@ -158,7 +159,7 @@ def waypoint_plan_from_items(items, origin: GeoPoint, home: GeoPoint | None = No
     from mission.waypoints import WaypointPlan
 
     speed, light = float(cruise_speed_m_s), False
-    speeds, lights = [], []
+    speeds, lights, holds = [], [], []
     n_wp = 0
     for it in items:
         if it.command == DO_CHANGE_SPEED and it.param2 > 0:
@@ -169,6 +170,7 @@ def waypoint_plan_from_items(items, origin: GeoPoint, home: GeoPoint | None = No
             if n_wp > 0:
                 speeds.append(speed)
                 lights.append(light)
+            holds.append(max(float(it.param1), 0.0))
             n_wp += 1
     pos = path_from_items(items, origin, home)
     k = len(pos)
@@ -183,7 +185,53 @@ def waypoint_plan_from_items(items, origin: GeoPoint, home: GeoPoint | None = No
     return WaypointPlan(index=np.arange(k), pos_enu_m=pos,
                         leg_speed_m_s=np.array(speeds, dtype=float),
                         leg_light_on=np.array(lights, dtype=bool), corner=corner,
-                        hold_s=np.zeros(k), max_deviation_m=0.0)
+                        hold_s=np.array(holds, dtype=float).reshape(k), max_deviation_m=0.0)
+
+
+def acceptance_radius_m(items, default_m: float = 2.0) -> float:
+    """The waypoints' horizontal acceptance radius (param2; the median if they differ).
+    PX4 uses NAV_ACC_RAD (default 2 m) for items with param2 = 0: `default_m`."""
+    r = [float(it.param2) for it in items if it.command == NAV_WAYPOINT and it.param2 > 0]
+    return float(np.median(r)) if r else float(default_m)
+
+
+def px4_waypoint_times_s(wp, params: Mapping[str, float] | None,
+                         accept_radius_m: float) -> np.ndarray:
+    """(K,) when PX4 is planned to have passed each waypoint of `wp`, from the first (s).
+
+    At forced stops (first, corners, holds, last) this is `mission.px4_tuning.px4_stroke_time_s`
+    of the waypoints up to there (its model sums runs between stops, so the prefix is exact
+    in it; the hold at the stop is counted: MAVSDK's `current` moves on after it); waypoints
+    flown through in between get that run's time shared by path length. The last entry is
+    the whole stroke's time.
+    """
+    from dataclasses import replace
+
+    from mission.px4_tuning import px4_stroke_time_s
+
+    k = len(wp)
+    if k == 0:
+        return np.zeros(0)
+    stops = np.unique(np.concatenate([[0, k - 1], np.flatnonzero(wp.corner | (wp.hold_s > 0))]))
+    t_stop = []
+    for s in stops.tolist():
+        corner = wp.corner[: s + 1].copy()
+        corner[-1] = True
+        prefix = replace(wp, index=wp.index[: s + 1], pos_enu_m=wp.pos_enu_m[: s + 1],
+                         leg_speed_m_s=wp.leg_speed_m_s[:s], leg_light_on=wp.leg_light_on[:s],
+                         corner=corner, hold_s=wp.hold_s[: s + 1])
+        t_stop.append(px4_stroke_time_s(prefix, params, accept_radius_m) if s > 0
+                      else float(wp.hold_s[0]))
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp.pos_enu_m, axis=0),
+                                                            axis=1))])
+    out = np.zeros(k)
+    out[stops] = t_stop
+    for (a, b), (ta, tb) in zip(itertools.pairwise(stops.tolist()),
+                                itertools.pairwise(t_stop), strict=True):
+        if b - a > 1:  # flown through: from leaving a to arriving at b (before b's hold)
+            span = max(along[b] - along[a], 1e-9)
+            out[a + 1:b] = ta + (tb - wp.hold_s[b] - ta) * (along[a + 1:b] - along[a]) / span
+    return out
 
 
 # ----------------------------------------------------------------------------- offboard

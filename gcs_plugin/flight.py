@@ -10,6 +10,12 @@ with the corridor watched by the streamer, hold at the end, optionally land.
 
 A vehicle that fails a step is left out of the following steps and reported with the reason;
 the others go on. Telemetry of every vehicle is recorded from connect to the end.
+
+Time vs plan (fly_summary.json, per vehicle): `planned_duration_s` is the honest plan — in
+mission mode PX4's time with the stroke's parameters (`mission.px4_tuning.px4_stroke_time_s`:
+stops at corners, waypoint speed caps, holds), offboard the streamed schedule's length;
+`nominal_duration_s` is length / commanded speed; `time_vs_plan` = painted / planned;
+`behind_schedule_max_s` compares each waypoint's reach time with PX4's planned one.
 """
 
 from __future__ import annotations
@@ -30,8 +36,10 @@ from gcs_plugin.execution import (
     Corridor,
     OffboardStreamer,
     Schedule,
+    acceptance_radius_m,
     apply_params,
     path_from_items,
+    px4_waypoint_times_s,
     restore_params,
     trajectory_from_path,
     waypoint_plan_from_items,
@@ -87,6 +95,9 @@ class _Vehicle:
     previous_params: dict[str, float] = field(default_factory=dict)
     stream_start_s: float | None = None
     stream_end_s: float | None = None
+    # the PX4 parameters the stroke flies with ({} = PX4's defaults), for the planned time
+    stroke_params: dict[str, float] = field(default_factory=dict)
+    schedule_s: float | None = None       # offboard: the streamed schedule's duration
 
     @property
     def ok(self) -> bool:
@@ -172,7 +183,9 @@ async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: Fl
                 v = vs[link.name]
                 wp = waypoint_plan_from_items(v.plan.items, v.origin, v.origin,
                                               v.plan.cruise_speed_m_s)
-                v.previous_params = await apply_params(link, px4_params_for(wp))
+                params = px4_params_for(wp)
+                v.previous_params = await apply_params(link, params)
+                v.stroke_params = params
 
             for name, res in (await swarm.each(tune, names)).items():
                 _fail(vs[name], "set PX4 parameters", res)
@@ -255,6 +268,7 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
         schedules[n] = Schedule.of(offboard_setpoints(
             traj, rate_hz=opts.offboard_rate_hz, max_acc_m_s2=opts.offboard_max_acc_m_s2,
             drag_coeff=opts.drag_coeff))
+        v.schedule_s = float(schedules[n].t_s[-1] - schedules[n].t_s[0])
     for name, res in (await swarm.arm_all(names)).items():
         _fail(vs[name], "arm", res)
     names = [n for n in names if vs[n].ok]
@@ -354,6 +368,7 @@ def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
         planned_s = _planned_duration_s(v)
         entry["planned_path_m"] = _r(planned_len)
         entry["planned_duration_s"] = _r(planned_s)
+        entry["nominal_duration_s"] = _r(_nominal_duration_s(v))
         flown_s = (p1 - p0) if (p0 is not None and p1 is not None) else None
         entry["painted_duration_s"] = _r(flown_s)
         entry["behind_schedule_max_s"] = _r(_behind_schedule_max_s(v, tr))
@@ -392,17 +407,25 @@ def _painted_window(v: _Vehicle, tr: VehicleTrack | None) -> tuple[float | None,
     return t0, t1
 
 
-def _behind_schedule_max_s(v: _Vehicle, tr: VehicleTrack | None) -> float | None:
-    """Mission mode: the largest lag of a waypoint's reach time behind the plan, counted from
-    the first waypoint (reached = MAVSDK's `current` moved past it)."""
-    if tr is None or v.stream_start_s is not None or v.origin is None:
-        return None
-    wp_seq = [it.seq for it in v.plan.items if it.command == NAV_WAYPOINT]
-    if len(wp_seq) < 2:
+def _stroke_timing(v: _Vehicle):
+    """(waypoint plan, PX4 parameters, acceptance radius) of a mission-mode stroke, or None."""
+    if v.origin is None or v.path_enu_m is None or len(v.path_enu_m) < 2:
         return None
     wp = waypoint_plan_from_items(v.plan.items, v.origin, v.origin, v.plan.cruise_speed_m_s)
-    seg = np.linalg.norm(np.diff(wp.pos_enu_m, axis=0), axis=1)
-    planned = np.concatenate([[0.0], np.cumsum(seg / np.maximum(wp.leg_speed_m_s, 1e-3))])
+    return wp, v.stroke_params, acceptance_radius_m(v.plan.items)
+
+
+def _behind_schedule_max_s(v: _Vehicle, tr: VehicleTrack | None) -> float | None:
+    """Mission mode: the largest lag of a waypoint's reach time behind PX4's planned time
+    (`execution.px4_waypoint_times_s`), counted from the first waypoint (reached = MAVSDK's
+    `current` moved past it)."""
+    if tr is None or v.stream_start_s is not None or v.schedule_s is not None:
+        return None
+    wp_seq = [it.seq for it in v.plan.items if it.command == NAV_WAYPOINT]
+    timing = _stroke_timing(v)
+    if len(wp_seq) < 2 or timing is None:
+        return None
+    planned = px4_waypoint_times_s(*timing)
 
     def reached(seq: int) -> float | None:
         after = [t for k, t in tr.progress_times.items() if k > seq]
@@ -411,20 +434,34 @@ def _behind_schedule_max_s(v: _Vehicle, tr: VehicleTrack | None) -> float | None
     t0 = reached(wp_seq[0])
     if t0 is None:
         return None
-    lags = [reached(q) - t0 - planned[k] for k, q in enumerate(wp_seq)
+    lags = [reached(q) - t0 - (planned[k] - planned[0]) for k, q in enumerate(wp_seq)
             if k > 0 and reached(q) is not None]
     return max(lags) if lags else None
 
 
 def _planned_duration_s(v: _Vehicle) -> float | None:
-    """First to last waypoint at the commanded leg speeds (DO_CHANGE_SPEED), holds included."""
+    """The honest planned time of the painted part: offboard, the streamed schedule's length;
+    mission mode, what PX4 needs from the first to the last waypoint with the stroke's
+    parameters (`mission.px4_tuning.px4_stroke_time_s`: stops at corners, speed caps, holds)."""
+    if v.schedule_s is not None:
+        return v.schedule_s
+    timing = _stroke_timing(v)
+    if timing is None:
+        return None
+    from mission.px4_tuning import px4_stroke_time_s
+
+    return px4_stroke_time_s(*timing)
+
+
+def _nominal_duration_s(v: _Vehicle) -> float | None:
+    """First to last waypoint at the commanded leg speeds (DO_CHANGE_SPEED), holds included:
+    length / speed, which ignores PX4's stops (at 2 m/s a square takes ~1.7x that)."""
     if v.path_enu_m is None or len(v.path_enu_m) < 2 or v.origin is None:
         return None
     wp = waypoint_plan_from_items(v.plan.items, v.origin, v.origin, v.plan.cruise_speed_m_s)
     seg = np.linalg.norm(np.diff(wp.pos_enu_m, axis=0), axis=1)
     speed = np.maximum(wp.leg_speed_m_s, 1e-3)
-    holds = sum(it.param1 for it in v.plan.items if it.command == NAV_WAYPOINT)
-    return float((seg / speed).sum() + holds)
+    return float((seg / speed).sum() + wp.hold_s.sum())
 
 
 def _path_length(path: np.ndarray | None) -> float:

@@ -49,7 +49,10 @@ def test_fly_mission_mode_two_vehicles_one_rejects(tmp_path, capsys):
     assert v1["deviation_samples"] > 50
     assert v1["deviation_mean_m"] < 0.3 and v1["deviation_max_m"] < 1.0, v1
     # Ground-station (wall) time; the simulated vehicles live `speedup` times faster.
-    assert 0.8 < v1["time_vs_plan"] * speedup < 1.6, v1
+    # time_vs_plan is against PX4's honest time (px4_stroke_time_s; ~1.03 here), not length /
+    # speed (nominal_duration_s: the stops and speed caps make PX4 ~1.2x slower than that)
+    assert v1["nominal_duration_s"] < v1["planned_duration_s"], v1
+    assert 0.85 < v1["time_vs_plan"] * speedup < 1.3, v1
     assert v1["behind_schedule_max_s"] * speedup < 10.0, v1
     assert summary["start_spread_s"] == 0.0  # one vehicle started
     # The PX4 parameters set for the stroke were put back afterwards; land-at-end landed it.

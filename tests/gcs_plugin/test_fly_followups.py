@@ -35,3 +35,68 @@ def test_transit_schedule_carries_the_drag_feed_forward():
     assert plain.pos_enu_m[0] == pytest.approx(start) and plain.pos_enu_m[-1] == pytest.approx(
         first)
 
+
+# ----------------------------------------------------------------- honest time vs plan (issue 9)
+def _square_items(hold_s: float = 0.0, midpoint: bool = False):
+    from mission.model import GeoPoint
+    from tests.gcs_plugin.sim_helpers import waypoint_items
+
+    home = GeoPoint(47.397742, 8.545594, 488.0)
+    pts = [(0, 0, 5), (6, 0, 5), (6, 0, 11), (0, 0, 11), (0, 0, 5)]
+    if midpoint:
+        pts.insert(1, (3, 0, 5))
+    items = waypoint_items(home, pts, speed_m_s=1.0, acceptance_m=0.3)
+    if hold_s:
+        items = [dataclasses.replace(it, param1=hold_s) if it.seq == 2 else it for it in items]
+    return home, items
+
+
+def _vehicle(home, items, params):
+    from gcs_plugin.execution import path_from_items
+    from gcs_plugin.flight import VehiclePlan, _Vehicle
+
+    v = _Vehicle(VehiclePlan(1, tuple(items), home, 1.0), link=None, origin=home,
+                 path_enu_m=path_from_items(items, home, home))
+    v.stroke_params = params
+    return v
+
+
+def test_waypoint_times_end_at_the_px4_stroke_time_and_share_runs_by_length():
+    from gcs_plugin.execution import (
+        acceptance_radius_m,
+        px4_waypoint_times_s,
+        waypoint_plan_from_items,
+    )
+    from mission.px4_tuning import px4_params_for, px4_stroke_time_s
+
+    home, items = _square_items(midpoint=True)
+    wp = waypoint_plan_from_items(items, home, home, 1.0)
+    params = px4_params_for(wp)
+    assert acceptance_radius_m(items) == pytest.approx(0.3)
+    t = px4_waypoint_times_s(wp, params, 0.3)
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0)
+    assert t[-1] == pytest.approx(px4_stroke_time_s(wp, params, 0.3))
+    assert t[1] == pytest.approx(t[2] / 2, rel=0.01)  # the first side's midpoint: flown through
+    assert t[-1] > 24.0 * 1.05  # length / speed ignores the four stops
+
+
+def test_planned_duration_is_px4_time_with_the_stroke_params_and_holds():
+    from gcs_plugin.execution import waypoint_plan_from_items
+    from gcs_plugin.flight import _nominal_duration_s, _planned_duration_s
+    from mission.px4_tuning import px4_params_for
+
+    home, items = _square_items()
+    wp = waypoint_plan_from_items(items, home, home, 1.0)
+    tuned = _vehicle(home, items, px4_params_for(wp))
+    untuned = _vehicle(home, items, {})
+    assert _nominal_duration_s(tuned) == pytest.approx(24.0, rel=1e-3)
+    assert _planned_duration_s(tuned) > 24.0 * 1.05
+    # untuned, PX4 flies the vertical sides at its defaults (3 m/s up, 1.5 down): less time
+    assert _planned_duration_s(untuned) < _planned_duration_s(tuned) - 2.0
+    home, held = _square_items(hold_s=2.0)
+    held_v = _vehicle(home, held, tuned.stroke_params)
+    assert _nominal_duration_s(held_v) == pytest.approx(26.0, rel=1e-3)
+    assert _planned_duration_s(held_v) == pytest.approx(_planned_duration_s(tuned) + 2.0,
+                                                        abs=0.05)
+    tuned.schedule_s = 31.5  # offboard: the streamed schedule is the plan
+    assert _planned_duration_s(tuned) == 31.5
