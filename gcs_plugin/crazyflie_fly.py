@@ -1,13 +1,16 @@
 """`dronepaint fly PLAN_DIR --crazyflie URI[,URI…]`: fly a plan on Crazyflies indoors.
 
 Trajectories come from PLAN_DIR, per vehicle id, preferring the exact timed trajectory
-`vehicle_<id>.trajectory.csv` (columns `t_s,x_m,y_m,z_m,light_on,r,g,b`; `write_trajectory_csv`
-writes it) and otherwise rebuilt from `vehicle_<id>.plan`: waypoints → local ENU from the plan's
-home (taken as the mocap origin), the pen state from the light's DO_SET_SERVO items, and the
-timing by `mission.timing.time_path` (rest-to-rest per pen state, curvature and acceleration
-limited) at the plan's cruise speed. Vehicles are matched to URIs in order (sorted ids).
+`vehicle_<id>.trajectory.csv` (columns `t_s,x_m,y_m,z_m,light_on,r,g,b`, ENU from the plan
+origin; `dronepaint plan` writes it, see `gcs_plugin.trajectory_files`) and otherwise rebuilt
+from `vehicle_<id>.plan`: waypoints → local ENU from the plan's home (taken as the mocap
+origin; with several vehicles only right when they share the home: prefer the .csv files),
+the pen state from the light's DO_SET_SERVO items, and the timing by `mission.timing.time_path`
+(rest-to-rest per pen state, curvature and acceleration limited) at the plan's cruise speed.
+Vehicles are matched to URIs in order (sorted ids).
 
-The flight: indoor safety check (`mission.indoor`: box, limits, 0.3 m separation) on the
+The flight: indoor safety check (`mission.indoor`: box, limits, separation — the plan's
+`min_separation_limit_m` from summary.json, else 0.3 m — a violation is exit 2) on the
 trajectories and their poly7 fits → connect all links → optional motion capture
 (`--mocap`, bodies named `cf1`, `cf2`, … in URI order unless `--mocap-bodies`; a lost body lands
 its drone) → take off to each start height, go to the start points → upload → synchronized start
@@ -20,59 +23,29 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import csv
 import itertools
 import json
 import re
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from gcs_plugin.errors import LinkError, SwarmError, UsageError
+from gcs_plugin.trajectory_files import (  # noqa: F401  (re-exported: the Crazyflie file API)
+    TRAJ_RE,
+    read_trajectory_csv,
+    write_trajectory_csv,
+)
 from mission.config import LightConfig
 from mission.errors import MissionFileError, PlanError
 from mission.model import GeoPoint, Trajectory
 
-TRAJ_RE = re.compile(r"^vehicle_(\d+)\.trajectory\.csv$")
 PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
-_COLUMNS = ["t_s", "x_m", "y_m", "z_m", "light_on", "r", "g", "b"]
 NAV_WAYPOINT, DO_CHANGE_SPEED, DO_SET_SERVO = 16, 178, 183
-
-
-def write_trajectory_csv(path: str | Path, traj: Trajectory) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(_COLUMNS)
-        for t, p, on, c in zip(traj.t_s, traj.pos_enu_m, traj.light_on, traj.color_rgb,
-                               strict=True):  # fmt: skip
-            w.writerow([repr(float(t)), *(repr(float(v)) for v in p), int(on),
-                        *(round(v) for v in c)])  # fmt: skip
-
-
-def read_trajectory_csv(path: str | Path) -> Trajectory:
-    rows = []
-    with open(path, newline="") as f:
-        r = csv.reader(f)
-        header = next(r, None)
-        if header != _COLUMNS:
-            raise MissionFileError(f"{path}: header must be {','.join(_COLUMNS)}, got {header}")
-        for n, row in enumerate(r, start=2):
-            try:
-                rows.append([float(v) for v in row])
-            except ValueError:
-                raise MissionFileError(f"{path}:{n}: not a number in {row}") from None
-            if len(row) != len(_COLUMNS):
-                raise MissionFileError(f"{path}:{n}: expected {len(_COLUMNS)} columns")
-    if len(rows) < 2:
-        raise MissionFileError(f"{path}: needs at least 2 samples")
-    a = np.array(rows)
-    if np.any(np.diff(a[:, 0]) <= 0):
-        raise MissionFileError(f"{path}: t_s must increase strictly")
-    return Trajectory(t_s=a[:, 0], pos_enu_m=a[:, 1:4], light_on=a[:, 4] > 0.5, color_rgb=a[:, 5:8])
 
 
 def trajectory_from_plan(pf: Any, *, light: LightConfig | None = None, max_acc_m_s2: float = 2.0,
@@ -158,6 +131,7 @@ class CrazyflieFlyOptions:
     transit_speed_m_s: float = 0.4
     stale_after_s: float = 0.3
     on_lost: str = "land"
+    min_separation_m: float | None = None  # None: mission.indoor's 0.3 m
 
 
 def _deviation(track: list[tuple[float, tuple[float, float, float]]], traj: Trajectory,
@@ -195,6 +169,8 @@ async def fly_crazyflies(
         for i, t in zip(ids, trajs, strict=True)
     ]
     limits = IndoorLimits(box=opts.box or FlightBox())
+    if opts.min_separation_m is not None:
+        limits = replace(limits, min_separation_m=float(opts.min_separation_m))
     safety = check_indoor(trajs, limits, plans=plans, vehicle_ids=ids)
     links = [CrazyflieLink(u) for u in uris]
     results = await asyncio.gather(*(link.connect(opts.connect_timeout_s) for link in links),
@@ -294,7 +270,9 @@ def run_fly(args) -> int:
     """The `--crazyflie` branch of `dronepaint fly`."""
     import sys
 
+    from gcs_plugin.trajectory_files import plan_separation_limit_m
     from mission.indoor import FlightBox
+    from mission.separation import INDOOR_MIN_SEPARATION_M
 
     uris = [u.strip() for u in args.crazyflie.split(",") if u.strip()]
     for u in uris:
@@ -309,6 +287,9 @@ def run_fly(args) -> int:
                                land_at_end=not getattr(args, "no_land", False),
                                on_lost=getattr(args, "mocap_lost", "land"))  # fmt: skip
     trajectories = load_indoor_trajectories(Path(args.plan_dir))
+    # the separation is re-checked (check_indoor, before connecting) with the plan's own limit
+    limit = plan_separation_limit_m(args.plan_dir, INDOOR_MIN_SEPARATION_M)
+    opts = replace(opts, min_separation_m=limit)
     try:
         summary = asyncio.run(fly_crazyflies(uris, trajectories, opts,
                                              log=lambda s: print(s, file=sys.stderr)))  # fmt: skip

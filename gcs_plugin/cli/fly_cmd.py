@@ -5,17 +5,22 @@ Reads `PLAN_DIR/vehicle_<id>.plan`, connects to every URL, matches vehicles to p
 when every connected vehicle's id has a plan, otherwise in order (sorted plan ids ↔ URLs), flies
 (see `gcs_plugin.flight`), shows rich progress bars, and writes `DIR/flight_<id>.csv` and
 `DIR/fly_summary.json` (DIR = --log, default PLAN_DIR). Exit 1 if any vehicle failed.
+
+Before uploading, when 2+ vehicles fly, the separation between them is re-checked on
+`PLAN_DIR/vehicle_<id>.trajectory.csv` (written by `dronepaint plan`) against the plan's limit
+(summary.json `min_separation_limit_m`, else 1.5 m): a violation is exit 2, nothing uploaded.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import re
 import sys
 from pathlib import Path
 
-from gcs_plugin.errors import UsageError
+from gcs_plugin.errors import DRONEPAINT_ERRORS, UsageError
 from gcs_plugin.swarm import DropoutPolicy
 
 PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
@@ -161,6 +166,7 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
             # inside fly_swarm, which reports them as failed if they stay silent.
             spare = [i for i in plans if i not in ids]
             pairs += [(plans[i], link) for i, (link, _) in zip(spare, bad, strict=False)]
+        await _recheck_separation(args, pairs, console)
         opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
                           policy=DropoutPolicy.parse(args.policy), corridor_m=args.corridor,
                           timeout_s=args.timeout, offboard_rate_hz=args.offboard_rate,
@@ -183,6 +189,26 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
     finally:
         if pool is not None:
             pool.close()
+
+
+async def _recheck_separation(args, pairs, console) -> None:
+    """Before anything is uploaded: the separation between the vehicles about to fly, on their
+    `vehicle_<id>.trajectory.csv` files (when 2+ fly and the files are there). A violation
+    closes the links and raises (exit 2)."""
+    from gcs_plugin.trajectory_files import recheck_separation
+
+    ids = [plan.vehicle_id for plan, _ in pairs]
+    try:
+        rep = recheck_separation(args.plan_dir, ids)
+    except DRONEPAINT_ERRORS:
+        for _, link in pairs:
+            with contextlib.suppress(Exception):
+                await link.close()
+        raise
+    if rep is not None:
+        missing = f" (no trajectory file for {rep['missing']})" if rep["missing"] else ""
+        console.print(f"separation re-checked for vehicles {rep['vehicles']}: minimum "
+                      f"{rep['min_separation_m']} m ≥ {rep['limit_m']} m{missing}")
 
 
 def run(args) -> int:

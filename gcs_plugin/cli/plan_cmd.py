@@ -1,4 +1,6 @@
-"""`dronepaint plan`: a drawing JSON → per-vehicle QGC .plan and WPL files + summary.json.
+"""`dronepaint plan`: a drawing JSON → per-vehicle QGC .plan and WPL files, the verified timed
+trajectories (`vehicle_<id>.trajectory.csv`, see `gcs_plugin.trajectory_files`; `dronepaint fly`
+re-checks the separation on them) + summary.json.
 
 Everything is built in a temporary directory next to DIR and renamed into place at the end, so
 an error (bad input exit 2, a failed safety check) leaves nothing half-written: DIR either
@@ -12,9 +14,11 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from gcs_plugin.errors import UsageError
+from gcs_plugin.trajectory_files import trajectory_path, write_trajectory_csv
 from mission.config import (
     FRAME_GLOBAL_INT,
     FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -24,9 +28,9 @@ from mission.config import (
 from mission.errors import PlanError
 from mission.files import plan_to_text, read_drawing, read_geofence, wpl_to_text
 from mission.formation import FORMATION_ORDER
-from mission.model import GeoPoint
+from mission.model import GeoPoint, Trajectory
 from mission.obstacle_files import load_formation_file, load_obstacles
-from mission.pipeline import PlanResult, plan_drawing
+from mission.pipeline import PlanResult, plan_missions, trajectories_for_drawing
 from mission.swarm import SwarmConfig
 from mission.swarm_pipeline import plan_swarm_drawing
 
@@ -35,8 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "plan", help="plan a drawing into PX4 missions (.plan, .waypoints, summary.json)",
         description="Turn a drawing (JSON strokes in pixels) into checked, GPS-referenced PX4 "
-                    "missions: DIR/vehicle_<id>.plan, DIR/vehicle_<id>.waypoints and "
-                    "DIR/summary.json.")
+                    "missions: DIR/vehicle_<id>.plan, DIR/vehicle_<id>.waypoints, "
+                    "DIR/vehicle_<id>.trajectory.csv (the verified timed trajectory: t_s, "
+                    "ENU metres from --origin, light) and DIR/summary.json.")
     p.add_argument("drawing", help="drawing JSON file")
     p.add_argument("--origin", required=True, metavar="LAT,LON,ALT_AMSL",
                    help="geodetic origin of the canvas (degrees, degrees, metres AMSL)")
@@ -140,8 +145,10 @@ def _servos(text: str | None) -> tuple[int, int, int] | None:
     return r, g, b
 
 
-def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path) -> None:
-    """Write every file into a fresh temp dir beside `out`, then swap it into place."""
+def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path,
+                  trajectories: Sequence[Trajectory] = ()) -> None:
+    """Write every file into a fresh temp dir beside `out`, then swap it into place.
+    `trajectories[i]` (if given) belongs to `result.missions[i]`."""
     out = out.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
@@ -151,6 +158,8 @@ def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path) -> None:
             (tmp / f"vehicle_{vm.vehicle_id}.plan").write_text(plan_to_text(
                 vm.items, vm.home, vm.cruise_speed_m_s, vm.cruise_speed_m_s, fences))
             (tmp / f"vehicle_{vm.vehicle_id}.waypoints").write_text(wpl_to_text(vm.items, vm.home))
+        for vm, traj in zip(result.missions, trajectories, strict=False):
+            write_trajectory_csv(trajectory_path(tmp, vm.vehicle_id), traj)
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
         old = None
         if out.exists():
@@ -186,16 +195,21 @@ def run(args: argparse.Namespace) -> int:
         cfg = config_from_args(args)
         drawing = read_drawing(args.drawing)
         if args.vehicles != 1 or args.obstacles:
-            result, _ = plan_swarm_drawing(drawing, cfg, args.vehicles,
-                                           swarm_config_from_args(args, cfg),
-                                           home_spacing_m=args.home_spacing)
+            result, swarm_plan = plan_swarm_drawing(drawing, cfg, args.vehicles,
+                                                    swarm_config_from_args(args, cfg),
+                                                    home_spacing_m=args.home_spacing)
+            trajectories = swarm_plan.trajectories
         else:
-            result = plan_drawing(drawing, cfg)
+            trajectories = trajectories_for_drawing(drawing, cfg)
+            result = plan_missions(trajectories, cfg)  # = mission.pipeline.plan_drawing
     except PlanError as exc:
         # PlanError is only a *virtual* subclass of DronePaintError, and `except` ignores
         # virtual subclasses: re-raise as a real GcsError so `main` maps it to exit 2.
         raise UsageError(str(exc)) from exc
-    write_outputs(result, cfg, Path(args.out))
+    if len(trajectories) != len(result.missions):
+        raise UsageError(f"internal: {len(trajectories)} trajectories for "
+                         f"{len(result.missions)} missions")
+    write_outputs(result, cfg, Path(args.out), trajectories)
     for v in result.summary["vehicles"]:
         print(f"vehicle {v['id']}: {v['items']} items, {v['length_m']:.2f} m, "
               f"{v['duration_s']:.1f} s -> {args.out}/vehicle_{v['id']}.plan")

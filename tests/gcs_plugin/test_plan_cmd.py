@@ -14,6 +14,7 @@ def test_plan_writes_plan_waypoints_and_summary(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["plan", EXAMPLE, "--origin", ORIGIN, "--speed", "1.5", "--out", str(out)]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["summary.json", "vehicle_1.plan",
+                                                     "vehicle_1.trajectory.csv",
                                                      "vehicle_1.waypoints"]
     summary = json.loads((out / "summary.json").read_text())
     v = summary["vehicles"][0]
