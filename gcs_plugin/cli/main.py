@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from gcs_plugin.errors import DRONEPAINT_ERRORS
 
 SUBCOMMANDS = ("plan", "sim", "fly", "gesture", "run", "demo", "eval", "replay")
+MAVSDK_COMMANDS = frozenset({"fly", "run", "demo", "replay"})
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -33,6 +34,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command in MAVSDK_COMMANDS:
+        from gcs_plugin.links.mavsdk_bridge import route_mavsdk_log
+
+        route_mavsdk_log("WARN")  # MAVSDK's own lines go to Python logging, not stdout
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

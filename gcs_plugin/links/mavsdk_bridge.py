@@ -106,6 +106,9 @@ def route_mavsdk_log(min_level: str = "WARN") -> None:
 
     from mavsdk.logging import LogLevel, log_subscribe
 
+    if getattr(route_mavsdk_log, "subscribed", False):
+        return  # MAVSDK keeps every subscriber: subscribing twice would log each line twice
+    route_mavsdk_log.subscribed = True  # type: ignore[attr-defined]
     threshold = LogLevel[min_level.upper()]
     logger = logging.getLogger("mavsdk")
     py_level = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.INFO,
