@@ -16,7 +16,10 @@ Out-of-plane tilt (up to `tilt_deg`) followed by dropping z (`drop_z_p`) turns t
 rows into 2-D views from other angles, like the webcam rows; optional `foreshorten_deg` squashes
 2-D rows along a random direction (the affine stand-in for tilting a flat hand; measured neutral,
 off by default). The loss weights every (source, label) cell equally so that no source's largest
-class dominates, with label smoothing (the shared data has real annotation noise: runs of frames
+class dominates. Thumbs up is the take-off command, so its upside-down copies (turned by
+180 +- `inverted_range_deg`) are added as `none` (a thumbs down): without them any odd hand
+(fists, pointers seen edge-on, hands pointing down) was readily called a thumbs up. The loss uses
+label smoothing (the shared data has real annotation noise: runs of frames
 recorded under one label while the hand was changing pose). Temperature scaling is fitted on the
 validation split (min NLL), so smoothing does not leave the confidences too low.
 
@@ -42,6 +45,7 @@ from gesture.features import features_from_points
 @dataclass(frozen=True)
 class TrainConfig:
     seed: int = 0
+    split_seed: int = 0              # validation split (its own seed: seeds compare on one split)
     epochs: int = 80
     batch_size: int = 256
     lr: float = 2e-3
@@ -59,7 +63,7 @@ class TrainConfig:
     threads: int = 1
     label_smoothing: float = 0.1     # annotation noise (see module)
     foreshorten_deg: float = 0.0     # 2-D rows: affine stand-in for an out-of-plane tilt
-    inverted_negatives: tuple[str, ...] = ()  # labels whose upside-down copies are `none`
+    inverted_negatives: tuple[str, ...] = ("thumbs up",)  # upside-down copies are `none`
     inverted_range_deg: float = 60.0          # ... turned by 180 +- this
 
 

@@ -83,7 +83,7 @@ def run_train(args: argparse.Namespace) -> int:
 
     cfg = TrainConfig(seed=args.seed, epochs=args.epochs, threads=args.threads)
     data, hashes = read_shared_data(args.data)
-    val = validation_mask(data, np.random.default_rng(cfg.seed))
+    val = validation_mask(data, np.random.default_rng(cfg.split_seed))
     print(f"training on {int((~val).sum())} rows, validating on {int(val.sum())}", file=sys.stderr)
     clf, metrics = train(data, val, cfg, log=lambda s: print(s, file=sys.stderr))
     meta = {

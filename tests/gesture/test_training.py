@@ -92,16 +92,18 @@ def test_hagrid512_validation_is_hagrids_own_user_disjoint_val_split():
 def test_leave_kazuhito_out_recomputes_the_recorded_figure():
     """One full training (about a minute on one core) without Kazuhito's 4450 webcam rows; his
     rotated and downward-pointing hands are then all new. The committed configuration reached
-    0.81 (plain cross-entropy, 20 degree tilt, z dropped 30 %: 0.73)."""
+    0.825 (plain cross-entropy, 20 degree tilt, z dropped 30 %, no turned negatives: 0.731)."""
     from gesture.classifier import GestureClassifier
     from gesture.datasets import read_shared_data
 
     data, _ = read_shared_data(GESTURE_DATA)
-    cfg = TrainConfig()
+    meta = GestureClassifier.load_default().metadata
+    cfg = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v
+                         for k, v in meta["config"].items()})
     unit = "author:Kazuhito Takahashi"
     out = leave_one_out(data, cfg, units=[(unit, data.group == "Kazuhito Takahashi")])[unit]
-    assert out["accuracy"] >= 0.79
-    recorded = GestureClassifier.load_default().metadata["metrics_leave_one_out"][unit]
+    assert out["accuracy"] >= 0.80
+    recorded = meta["metrics_leave_one_out"][unit]
     assert out["accuracy"] == pytest.approx(recorded["accuracy"], abs=0.01)
 
 
