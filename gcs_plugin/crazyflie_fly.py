@@ -134,8 +134,10 @@ class CrazyflieFlyOptions:
     min_separation_m: float | None = None  # None: mission.indoor's 0.3 m
 
 
-def _deviation(track: list[tuple[float, tuple[float, float, float]]], traj: Trajectory,
-               t0: float) -> tuple[float | None, float | None]:  # fmt: skip
+def deviation_vs_trajectory(track: list[tuple[float, tuple[float, float, float]]],
+                            traj: Trajectory, t0: float) -> tuple[float | None, float | None]:
+    """(mean, max) distance of the recorded (unix t, position) samples from `traj` started at
+    unix time `t0`, compared at equal times; (None, None) without samples in the window."""
     pts = [(t - t0, p) for t, p in track if 0.0 <= t - t0 <= traj.duration_s]
     if not pts:
         return None, None
@@ -156,7 +158,6 @@ async def fly_crazyflies(
 ) -> dict:
     """Fly `trajectories` (vehicle id → trajectory, matched to `uris` in order); a summary."""
     from gcs_plugin.links.crazyflie import CrazyflieBroadcaster, CrazyflieLink
-    from gcs_plugin.mocap import MocapBridge, MocapReader, parse_mocap_spec
     from mission.crazyflie_trajectory import plan_crazyflie_trajectory
     from mission.indoor import FlightBox, IndoorLimits, check_indoor
 
@@ -183,18 +184,7 @@ async def fly_crazyflies(
     try:
         if failed:
             raise SwarmError(f"cannot connect: {failed}", results=failed)
-        if opts.mocap:
-            kind, options = parse_mocap_spec(opts.mocap)
-            kw = {} if mocap_connect is None else {"connect": mocap_connect}
-            reader = MocapReader(kind, options, **kw)
-            await reader.start(timeout_s=10.0)
-            bodies = opts.mocap_bodies or tuple(f"cf{k + 1}" for k in range(len(links)))
-            if len(bodies) != len(links):
-                raise UsageError(f"{len(bodies)} mocap bodies for {len(links)} Crazyflies")
-            by_body = dict(zip(bodies, links, strict=True))
-            bridge = MocapBridge(reader, by_body, stale_after_s=opts.stale_after_s,
-                                 on_lost=opts.on_lost)  # fmt: skip
-            bridge.start()
+        reader, bridge = await start_mocap(opts, links, mocap_connect)
         await asyncio.gather(*(link.wait_ready(10.0) for link in links))
         log("taking off")
         await asyncio.gather(*(link.takeoff(float(t.pos_enu_m[0, 2])) for link, t in
@@ -237,7 +227,7 @@ async def fly_crazyflies(
             await asyncio.gather(*(link.land() for link in links))
         vehicles = []
         for i, link, t, p in zip(ids, links, trajs, plans, strict=True):
-            mean, mx = _deviation(tracks[link.name], t, t0)
+            mean, mx = deviation_vs_trajectory(tracks[link.name], t, t0)
             vehicles.append({"id": i, "uri": link.uri, "ok": True,
                              "fit_error_max_m": round(p.fit_error_max_m, 5),
                              "pieces": p.n_pieces, "chunks": len(p.chunks),
@@ -259,11 +249,62 @@ async def fly_crazyflies(
     finally:
         for r in recorders:
             r.cancel()
-        if bridge is not None:
-            await bridge.stop()
-        if reader is not None:
-            reader.stop()
+        await stop_mocap(reader, bridge)
         await asyncio.gather(*(link.close() for link in links), return_exceptions=True)
+
+
+async def start_mocap(opts: CrazyflieFlyOptions, links: Sequence, mocap_connect=None):
+    """(reader, bridge) feeding each link its rigid body's pose (`opts.mocap`), or (None, None).
+    Bodies are `opts.mocap_bodies`, else cf1, cf2, … in link order; a lost body → `on_lost`."""
+    from gcs_plugin.mocap import MocapBridge, MocapReader, parse_mocap_spec
+
+    if not opts.mocap:
+        return None, None
+    kind, options = parse_mocap_spec(opts.mocap)
+    kw = {} if mocap_connect is None else {"connect": mocap_connect}
+    reader = MocapReader(kind, options, **kw)
+    await reader.start(timeout_s=10.0)
+    try:
+        bodies = opts.mocap_bodies or tuple(f"cf{k + 1}" for k in range(len(links)))
+        if len(bodies) != len(links):
+            raise UsageError(f"{len(bodies)} mocap bodies for {len(links)} Crazyflies")
+        bridge = MocapBridge(reader, dict(zip(bodies, links, strict=True)),
+                             stale_after_s=opts.stale_after_s, on_lost=opts.on_lost)
+        bridge.start()
+    except BaseException:
+        reader.stop()
+        raise
+    return reader, bridge
+
+
+async def stop_mocap(reader, bridge) -> None:
+    if bridge is not None:
+        await bridge.stop()
+    if reader is not None:
+        reader.stop()
+
+
+def parse_uris(text: str) -> list[str]:
+    """`--crazyflie URI[,URI…]`: radio:// or udp:// URIs (UsageError otherwise)."""
+    uris = [u.strip() for u in (text or "").split(",") if u.strip()]
+    for u in uris:
+        if not (u.startswith("radio://") or u.startswith("udp://")):
+            raise UsageError(f"--crazyflie: {u!r} is not a radio:// or udp:// URI")
+    if not uris:
+        raise UsageError("--crazyflie: no URI given")
+    return uris
+
+
+def options_from_args(args) -> CrazyflieFlyOptions:
+    """--box, --mocap, --mocap-bodies, --mocap-lost, --cf-broadcast, --no-land (all optional)."""
+    from mission.indoor import FlightBox
+
+    box = FlightBox.parse(args.box) if getattr(args, "box", None) else None
+    bodies = tuple(args.mocap_bodies.split(",")) if getattr(args, "mocap_bodies", None) else None
+    return CrazyflieFlyOptions(box=box, mocap=getattr(args, "mocap", None), mocap_bodies=bodies,
+                               broadcast_uri=getattr(args, "cf_broadcast", None),
+                               land_at_end=not getattr(args, "no_land", False),
+                               on_lost=getattr(args, "mocap_lost", "land"))  # fmt: skip
 
 
 def run_fly(args) -> int:
@@ -271,21 +312,10 @@ def run_fly(args) -> int:
     import sys
 
     from gcs_plugin.trajectory_files import plan_separation_limit_m
-    from mission.indoor import FlightBox
     from mission.separation import INDOOR_MIN_SEPARATION_M
 
-    uris = [u.strip() for u in args.crazyflie.split(",") if u.strip()]
-    for u in uris:
-        if not (u.startswith("radio://") or u.startswith("udp://")):
-            raise UsageError(f"--crazyflie: {u!r} is not a radio:// or udp:// URI")
-    if not uris:
-        raise UsageError("--crazyflie: no URI given")
-    box = FlightBox.parse(args.box) if getattr(args, "box", None) else None
-    bodies = tuple(args.mocap_bodies.split(",")) if getattr(args, "mocap_bodies", None) else None
-    opts = CrazyflieFlyOptions(box=box, mocap=getattr(args, "mocap", None), mocap_bodies=bodies,
-                               broadcast_uri=getattr(args, "cf_broadcast", None),
-                               land_at_end=not getattr(args, "no_land", False),
-                               on_lost=getattr(args, "mocap_lost", "land"))  # fmt: skip
+    uris = parse_uris(args.crazyflie)
+    opts = options_from_args(args)
     trajectories = load_indoor_trajectories(Path(args.plan_dir))
     # the separation is re-checked (check_indoor, before connecting) with the plan's own limit
     limit = plan_separation_limit_m(args.plan_dir, INDOOR_MIN_SEPARATION_M)

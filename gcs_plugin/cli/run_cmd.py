@@ -1,5 +1,5 @@
-"""`dronepaint run (--camera N | --video FILE | --recording FILE) (--sim N | --connect URL[,URL…])
-[--console-port P] [--journal FILE]`: the whole system, live.
+"""`dronepaint run (--camera N | --video FILE | --recording FILE) (--sim N | --connect URL[,URL…] |
+--crazyflie URI[,URI…] [--mocap SPEC]) [--console-port P] [--journal FILE]`: the whole system, live.
 
 Frames (webcam, video file, or a recorded landmark stream) → MediaPipe hand tracking →
 gesture classifier → command recognizer → operator session → mission pipeline and swarm planner
@@ -7,6 +7,11 @@ gesture classifier → command recognizer → operator session → mission pipel
 served on http://127.0.0.1:P/ (default P 8765; 0 turns it off); bound elsewhere with
 --console-host it needs the printed token. Every event goes to the session journal (default
 `sessions/<UTC time>.jsonl`); `dronepaint replay` rebuilds it.
+
+With --crazyflie the drones are Crazyflies indoors (`gcs_plugin.live_crazyflie`): the canvas
+(default 1 m wide, bottom 1 m up) is placed in the motion-capture frame, every painting passes
+the indoor check (--box, 0.3 m separation) and is flown as fitted poly7 trajectories from one
+agreed start; --mocap feeds the drones their poses (a lost body lands its drone).
 
 A webcam is shown as a selfie (mirrored) image, so the drawing appears the way the operator moves;
 a video or recording is used as it is unless --mirror. Videos and recordings are played at their
@@ -40,6 +45,18 @@ def register(subparsers) -> None:
     veh.add_argument("--sim", type=int, metavar="N", help="N in-process simulated PX4 vehicles")
     veh.add_argument("--connect", metavar="URL[,URL...]",
                      help="MAVSDK URLs of PX4 vehicles, e.g. udpin://0.0.0.0:14540")
+    veh.add_argument("--crazyflie", metavar="URI[,URI...]",
+                     help="Crazyflies indoors: radio://0/80/2M/E7E7E7E7E7 or udp://HOST:PORT "
+                          "(dronepaint sim --crazyflies N)")
+    p.add_argument("--mocap", metavar="SPEC",
+                   help="Crazyflie: motion capture vicon:HOST | qualisys:HOST | optitrack:HOST "
+                        "| vrpn:HOST | mock[:BODIES]")
+    p.add_argument("--mocap-bodies", metavar="NAME[,NAME...]",
+                   help="Crazyflie: rigid-body name per URI (default cf1,cf2,...)")
+    p.add_argument("--mocap-lost", choices=("land", "hold", "emergency_stop", "none"),
+                   default="land", help="Crazyflie: what a drone does when its body is lost")
+    p.add_argument("--box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
+                   help="Crazyflie: indoor flight box in metres (default -2,-2,0,2,2,2.5)")
     p.add_argument("--console-port", type=int, default=8765, metavar="P",
                    help="web console port (default 8765; 0: no console)")
     p.add_argument("--console-host", default="127.0.0.1", metavar="HOST",
@@ -48,7 +65,8 @@ def register(subparsers) -> None:
     p.add_argument("--origin", metavar="LAT,LON,ALT",
                    help="plan origin (default: the first vehicle's home)")
     p.add_argument("--speed", type=float, default=1.0, metavar="M_S", help="painting speed")
-    p.add_argument("--canvas-width", type=float, default=6.0, metavar="M")
+    p.add_argument("--canvas-width", type=float, metavar="M",
+                   help="canvas width (default 6 m; Crazyflies 1 m)")
     p.add_argument("--mirror", action="store_true", help="mirror video/recording frames")
     p.add_argument("--fast", action="store_true", help="do not pace videos and recordings")
     p.add_argument("--at-end", choices=("land", "hold"), default="land")
@@ -77,11 +95,17 @@ def run(args) -> int:
 
     if args.sim is not None and not 1 <= args.sim <= 50:
         raise UsageError(f"--sim must be 1..50, got {args.sim}")
+    if args.canvas_width is None:
+        args.canvas_width = 1.0 if args.crazyflie else 6.0
     if not args.speed > 0 or not args.canvas_width > 0:
         raise UsageError("--speed and --canvas-width must be > 0")
     if not 0 <= args.console_port < 65536:
         raise UsageError(f"--console-port must be 0..65535, got {args.console_port}")
     urls = parse_urls(args.connect, None) if args.connect else None
+    if args.crazyflie:
+        from gcs_plugin.crazyflie_fly import parse_uris
+
+        urls = parse_uris(args.crazyflie)
     origin = _parse_origin(args.origin)
     journal = args.journal or Path("sessions") / (
         datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + ".jsonl")
@@ -129,7 +153,13 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
     def log(msg: str) -> None:
         print(f"dronepaint run: {msg}", file=sys.stderr)
 
-    links = [PX4Link(u, telemetry_rate_hz=20.0) for u in urls]
+    indoor = bool(args.crazyflie)
+    if indoor:
+        from gcs_plugin.live_crazyflie import crazyflie_links
+
+        links = crazyflie_links(urls)
+    else:
+        links = [PX4Link(u, telemetry_rate_hz=20.0) for u in urls]
     mirror = args.camera is not None or args.mirror
     frames = _frames(args)
     first = next(frames, None)
@@ -157,14 +187,35 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
         clock = [0.0]
         # connect first: the plan origin defaults to the first vehicle's home
         probe_origin = origin or GeoPoint(0.0, 0.0, 0.0)
-        cfg = LiveConfig(plan=PlanConfig(origin=probe_origin, speed_m_s=args.speed,
-                                         canvas_width_m=args.canvas_width, takeoff=False,
-                                         end_action="hold"),
-                         swarm=SwarmConfig(formation="line", spacing_m=7.0,
-                                           transit_speed_m_s=1.0), drag_coeff=1.0,
-                         mode=args.mode)
-        executor = SwarmExecutor(links, cfg, session, model=model, now=lambda: clock[0], log=log)
-        if origin is None:
+        if indoor:  # mocap frame: the origin is a label; Crazyflies fly fitted trajectories
+            from gcs_plugin.crazyflie_fly import options_from_args
+            from gcs_plugin.live_crazyflie import CrazyflieExecutor
+            from mission.separation import INDOOR_MIN_SEPARATION_M
+
+            cfg = LiveConfig(plan=PlanConfig(origin=probe_origin, speed_m_s=args.speed,
+                                             canvas_width_m=args.canvas_width, base_alt_m=1.0,
+                                             depth_span_m=0.3, takeoff=False,
+                                             end_action="hold"),
+                             swarm=SwarmConfig(formation="line", spacing_m=1.2,
+                                               min_separation_m=INDOOR_MIN_SEPARATION_M,
+                                               transit_speed_m_s=0.5),
+                             # the pipeline's own timing (≤ its max_acc): the rest-to-rest
+                             # re-timing samples corners with jumps the indoor check refuses
+                             mode="offboard", retime_rest_to_rest=False,
+                             takeoff_alt_m=1.0, settle_s=1.0,
+                             max_acc_m_s2=1.0, start_lead_s=1.0)
+            executor = CrazyflieExecutor(links, cfg, session, cf_opts=options_from_args(args),
+                                         model=model, now=lambda: clock[0], log=log)
+        else:
+            cfg = LiveConfig(plan=PlanConfig(origin=probe_origin, speed_m_s=args.speed,
+                                             canvas_width_m=args.canvas_width, takeoff=False,
+                                             end_action="hold"),
+                             swarm=SwarmConfig(formation="line", spacing_m=7.0,
+                                               transit_speed_m_s=1.0), drag_coeff=1.0,
+                             mode=args.mode)
+            executor = SwarmExecutor(links, cfg, session, model=model, now=lambda: clock[0],
+                                     log=log)
+        if origin is None and not indoor:
             for link in links:
                 await link.connect(30.0)
             await links[0].wait_ready(30.0)
