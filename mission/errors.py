@@ -1,7 +1,7 @@
 """Errors raised by the mission pipeline.
 
     PlanError (ValueError)              anything wrong with what is being planned
-    ├── DrawingError                    malformed drawing / stroke input (where: stroke, point index)
+    ├── DrawingError                    malformed drawing or stroke (where: stroke, point)
     ├── MissionFileError                malformed .plan / WPL / JSON file (where: path, line or key)
     ├── SafetyError                     a safety check failed (vehicle, item or time, value, limit)
     │   └── SeparationError             two drones (or a drone and an obstacle) too close
@@ -27,7 +27,7 @@ class MissionFileError(PlanError):
 
 
 class SafetyError(PlanError):
-    """A plan failed a safety check; names the vehicle, the item or time, the value and the limit."""
+    """A plan failed a safety check: names the vehicle, the item or time, value and limit."""
 
     def __init__(
         self,

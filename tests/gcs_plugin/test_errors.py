@@ -14,8 +14,13 @@ from sim_harness.errors import SimConfigError
 
 @pytest.mark.parametrize(
     "exc",
-    [DrawingError("x"), SeparationError("y"), LandmarkError("z"), SimConfigError("w"),
-     LinkTimeout("px4:1", "connect", 3.0)],
+    [
+        DrawingError("x"),
+        SeparationError("y"),
+        LandmarkError("z"),
+        SimConfigError("w"),
+        LinkTimeout("px4:1", "connect", 3.0),
+    ],
 )
 def test_every_package_error_is_caught_by_the_project_tuple(exc: Exception) -> None:
     assert isinstance(exc, DronePaintError)
@@ -34,9 +39,12 @@ def test_link_errors_name_vehicle_and_step() -> None:
 
 def test_cli_maps_a_plan_error_to_exit_2(tmp_path, capsys) -> None:
     bad = tmp_path / "drawing.json"
-    bad.write_text('{"image_size_px": [640, 480], "strokes": [{"t_s": [0], "points_px": [[1, 2]]}]}')
-    code = main(["plan", str(bad), "--origin", "47.397742,8.545594,488", "--out",
-                 str(tmp_path / "out")])
+    bad.write_text(
+        '{"image_size_px": [640, 480], "strokes": [{"t_s": [0], "points_px": [[1, 2]]}]}'
+    )
+    code = main(
+        ["plan", str(bad), "--origin", "47.397742,8.545594,488", "--out", str(tmp_path / "out")]
+    )
     assert code == 2
     err = capsys.readouterr().err
     assert "error" in err and "stroke" in err.lower()
