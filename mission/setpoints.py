@@ -36,11 +36,20 @@ import numpy as np
 
 from mission.errors import PlanError
 from mission.model import Trajectory
-from mission.resample import arc_length
-from mission.timing import discrete_kinematics
+from mission.resample import arc_length, resample_equidistant
+from mission.timing import LATERAL_SHARE, discrete_kinematics, turn_curvature
 from mission.waypoints import corner_indices
 
 PROFILES = ("rest_to_rest", "curvature")
+#: spacing of the flown path a piece is resampled at (finer when the stream step is finer)
+DENSE_SPACING_M = 0.005
+MIN_SPACING_M = 0.0005
+#: Gaussian smoothing scale for sub-resolution kinks, and the bound on the deviation it may add
+SMOOTH_SIGMA_M = 0.03
+SMOOTH_TOL_M = 0.01
+#: a piece slower than this share of its top speed is tried split at its sharpest bend
+KINK_SPLIT_SPEED_SHARE = 0.7
+KINK_SPLIT_DEPTH = 6
 
 
 @dataclass(frozen=True)
@@ -80,6 +89,133 @@ def _path_derivatives(pos: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.nd
     return tan, np.gradient(tan, s, axis=0)
 
 
+def _distance_to_polyline(q: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """(M,) distance of points q (M, 3) to the polyline poly (N, 3), N ≥ 2."""
+    a, d = poly[:-1], np.diff(poly, axis=0)
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    out = np.empty(len(q))
+    for i0 in range(0, len(q), 512):  # bounded memory: 512 × segments at a time
+        qq = q[i0:i0 + 512, None, :]
+        u = np.clip(np.einsum("mij,ij->mi", qq - a[None], d) / dd, 0.0, 1.0)
+        out[i0:i0 + 512] = np.linalg.norm(qq - (a[None] + u[..., None] * d[None]), axis=2).min(1)
+    return out
+
+
+def _gauss_smooth(p: np.ndarray, sigma_n: float) -> np.ndarray:
+    """Gaussian smoothing (σ in samples) of an equidistant polyline with its ends pinned.
+
+    Padding by point reflection through each end (2·p₀ − p_k) keeps straight lines exactly
+    straight and the end points where they are."""
+    k = int(np.ceil(3 * sigma_n))
+    if k < 1 or len(p) < 3:
+        return p.copy()
+    k = min(k, len(p) - 1)
+    w = np.exp(-0.5 * (np.arange(-k, k + 1) / sigma_n) ** 2)
+    w /= w.sum()
+    padded = np.vstack([2 * p[0] - p[k:0:-1], p, 2 * p[-1] - p[-2:-k - 2:-1]])
+    out = np.column_stack([np.convolve(padded[:, c], w, mode="valid") for c in range(3)])
+    out[0], out[-1] = p[0], p[-1]
+    return out
+
+
+def _piece_path(sub: np.ndarray, spacing_m: float) -> np.ndarray:
+    """The piece's path as flown: resampled every `spacing_m`, sub-resolution kinks smoothed.
+
+    Hand-drawn paths carry kinks of a few cm (depth/tremor jitter) that no curvature bound sees
+    at the vertex scale but that the streamed velocity direction would jump at. Gaussian
+    smoothing (σ = SMOOTH_SIGMA_M, halved until it fits) removes them; every flown point stays
+    within SMOOTH_TOL_M of the original polyline (checked, not assumed)."""
+    dense, _ = resample_equidistant(sub, spacing_m)
+    h = arc_length(dense)[-1] / max(len(dense) - 1, 1)
+    sigma = SMOOTH_SIGMA_M
+    while sigma >= 2 * h:
+        sm = _gauss_smooth(dense, sigma / h)
+        if _distance_to_polyline(sm, sub).max() <= SMOOTH_TOL_M:
+            return sm
+        sigma /= 2
+    return dense
+
+
+def _ramp_speed(s: np.ndarray, L: float, V: float, a_max: float) -> np.ndarray:
+    """Speed (M,) at arc lengths s of a piece of length L flown rest to rest at cruise V."""
+    V = min(V, float(np.sqrt(2 * a_max * L / np.pi)))
+    Tr = np.pi * V / (2 * a_max)
+    tau = np.linspace(0.0, Tr, 257)
+    s_r = V / 2 * (tau - Tr / np.pi * np.sin(np.pi * tau / Tr))
+    v_r = V / 2 * (1 - np.cos(np.pi * tau / Tr))
+    return np.interp(np.minimum(s, L - s), s_r, v_r)  # v_r[-1] = V beyond the ramp
+
+
+def _cruise_speed(path: np.ndarray, v_top: float, a_max: float) -> float:
+    """Largest V ≤ v_top (in 2 % steps) with v(s)²·κ(s) ≤ LATERAL_SHARE·a_max along the piece.
+
+    v(s) is the rest-to-rest profile's own speed, so a tight bend near a piece end (where the
+    vehicle is slow anyway) does not slow the whole piece."""
+    kappa = turn_curvature(path)
+    if not kappa.max() > 0:
+        return v_top
+    s = arc_length(path)
+    L = float(s[-1])
+    lim = LATERAL_SHARE * a_max
+    V = v_top
+    for _ in range(400):
+        if float((_ramp_speed(s, L, V, a_max) ** 2 * kappa).max()) <= lim:
+            return V
+        V *= 0.98
+    return V
+
+
+def _flown_piece(sub: np.ndarray, v_top: float, a_max: float,
+                 rate_hz: float) -> tuple[np.ndarray, float]:
+    """(path (M, 3), cruise speed V) of one rest-to-rest piece.
+
+    V ≤ v_top and v²·κ ≤ LATERAL_SHARE·a_max everywhere, κ the discrete curvature (turn angle /
+    mean spacing, `timing.turn_curvature`) of the smoothed path at a spacing no coarser than one
+    stream step V/rate_hz, so that the streamed positions turn no faster than the bound (a
+    coarser spacing would let a whole vertex turn happen within one setpoint step)."""
+    spacing = DENSE_SPACING_M
+    for _ in range(4):
+        path = _piece_path(sub, spacing)
+        V = _cruise_speed(path, v_top, a_max)
+        step = V / rate_hz
+        if step >= spacing or spacing <= MIN_SPACING_M:
+            return path, V
+        spacing = max(step / 2, MIN_SPACING_M)
+    return path, V
+
+
+def _piece_timing(L: float, V: float, a_max: float) -> tuple[float, float, float, float, float]:
+    """(L, V, ramp time Tr, cruise time Tc, duration) of a rest-to-rest piece."""
+    Tr = np.pi * V / (2 * a_max)
+    if V * Tr > L:
+        V = float(np.sqrt(2 * a_max * L / np.pi))
+        Tr = np.pi * V / (2 * a_max)
+    Tc = (L - V * Tr) / V
+    return L, V, Tr, Tc, 2 * Tr + Tc
+
+
+def _split_at_kinks(pos: np.ndarray, seg_len: np.ndarray, a: int, b: int, v_top: float,
+                    a_max: float, rate_hz: float, depth: int) -> list[tuple]:
+    """[(a, b, path, V)] for the piece pos[a..b]: split (stop) at its sharpest bend when that is
+    faster than flying the whole piece at the speed the bend allows (a kink a corner detector
+    missed costs one short stop instead of a slow piece)."""
+    ids = a + np.flatnonzero(np.concatenate([[True], seg_len[a:b] > 0]))
+    path, V = _flown_piece(pos[ids], v_top, a_max, rate_hz)
+    whole = [(a, b, path, V)]
+    if depth <= 0 or v_top * KINK_SPLIT_SPEED_SHARE <= V or len(ids) < 5:
+        return whole
+    k = int(turn_curvature(path).argmax())
+    inner = ids[1:-1]
+    c = int(inner[np.linalg.norm(pos[inner] - path[k], axis=1).argmin()])
+    parts = (_split_at_kinks(pos, seg_len, a, c, v_top, a_max, rate_hz, depth - 1)
+             + _split_at_kinks(pos, seg_len, c, b, v_top, a_max, rate_hz, depth - 1))
+
+    def duration(ps: list[tuple]) -> float:
+        return sum(_piece_timing(float(arc_length(p)[-1]), v, a_max)[4] for _, _, p, v in ps)
+
+    return parts if duration(parts) < duration(whole) else whole
+
+
 def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_deg: float,
                   corner_window_m: float) -> tuple[np.ndarray, ...]:
     pos, light = traj.pos_enu_m, traj.light_on
@@ -96,24 +232,17 @@ def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_d
     u, _ = discrete_kinematics(traj.t_s, pos)
     speed = np.linalg.norm(u, axis=1)
     pieces = []  # (a, b, L, V, Tr, Tc, duration)
+    paths = []  # flown path of each piece (smoothed, dense), None for a hold
     for a, b in itertools.pairwise(cuts_i.tolist()):
         L = float(seg_len[a:b].sum())
         if L == 0:
             pieces.append((a, b, 0.0, 0.0, 0.0, 0.0, float(traj.t_s[b] - traj.t_s[a])))
+            paths.append(pos[a:a + 1])
             continue
-        sub = pos[a:b + 1][np.concatenate([[True], seg_len[a:b] > 0])]
-        s_sub = arc_length(sub)
-        _, dtan = _path_derivatives(sub, s_sub)
-        kappa = float(np.linalg.norm(dtan[1:-1], axis=1).max()) if len(sub) > 2 else 0.0
-        V = float(speed[a:b].max())
-        if kappa > 0:
-            V = min(V, float(np.sqrt(a_max / kappa)))
-        Tr = np.pi * V / (2 * a_max)
-        if V * Tr > L:
-            V = float(np.sqrt(2 * a_max * L / np.pi))
-            Tr = np.pi * V / (2 * a_max)
-        Tc = (L - V * Tr) / V
-        pieces.append((a, b, L, V, Tr, Tc, 2 * Tr + Tc))
+        for aa, bb, path, V in _split_at_kinks(pos, seg_len, a, b, float(speed[a:b].max()),
+                                               a_max, rate_hz, KINK_SPLIT_DEPTH):
+            paths.append(path)
+            pieces.append((aa, bb, *_piece_timing(float(arc_length(path)[-1]), V, a_max)))
     starts = np.concatenate([[0.0], np.cumsum([p[6] for p in pieces])])
     t = _grid(0.0, float(starts[-1]), rate_hz)
     j = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
@@ -138,11 +267,10 @@ def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_d
     s_loc = np.clip(s_loc, 0.0, L)
     # path geometry per piece, so that tangents and curvature never smear across a corner
     out_p, out_t, out_k = (np.zeros((len(t), 3)) for _ in range(3))
-    for jj, (a, b, Lj, *_rest) in enumerate(pieces):
+    for jj, ((_a, _b, Lj, *_rest), sub) in enumerate(zip(pieces, paths, strict=True)):
         sel = j == jj
         if not sel.any():
             continue
-        sub = pos[a:b + 1][np.concatenate([[True], seg_len[a:b] > 0])]
         if Lj == 0:
             out_p[sel] = sub[0]
             continue
