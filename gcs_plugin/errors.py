@@ -6,6 +6,7 @@
     ├── sim_harness.errors.SimError         simulated vehicles
     └── GcsError                            errors raised in gcs_plugin
         ├── LinkError                       a vehicle link step failed (vehicle, step)
+        │   ├── BatteryRefused              battery cannot cover the planned flight + reserve
         │   ├── LinkTimeout                 a step did not finish in time
         │   ├── MissionRejected             the vehicle refused a mission / geofence
         │   └── CommandDenied               the vehicle refused a command (arm, takeoff, ...)
@@ -53,6 +54,11 @@ class LinkError(GcsError):
         self.vehicle = vehicle
         self.step = step
         self.detail = detail
+
+
+class BatteryRefused(LinkError):
+    """Before arming: the vehicle's battery cannot cover the planned flight plus the reserve
+    (or reports nothing); the vehicle is not armed, the others fly."""
 
 
 class LinkTimeout(LinkError):

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs_plugin.errors import DronePaintError, LinkError
+from gcs_plugin.errors import BatteryRefused, DronePaintError, LinkError
 from gcs_plugin.execution import (
     Corridor,
     OffboardStreamer,
@@ -81,6 +81,11 @@ class FlyOptions:
     # SIH-like quadrotors (the sim leaves ~14 cm mean without it); set 0 for other airframes.
     drag_coeff: float = 1.0
     dropout_after_s: float = 3.0
+    # Battery margin before arming (`mission.safety.check_battery`): a vehicle whose reported
+    # charge cannot cover the planned flight plus the reserve is refused. endurance_s None = off.
+    endurance_s: float | None = 900.0
+    battery_reserve_frac: float = 0.25
+    battery_timeout_s: float = 10.0       # wait this long for the first battery report
 
 
 @dataclass
@@ -98,6 +103,7 @@ class _Vehicle:
     # the PX4 parameters the stroke flies with ({} = PX4's defaults), for the planned time
     stroke_params: dict[str, float] = field(default_factory=dict)
     schedule_s: float | None = None       # offboard: the streamed schedule's duration
+    battery: dict | None = None           # the pre-arm battery check (fly_summary.json)
 
     @property
     def ok(self) -> bool:
@@ -141,6 +147,11 @@ async def fly_swarm(
             v.path_enu_m = path_from_items(list(v.plan.items), v.origin, v.origin)
             v.recorder = FlightRecorder(v.link)
             rec_tasks.append(asyncio.create_task(v.recorder.run()))
+        if opts.endurance_s is not None:
+            names = [n for n, v in vs.items() if v.ok]
+            for name, res in (await swarm.each(lambda link: _check_battery(vs[link.name], opts),
+                                               names)).items():
+                _fail(vs[name], "battery check", res)
         if opts.mode == "mission":
             start_spread = await _fly_mission(swarm, vs, opts, on_update)
         else:
@@ -163,6 +174,49 @@ async def fly_swarm(
         tmp.write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
         tmp.replace(log_dir / "fly_summary.json")
     return summary
+
+
+async def _check_battery(v: _Vehicle, opts: FlyOptions) -> None:
+    """Before arming: the first battery report against the planned flight time (take-off,
+    transit, PX4's stroke time, landing / RTL: `mission.safety.flight_time_s`). Raises
+    BatteryRefused (the vehicle is left out, the others fly). A report without a charge
+    (voltage only) is recorded and let through; no report within the timeout refuses."""
+    from mission.config import SafetyLimits
+    from mission.errors import SafetyError
+    from mission.px4_tuning import px4_stroke_time_s
+    from mission.safety import check_battery, flight_time_s
+
+    link = v.link
+    try:
+        async with asyncio.timeout(opts.battery_timeout_s):
+            sample = await anext(aiter(link.batteries()))
+    except TimeoutError:
+        raise BatteryRefused(link.name, "battery check", f"no battery report within "
+                             f"{opts.battery_timeout_s:g} s") from None
+    timing = _stroke_timing(v)
+    painting_s = 0.0
+    if timing is not None:
+        wp, _, radius = timing
+        painting_s = px4_stroke_time_s(wp, None if opts.tune else {}, radius)
+    limits = SafetyLimits(endurance_s=opts.endurance_s,
+                          battery_reserve_frac=opts.battery_reserve_frac)
+    try:
+        phases = flight_time_s(v.plan.items, v.origin, painting_s, limits,
+                               v.plan.cruise_speed_m_s)
+    except SafetyError as exc:  # a virtual DronePaintError: re-raise as a real one
+        raise BatteryRefused(link.name, "battery check", str(exc)) from exc
+    v.battery = {"remaining_frac": sample.remaining_frac, "voltage_v": _r(sample.voltage_v),
+                 "required_s": _r(phases["total"]), "endurance_s": opts.endurance_s,
+                 "reserve_frac": opts.battery_reserve_frac}
+    if sample.remaining_frac is None:
+        v.battery["checked"] = False
+        return
+    try:
+        res = check_battery(v.plan.vehicle_id, phases, limits, sample.remaining_frac)
+    except SafetyError as exc:
+        v.battery.update(checked=True, ok=False, available_s=_r(exc.limit))
+        raise BatteryRefused(link.name, "battery check", str(exc)) from exc
+    v.battery.update(checked=True, ok=True, available_s=res["limit"])
 
 
 def _json_default(o):
@@ -382,6 +436,7 @@ def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
         entry["deviation_max_m"] = _r(dev.max_m) if dev else None
         entry["deviation_rmse_m"] = _r(dev.rmse_m) if dev else None
         entry["deviation_samples"] = dev.n_samples if dev else 0
+        entry["battery"] = v.battery
         entry["reconnects"] = tr.reconnects if tr else 0
         entry["events"] = list(tr.events) if tr else []
         out.append(entry)

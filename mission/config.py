@@ -57,6 +57,25 @@ class SafetyLimits:
     max_items: int = 10000
     max_distance_from_home_m: float = 500.0
     min_alt_rel_home_m: float = 1.0
+    # Battery margin (`mission.safety.check_battery`): the whole flight (take-off climb, transit,
+    # painting, landing / RTL) must fit in endurance_s * (charge - battery_reserve_frac).
+    # 900 s: a typical light-painting quad's hover time at full charge (conservative for an
+    # X500-class frame); 0.25 of full charge left at touchdown (PX4 warns at 0.15, BAT_LOW_THR).
+    endurance_s: float = 900.0
+    battery_reserve_frac: float = 0.25
+    # PX4 defaults the flight-time estimate uses: MPC_TKO_SPEED, MPC_LAND_SPEED, RTL_RETURN_ALT.
+    climb_speed_m_s: float = 1.5
+    descent_speed_m_s: float = 0.7
+    rtl_return_alt_m: float = 60.0
+
+    def __post_init__(self) -> None:
+        for name in ("endurance_s", "climb_speed_m_s", "descent_speed_m_s"):
+            v = getattr(self, name)
+            if not (v > 0 and v < float("inf")):
+                raise PlanError(f"SafetyLimits.{name} must be a positive finite number, got {v!r}")
+        if not 0.0 <= self.battery_reserve_frac < 1.0:
+            raise PlanError(f"SafetyLimits.battery_reserve_frac must be in [0, 1), got "
+                            f"{self.battery_reserve_frac!r}")
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from mission.drawing import validate_drawing
 from mission.errors import DrawingError, PlanError
 from mission.items import fence_items
 from mission.model import Drawing, GeoPoint, Stroke, Trajectory, VehicleMission
-from mission.px4_tuning import px4_params_for, speed_capped_legs
+from mission.px4_tuning import px4_params_for, px4_stroke_time_s, speed_capped_legs
 from mission.resample import drop_jitter, resample_equidistant
 from mission.safety import check_mission
 from mission.simplify import fit_item_budget
@@ -173,7 +173,9 @@ def plan_missions(trajs: Sequence[Trajectory], cfg: PlanConfig,
         vid = i + 1
         vm, wp, info = _mission(traj, cfg, home, vid)
         if check:
-            checks[f"vehicle_{vid}"] = check_mission(vm, cfg.origin, cfg.limits, cfg.geofence)
+            checks[f"vehicle_{vid}"] = check_mission(
+                vm, cfg.origin, cfg.limits, cfg.geofence,
+                painting_s=px4_stroke_time_s(wp, None, cfg.acceptance_radius_m))
         p = px4_params_for(wp)
         missions.append(vm)
         wps.append(wp)

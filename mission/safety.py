@@ -9,7 +9,10 @@ sample, the kinematics of `mission.timing.discrete_kinematics`) and on the missi
 - altitude: never below `limits.min_alt_rel_home_m` along the trajectory;
 - speed and acceleration limits;
 - item count ≤ `limits.max_items` (PX4 accepts 10000);
-- horizontal distance from home ≤ `limits.max_distance_from_home_m`.
+- horizontal distance from home ≤ `limits.max_distance_from_home_m`;
+- battery: the whole flight (`flight_time_s`: take-off climb, transit to the first waypoint,
+  painting, landing or RTL) ≤ `limits.endurance_s * (charge - limits.battery_reserve_frac)`
+  (`check_battery`; charge 1.0 at plan time, the vehicle's reported charge at fly time).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import numpy as np
 from mission.config import Geofence, SafetyLimits
 from mission.errors import SafetyError
 from mission.geo import geodetic_to_enu
-from mission.model import GeoPoint, VehicleMission
+from mission.model import GeoPoint, MissionItem, VehicleMission
 from mission.timing import discrete_kinematics
 
 _REL_TOL = 1e-6
@@ -37,8 +40,10 @@ def points_in_polygon(pts_xy: np.ndarray, poly_xy: np.ndarray) -> np.ndarray:
 
 
 def check_mission(vm: VehicleMission, origin: GeoPoint, limits: SafetyLimits,
-                  geofence: Geofence | None = None) -> dict:
-    """Run every check on one vehicle's mission; raise SafetyError or return {check: result}."""
+                  geofence: Geofence | None = None, painting_s: float | None = None) -> dict:
+    """Run every check on one vehicle's mission; raise SafetyError or return {check: result}.
+    `painting_s`: the painted part's time if known better than the trajectory's (e.g. PX4's
+    `px4_stroke_time_s`); the battery check takes the longer of the two."""
     vid = vm.vehicle_id
     traj = vm.trajectory
     t, pos = traj.t_s, traj.pos_enu_m
@@ -85,7 +90,108 @@ def check_mission(vm: VehicleMission, origin: GeoPoint, limits: SafetyLimits,
 
     if geofence is not None:
         out["geofence"] = _check_fence(vm, origin, geofence, t, pos, rel)
+    paint = max(traj.duration_s, painting_s or 0.0)
+    phases = flight_time_s(vm.items, vm.home, paint, limits, vm.cruise_speed_m_s)
+    out["battery"] = check_battery(vid, phases, limits)
     return out
+
+
+NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 20, 21, 22, 178
+_FRAME_GLOBAL_INT = 5
+
+
+def _item_rel_home(it: MissionItem, home: GeoPoint) -> np.ndarray:
+    """ENU metres of a positional item relative to home (lat/lon 0 → above home)."""
+    # relative frames: z above home
+    alt = float(it.z) if it.frame == _FRAME_GLOBAL_INT else home.alt_amsl_m + float(it.z)
+    if it.x == 0 and it.y == 0:
+        return np.array([0.0, 0.0, alt - home.alt_amsl_m])
+    return geodetic_to_enu(np.array([it.x / 1e7]), np.array([it.y / 1e7]), np.array([alt]),
+                           home)[0]
+
+
+def flight_time_s(items, home: GeoPoint, painting_s: float, limits: SafetyLimits,
+                  cruise_speed_m_s: float) -> dict:
+    """Estimated duration of each phase of a mission, seconds: {"takeoff", "transit",
+    "painting", "end", "total", "end_action"}.
+
+    takeoff: climb to NAV_TAKEOFF's altitude at `limits.climb_speed_m_s` (PX4 MPC_TKO_SPEED);
+    transit: straight from there to the first waypoint at the first commanded speed
+    (DO_CHANGE_SPEED before it, else `cruise_speed_m_s`); painting: given (first to last
+    waypoint); end: NAV_LAND = fly to its point at the last speed, descend at
+    `limits.descent_speed_m_s` (MPC_LAND_SPEED, the slowest PX4 descent: conservative);
+    RETURN_TO_LAUNCH = climb to `limits.rtl_return_alt_m` if below, return home, descend;
+    neither (hold) = 0 (the operator lands it: the reserve must cover that).
+    """
+    if not (cruise_speed_m_s > 0):
+        raise SafetyError(f"cruise speed must be > 0 m/s, got {cruise_speed_m_s!r}",
+                          check="battery")
+    speed = cruise_speed_m_s
+    first_speed = None
+    takeoff = transit = end = 0.0
+    end_action = "hold"
+    after_takeoff: np.ndarray | None = None
+    first_wp = last_wp = None
+    for it in items:
+        if it.mission_type != 0:
+            continue
+        if it.command == DO_CHANGE_SPEED and it.param2 > 0:
+            speed = float(it.param2)
+        elif it.command == NAV_TAKEOFF:
+            p = _item_rel_home(it, home)
+            up = max(float(p[2]), 0.0)
+            takeoff = up / limits.climb_speed_m_s
+            after_takeoff = np.array([0.0, 0.0, up])
+        elif it.command == NAV_WAYPOINT:
+            p = _item_rel_home(it, home)
+            if first_wp is None:
+                first_wp, first_speed = p, speed
+            last_wp = p
+        elif it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH) and last_wp is not None:
+            if it.command == NAV_LAND:
+                p = _item_rel_home(it, home)
+                if it.x == 0 and it.y == 0:  # land where it is
+                    p = last_wp.copy()
+                end = (float(np.linalg.norm(p[:2] - last_wp[:2])) / speed
+                       + max(float(last_wp[2]), 0.0) / limits.descent_speed_m_s)
+                end_action = "land"
+            else:
+                up = max(float(last_wp[2]), 0.0)
+                climb = max(limits.rtl_return_alt_m - up, 0.0) / limits.climb_speed_m_s
+                end = (climb + float(np.linalg.norm(last_wp[:2])) / speed
+                       + max(up, limits.rtl_return_alt_m) / limits.descent_speed_m_s)
+                end_action = "rtl"
+    if first_wp is not None and after_takeoff is not None:
+        transit = float(np.linalg.norm(first_wp - after_takeoff)) / (first_speed or speed)
+    total = takeoff + transit + float(painting_s) + end
+    return {"takeoff": round(takeoff, 3), "transit": round(transit, 3),
+            "painting": round(float(painting_s), 3), "end": round(end, 3),
+            "end_action": end_action, "total": total}
+
+
+def check_battery(vehicle_id: int | None, phases: dict, limits: SafetyLimits,
+                  charge_frac: float | None = None) -> dict:
+    """Raise SafetyError(check="battery") unless the flight (`flight_time_s(...)["total"]`) fits
+    in `limits.endurance_s * (charge - limits.battery_reserve_frac)`; charge None = full (1.0,
+    plan time). Returns the summary entry (value = flight seconds, limit = usable seconds)."""
+    charge = 1.0 if charge_frac is None else float(charge_frac)
+    if not 0.0 <= charge <= 1.0:
+        raise SafetyError(f"vehicle {vehicle_id}: battery charge {charge!r} is not a fraction "
+                          f"0..1", check="battery", vehicle_id=vehicle_id, value=charge)
+    need = float(phases["total"])
+    usable = limits.endurance_s * (charge - limits.battery_reserve_frac)
+    if need > usable:
+        raise SafetyError(
+            f"vehicle {vehicle_id}: battery margin too small: the flight takes {need:.0f} s "
+            f"(take-off {phases['takeoff']:.0f} s, transit {phases['transit']:.0f} s, painting "
+            f"{phases['painting']:.0f} s, {phases['end_action']} {phases['end']:.0f} s) but "
+            f"{charge:.0%} charge of a {limits.endurance_s:g} s battery keeping a "
+            f"{limits.battery_reserve_frac:.0%} reserve leaves {max(usable, 0.0):.0f} s",
+            check="battery", vehicle_id=vehicle_id, value=need, limit=usable)
+    return {"ok": True, "value": round(need, 3), "limit": round(usable, 3),
+            "charge_frac": charge, "reserve_frac": limits.battery_reserve_frac,
+            "endurance_s": limits.endurance_s,
+            "phases_s": {k: v for k, v in phases.items() if k != "total"}}
 
 
 def _check_fence(vm: VehicleMission, origin: GeoPoint, fence: Geofence, t: np.ndarray,

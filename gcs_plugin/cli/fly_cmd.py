@@ -75,6 +75,12 @@ def register(subparsers) -> None:
                    help="MAVSDK instances: one per vehicle up to 12 vehicles, else a pool of 8 "
                         "shared ones (auto, default); pooled links take the plans' ids in order "
                         "as system ids")
+    p.add_argument("--endurance-s", type=float, default=900.0, metavar="S",
+                   help="flight time of a full battery (default 900); before arming, a vehicle "
+                        "whose reported charge cannot cover the planned flight plus the reserve "
+                        "is refused (0: no battery check)")
+    p.add_argument("--battery-reserve", type=float, default=0.25, metavar="FRAC",
+                   help="fraction of a full battery left at touchdown (default 0.25)")
     p.set_defaults(func=run)
 
 
@@ -171,7 +177,9 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
                           policy=DropoutPolicy.parse(args.policy), corridor_m=args.corridor,
                           timeout_s=args.timeout, offboard_rate_hz=args.offboard_rate,
                           tune=not args.no_tune, start_lead_s=args.start_lead,
-                          drag_coeff=args.drag)
+                          drag_coeff=args.drag,
+                          endurance_s=args.endurance_s if args.endurance_s > 0 else None,
+                          battery_reserve_frac=args.battery_reserve)
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[state]}"), console=console) as progress:
             bars = {link.name: progress.add_task(f"vehicle {plan.vehicle_id} ({link.name})",
@@ -224,6 +232,12 @@ def run(args) -> int:
                          f"got {args.start_lead}")
     if not 0.0 <= args.drag <= 5.0:
         raise UsageError(f"--drag must be 0..5 per second, got {args.drag}")
+    if not (0.0 <= args.endurance_s < float("inf")):
+        raise UsageError(f"--endurance-s must be >= 0 s (0: no battery check), got "
+                         f"{args.endurance_s}")
+    if not 0.0 <= args.battery_reserve < 1.0:
+        raise UsageError(f"--battery-reserve must be a fraction in [0, 1), got "
+                         f"{args.battery_reserve}")
     if args.corridor <= 0:
         raise UsageError(f"--corridor must be > 0 m, got {args.corridor}")
     DropoutPolicy.parse(args.policy)

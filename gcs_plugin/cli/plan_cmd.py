@@ -15,6 +15,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from gcs_plugin.errors import UsageError
@@ -24,6 +25,7 @@ from mission.config import (
     FRAME_GLOBAL_RELATIVE_ALT_INT,
     LightConfig,
     PlanConfig,
+    SafetyLimits,
 )
 from mission.errors import PlanError
 from mission.files import plan_to_text, read_drawing, read_geofence, wpl_to_text
@@ -76,9 +78,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="canvas depth the hand distance maps onto (0: flat)")
     p.add_argument("--geofence", metavar="FILE",
                    help="geofence JSON ({polygon_latlon_deg, min/max_alt_rel_home_m}) or .plan")
+    add_battery_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR")
     add_swarm_arguments(p)
     p.set_defaults(func=run)
+
+
+def add_battery_arguments(p: argparse.ArgumentParser) -> None:
+    """Battery margin (`mission.safety.check_battery`), shared with `dronepaint fly`."""
+    p.add_argument("--endurance-s", type=float, default=900.0, metavar="S",
+                   help="flight time of a full battery, seconds (default 900: a typical "
+                        "light-painting quad; use your airframe's measured hover time)")
+    p.add_argument("--battery-reserve", type=float, default=0.25, metavar="FRAC",
+                   help="fraction of a full battery that must be left at touchdown "
+                        "(default 0.25)")
+
+
+def battery_limits(args: argparse.Namespace, limits: SafetyLimits | None = None) -> SafetyLimits:
+    """`limits` (default SafetyLimits()) with --endurance-s / --battery-reserve; bad values are
+    a UsageError naming the option."""
+    if not (0 < args.endurance_s < float("inf")):
+        raise UsageError(f"--endurance-s must be a positive number of seconds, got "
+                         f"{args.endurance_s}")
+    if not 0.0 <= args.battery_reserve < 1.0:
+        raise UsageError(f"--battery-reserve must be a fraction in [0, 1), got "
+                         f"{args.battery_reserve}")
+    return replace(limits or SafetyLimits(), endurance_s=args.endurance_s,
+                   battery_reserve_frac=args.battery_reserve)
 
 
 def add_swarm_arguments(p: argparse.ArgumentParser) -> None:
@@ -132,7 +158,7 @@ def config_from_args(args: argparse.Namespace) -> PlanConfig:
         light=LightConfig(servo=args.servo, pwm_on_us=args.pwm_on, pwm_off_us=args.pwm_off,
                           rgb_servos=_servos(args.rgb_servos)),
         transition_speed_m_s=args.transition_speed, pen_hold_s=args.pen_hold,
-        depth_span_m=args.depth_span, geofence=fence)
+        depth_span_m=args.depth_span, geofence=fence, limits=battery_limits(args))
 
 
 def _servos(text: str | None) -> tuple[int, int, int] | None:

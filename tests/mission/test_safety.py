@@ -31,7 +31,7 @@ def test_passing_plan_reports_every_check():
     cfg = PlanConfig(origin=ORIGIN, geofence=_fence_around(50.0, max_alt_rel_home_m=30))
     res = check_mission(_vm(timed(SQUARE_ENU), cfg), ORIGIN, cfg.limits, cfg.geofence)
     assert set(res) == {"item_count", "speed", "acceleration", "distance_from_home",
-                        "min_altitude", "geofence"}
+                        "min_altitude", "geofence", "battery"}
     assert all(v["ok"] for v in res.values())
 
 
