@@ -17,6 +17,8 @@ sample, the kinematics of `mission.timing.discrete_kinematics`) and on the missi
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from mission.config import Geofence, SafetyLimits
@@ -97,17 +99,22 @@ def check_mission(vm: VehicleMission, origin: GeoPoint, limits: SafetyLimits,
 
 
 NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 20, 21, 22, 178
+_POSITIONAL = (NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF)
 _FRAME_GLOBAL_INT = 5
 
 
-def _item_rel_home(it: MissionItem, home: GeoPoint) -> np.ndarray:
-    """ENU metres of a positional item relative to home (lat/lon 0 → above home)."""
-    # relative frames: z above home
-    alt = float(it.z) if it.frame == _FRAME_GLOBAL_INT else home.alt_amsl_m + float(it.z)
-    if it.x == 0 and it.y == 0:
-        return np.array([0.0, 0.0, alt - home.alt_amsl_m])
-    return geodetic_to_enu(np.array([it.x / 1e7]), np.array([it.y / 1e7]), np.array([alt]),
-                           home)[0]
+def _items_rel_home(items: Sequence[MissionItem], home: GeoPoint) -> np.ndarray:
+    """(N, 3) ENU metres of positional items relative to home, in one pymap3d call; lat/lon
+    0 (e.g. NAV_TAKEOFF / NAV_LAND "here") → straight above home."""
+    if not items:
+        return np.empty((0, 3))
+    z = np.array([float(it.z) for it in items])
+    amsl = np.array([it.frame == _FRAME_GLOBAL_INT for it in items])
+    alt = np.where(amsl, z, home.alt_amsl_m + z)  # relative frames: z above home
+    here = np.array([it.x == 0 and it.y == 0 for it in items])
+    lat = np.where(here, home.lat_deg, np.array([it.x / 1e7 for it in items]))
+    lon = np.where(here, home.lon_deg, np.array([it.y / 1e7 for it in items]))
+    return np.atleast_2d(geodetic_to_enu(lat, lon, alt, home))
 
 
 def flight_time_s(items, home: GeoPoint, painting_s: float, limits: SafetyLimits,
@@ -132,26 +139,26 @@ def flight_time_s(items, home: GeoPoint, painting_s: float, limits: SafetyLimits
     end_action = "hold"
     after_takeoff: np.ndarray | None = None
     first_wp = last_wp = None
+    items = [it for it in items if it.mission_type == 0]
+    positional = [it for it in items if it.command in _POSITIONAL]
+    rel = dict(zip((id(it) for it in positional), _items_rel_home(positional, home),
+                   strict=True))
     for it in items:
-        if it.mission_type != 0:
-            continue
         if it.command == DO_CHANGE_SPEED and it.param2 > 0:
             speed = float(it.param2)
         elif it.command == NAV_TAKEOFF:
-            p = _item_rel_home(it, home)
-            up = max(float(p[2]), 0.0)
+            up = max(float(rel[id(it)][2]), 0.0)
             takeoff = up / limits.climb_speed_m_s
             after_takeoff = np.array([0.0, 0.0, up])
         elif it.command == NAV_WAYPOINT:
-            p = _item_rel_home(it, home)
+            p = rel[id(it)]
             if first_wp is None:
                 first_wp, first_speed = p, speed
             last_wp = p
         elif it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH) and last_wp is not None:
             if it.command == NAV_LAND:
-                p = _item_rel_home(it, home)
-                if it.x == 0 and it.y == 0:  # land where it is
-                    p = last_wp.copy()
+                # lat/lon 0: land where it is
+                p = last_wp if (it.x == 0 and it.y == 0) else rel[id(it)]
                 end = (float(np.linalg.norm(p[:2] - last_wp[:2])) / speed
                        + max(float(last_wp[2]), 0.0) / limits.descent_speed_m_s)
                 end_action = "land"
