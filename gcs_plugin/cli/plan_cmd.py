@@ -239,6 +239,10 @@ def run(args: argparse.Namespace) -> int:
     for v in result.summary["vehicles"]:
         print(f"vehicle {v['id']}: {v['items']} items, {v['length_m']:.2f} m, "
               f"{v['duration_s']:.1f} s -> {args.out}/vehicle_{v['id']}.plan")
+        bat = result.summary["checks"].get(f"vehicle_{v['id']}", {}).get("battery")
+        if bat:
+            print(f"  battery: flight {bat['value']:.0f} s of {bat['limit']:.0f} s usable "
+                  f"({bat['endurance_s']:g} s endurance, {bat['reserve_frac']:.0%} reserve)")
     if "min_separation_m" in result.summary:
         s = result.summary
         print(f"swarm: minimum separation {s['min_separation_m']} m (limit "

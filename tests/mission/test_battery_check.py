@@ -120,6 +120,7 @@ def test_plan_cli_battery_options(tmp_path, capsys):
                  "--endurance-s", "600", "--battery-reserve", "0.3"]) == 0
     bat = json.loads((out / "summary.json").read_text())["checks"]["vehicle_1"]["battery"]
     assert (bat["endurance_s"], bat["reserve_frac"], bat["limit"]) == (600.0, 0.3, 420.0)
+    assert f"battery: flight {bat['value']:.0f} s of 420 s usable" in capsys.readouterr().out
     out2 = tmp_path / "q"
     assert main(["plan", str(drawing), "--origin", origin, "--out", str(out2),
                  "--endurance-s", "20"]) == 2
