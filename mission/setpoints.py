@@ -9,7 +9,17 @@ velocity and acceleration feed-forward from a schedule it can actually fly. Two 
   centripetal acceleration V²·κ stays within `max_acc_m_s2`) with raised-cosine ramps:
   v(t) = V/2·(1 − cos(π t / T)), T = π V / (2 a_max), so the along-path acceleration peaks at
   exactly a_max and is continuous (zero at both ends of a ramp). A piece too short to reach V
-  gets V = sqrt(2 a_max L / π). (This is the profile of the measured 4.9/18 cm PX4 flight:
+  gets V = sqrt(2 a_max L / π). Feasible by construction on hand-drawn paths too: each piece
+  is resampled every 5 mm (finer when one stream step V/rate is shorter) and Gaussian-smoothed
+  (σ 3 cm, halved until every point is within SMOOTH_TOL_M = 1 cm of the original polyline;
+  ends pinned, straight lines stay exact), so centimetre kinks from depth/tremor jitter no
+  longer make the streamed direction jump; V is the largest ≤ the top speed with v(s)²·κ(s) ≤
+  a_max and |a_tan + a_centripetal| ≤ 1.2·a_max along the ramp profile's own v(s), κ the
+  discrete turn curvature (turn angle / mean spacing) of that path; a piece that a missed
+  kink would slow below 70 % of its top speed is split (stopped) at its sharpest bend when
+  that is faster. The streamed positions' finite-difference acceleration stays ≤ 1.5·a_max
+  (tests/mission/test_setpoints_feasible.py; measured ≤ 1.09·a_max on the example drawing,
+  was 5.7·a_max). (This is the profile of the measured 4.9/18 cm PX4 flight:
   a 6 m side at 1 m/s with a_max 2 m/s² takes 6 + π/4 s.)
 - ``"curvature"``: the trajectory's own time law (curvature-limited, no stops at corners),
   resampled at the stream rate; velocity and acceleration by central differences.
@@ -37,7 +47,7 @@ import numpy as np
 from mission.errors import PlanError
 from mission.model import Trajectory
 from mission.resample import arc_length, resample_equidistant
-from mission.timing import LATERAL_SHARE, discrete_kinematics, turn_curvature
+from mission.timing import discrete_kinematics, turn_curvature
 from mission.waypoints import corner_indices
 
 PROFILES = ("rest_to_rest", "curvature")
@@ -47,6 +57,9 @@ MIN_SPACING_M = 0.0005
 #: Gaussian smoothing scale for sub-resolution kinks, and the bound on the deviation it may add
 SMOOTH_SIGMA_M = 0.03
 SMOOTH_TOL_M = 0.01
+#: bound on |tangential + centripetal| acceleration during a ramp, × max_acc_m_s2 (the
+#: centripetal part alone stays ≤ max_acc_m_s2 everywhere)
+RAMP_ACC_SHARE = 1.2
 #: a piece slower than this share of its top speed is tried split at its sharpest bend
 KINK_SPLIT_SPEED_SHARE = 0.7
 KINK_SPLIT_DEPTH = 6
@@ -136,18 +149,23 @@ def _piece_path(sub: np.ndarray, spacing_m: float) -> np.ndarray:
     return dense
 
 
-def _ramp_speed(s: np.ndarray, L: float, V: float, a_max: float) -> np.ndarray:
-    """Speed (M,) at arc lengths s of a piece of length L flown rest to rest at cruise V."""
+def _ramp_kinematics(s: np.ndarray, L: float, V: float,
+                     a_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Speed and |along-path acceleration| (M,) at arc lengths s of a piece of length L flown
+    rest to rest at cruise V (raised-cosine ramps, see module doc)."""
     V = min(V, float(np.sqrt(2 * a_max * L / np.pi)))
     Tr = np.pi * V / (2 * a_max)
     tau = np.linspace(0.0, Tr, 257)
     s_r = V / 2 * (tau - Tr / np.pi * np.sin(np.pi * tau / Tr))
     v_r = V / 2 * (1 - np.cos(np.pi * tau / Tr))
-    return np.interp(np.minimum(s, L - s), s_r, v_r)  # v_r[-1] = V beyond the ramp
+    a_r = a_max * np.sin(np.pi * tau / Tr)
+    d = np.minimum(s, L - s)
+    return np.interp(d, s_r, v_r), np.interp(d, s_r, a_r, right=0.0)
 
 
 def _cruise_speed(path: np.ndarray, v_top: float, a_max: float) -> float:
-    """Largest V ≤ v_top (in 2 % steps) with v(s)²·κ(s) ≤ LATERAL_SHARE·a_max along the piece.
+    """Largest V ≤ v_top (in 2 % steps) such that along the piece the centripetal acceleration
+    v(s)²·κ(s) ≤ a_max and, combined with the along-path one, ≤ RAMP_ACC_SHARE·a_max.
 
     v(s) is the rest-to-rest profile's own speed, so a tight bend near a piece end (where the
     vehicle is slow anyway) does not slow the whole piece."""
@@ -156,10 +174,11 @@ def _cruise_speed(path: np.ndarray, v_top: float, a_max: float) -> float:
         return v_top
     s = arc_length(path)
     L = float(s[-1])
-    lim = LATERAL_SHARE * a_max
     V = v_top
     for _ in range(400):
-        if float((_ramp_speed(s, L, V, a_max) ** 2 * kappa).max()) <= lim:
+        v, at = _ramp_kinematics(s, L, V, a_max)
+        an = v * v * kappa
+        if an.max() <= a_max and float(np.hypot(an, at).max()) <= RAMP_ACC_SHARE * a_max:
             return V
         V *= 0.98
     return V
@@ -169,10 +188,10 @@ def _flown_piece(sub: np.ndarray, v_top: float, a_max: float,
                  rate_hz: float) -> tuple[np.ndarray, float]:
     """(path (M, 3), cruise speed V) of one rest-to-rest piece.
 
-    V ≤ v_top and v²·κ ≤ LATERAL_SHARE·a_max everywhere, κ the discrete curvature (turn angle /
-    mean spacing, `timing.turn_curvature`) of the smoothed path at a spacing no coarser than one
-    stream step V/rate_hz, so that the streamed positions turn no faster than the bound (a
-    coarser spacing would let a whole vertex turn happen within one setpoint step)."""
+    V ≤ v_top and the accelerations bounded as in `_cruise_speed`, κ the discrete curvature
+    (turn angle / mean spacing, `timing.turn_curvature`) of the smoothed path at a spacing no
+    coarser than one stream step V/rate_hz, so that the streamed positions turn no faster than
+    the bound (a coarser spacing would let a whole vertex turn happen within one setpoint step)."""
     spacing = DENSE_SPACING_M
     for _ in range(4):
         path = _piece_path(sub, spacing)
