@@ -20,6 +20,7 @@ import os
 import statistics
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -31,7 +32,7 @@ import pymap3d
 from filterpy.gh import GHFilter
 
 from mission.canvas import canvas_to_enu, pixels_to_canvas
-from mission.config import PlanConfig
+from mission.config import PlanConfig, SafetyLimits
 from mission.drawing import validate_drawing
 from mission.files import plan_to_text, wpl_to_text
 from mission.geo import enu_to_geodetic
@@ -109,8 +110,12 @@ def main() -> int:
     args = ap.parse_args()
     rng = np.random.default_rng(7)
     stroke = make_stroke(rng)
-    configs = {"default (6 m canvas)": PlanConfig(origin=ORIGIN),
-               "stress (20 m canvas)": PlanConfig(origin=ORIGIN, canvas_width_m=20.0)}
+    # A 10,000-point stroke (5.5 min of drawing at 30 FPS) flies longer than one default
+    # battery: give the benchmark a long endurance so the battery check passes and is timed.
+    limits = replace(SafetyLimits(), endurance_s=7200.0)
+    configs = {"default (6 m canvas)": PlanConfig(origin=ORIGIN, limits=limits),
+               "stress (20 m canvas)": PlanConfig(origin=ORIGIN, canvas_width_m=20.0,
+                                                  limits=limits)}
     results = {}
     for label, cfg in configs.items():
         runs = [run_once(stroke, cfg) for _ in range(args.repeat)]
