@@ -473,16 +473,8 @@ class SwarmExecutor:
         return not errors
 
     async def _all_with(self, step: str, fn, args: dict) -> dict[str, str]:
-        res = await asyncio.gather(*(asyncio.wait_for(fn(link, args[link.name]),
-                                                      self.cfg.step_timeout_s)
-                                     for link in self.links), return_exceptions=True)
-        errors = {}
-        for link, r in zip(self.links, res, strict=True):
-            if isinstance(r, BaseException):
-                if not isinstance(r, Exception):
-                    raise r
-                errors[link.name] = f"{step}: {r}"
-        return errors
+        """`_all` with a per-link argument: `fn(link, args[link.name])`."""
+        return await self._all(step, lambda link: fn(link, args[link.name]))
 
     def _position(self, link: VehicleLink) -> np.ndarray:
         rows = self.recorders[link.name].rows

@@ -20,6 +20,7 @@ import re
 import sys
 from pathlib import Path
 
+from gcs_plugin.cli.indoor_args import add_indoor_arguments
 from gcs_plugin.errors import DRONEPAINT_ERRORS, UsageError
 from gcs_plugin.swarm import DropoutPolicy
 
@@ -39,17 +40,9 @@ def register(subparsers) -> None:
     g.add_argument("--crazyflie", metavar="URI[,URI...]",
                    help="fly Crazyflies instead (radio://0/80/2M/E7E7E7E7E7, udp://HOST:PORT); "
                         "see gcs_plugin.crazyflie_fly")
-    p.add_argument("--mocap", metavar="SPEC",
-                   help="Crazyflie: motion capture vicon:HOST | qualisys:HOST | optitrack:HOST | "
-                        "vrpn:HOST | mock[:BODIES]; a lost body lands its drone")
-    p.add_argument("--mocap-bodies", metavar="NAME[,NAME...]",
-                   help="Crazyflie: rigid-body name per URI (default cf1,cf2,...)")
-    p.add_argument("--mocap-lost", choices=("land", "hold", "emergency_stop", "none"),
-                   default="land", help="Crazyflie: what a drone does when its body is lost")
+    add_indoor_arguments(p)
     p.add_argument("--cf-broadcast", metavar="URI",
                    help="Crazyflie: broadcast URI for the synchronized start (simulator: udp://)")
-    p.add_argument("--box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
-                   help="Crazyflie: indoor flight box in metres (default -2,-2,0,2,2,2.5)")
     p.add_argument("--no-land", action="store_true", help="Crazyflie: hover at the end")
     p.add_argument("--mode", choices=("mission", "offboard"), default="mission",
                    help="mission (default; survives link loss) or offboard (most precise)")

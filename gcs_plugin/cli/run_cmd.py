@@ -29,6 +29,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+from gcs_plugin.cli.indoor_args import add_indoor_arguments
 from gcs_plugin.errors import UsageError
 
 
@@ -48,15 +49,7 @@ def register(subparsers) -> None:
     veh.add_argument("--crazyflie", metavar="URI[,URI...]",
                      help="Crazyflies indoors: radio://0/80/2M/E7E7E7E7E7 or udp://HOST:PORT "
                           "(dronepaint sim --crazyflies N)")
-    p.add_argument("--mocap", metavar="SPEC",
-                   help="Crazyflie: motion capture vicon:HOST | qualisys:HOST | optitrack:HOST "
-                        "| vrpn:HOST | mock[:BODIES]")
-    p.add_argument("--mocap-bodies", metavar="NAME[,NAME...]",
-                   help="Crazyflie: rigid-body name per URI (default cf1,cf2,...)")
-    p.add_argument("--mocap-lost", choices=("land", "hold", "emergency_stop", "none"),
-                   default="land", help="Crazyflie: what a drone does when its body is lost")
-    p.add_argument("--box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
-                   help="Crazyflie: indoor flight box in metres (default -2,-2,0,2,2,2.5)")
+    add_indoor_arguments(p)
     p.add_argument("--console-port", type=int, default=8765, metavar="P",
                    help="web console port (default 8765; 0: no console)")
     p.add_argument("--console-host", default="127.0.0.1", metavar="HOST",
