@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import pymap3d
 from mavsdk.component_type import ComponentType
+from mavsdk.exceptions import MavsdkError
 from mavsdk.mavsdk import Configuration, Mavsdk
 from mavsdk.plugins.action import Action, ActionResult
 from mavsdk.plugins.mission_raw import MissionItem as RawItem
@@ -265,7 +266,9 @@ class PX4Link:
                     raise LinkError(self.name, "connect", "a shared MavsdkHost needs system_id")
                 mavsdk = self._host.mavsdk
             self._connection = mavsdk.add_any_connection_with_handle(self.url)
-        except ConnectionError as exc:
+        except (ConnectionError, MavsdkError) as exc:
+            # MAVSDK raises its own ConnectionError (a MavsdkError, not the builtin), e.g.
+            # BIND_ERROR when the UDP port is taken
             raise LinkError(self.name, "connect", f"{self.url}: {exc}") from exc
         try:
             if self._host is None:

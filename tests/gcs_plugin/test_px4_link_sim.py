@@ -102,3 +102,18 @@ async def test_params_get_set_and_restore():
         assert ap.params.get("NAV_MC_ALT_RAD") == pytest.approx(prev["NAV_MC_ALT_RAD"])
         with pytest.raises(LinkError, match="get_param NO_SUCH_PARAM"):
             await link.get_param("NO_SUCH_PARAM", timeout_s=5.0)
+
+
+@async_test
+async def test_port_already_taken_is_a_link_error_naming_the_url():
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        link = PX4Link(f"udpin://127.0.0.1:{port}", system_id=3)
+        try:
+            with pytest.raises(LinkError, match=rf"px4:3: connect failed: .*{port}"):
+                await link.connect(1.0)
+        finally:
+            await link.close()
