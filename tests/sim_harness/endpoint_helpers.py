@@ -8,6 +8,7 @@ cannot pass because the vehicle and one client library share a bug. Run its call
 
 from __future__ import annotations
 
+import asyncio
 import os
 import threading
 import time
@@ -169,3 +170,19 @@ class MavutilGcs:
             raise TimeoutError(f"download stalled at {len(got)}/{count}")
         mav.mission_ack_send(self.target, 1, M.MAV_MISSION_ACCEPTED, mission_type)
         return got
+
+
+async def first_matching(agen, pred=lambda _v: True, timeout_s: float = 30.0):
+    """The first value of the async generator `agen` for which `pred` holds (None if it ends),
+    within `timeout_s`; the generator is always closed (its MAVSDK stream cancelled)."""
+
+    async def scan():
+        async for value in agen:
+            if pred(value):
+                return value
+        return None
+
+    try:
+        return await asyncio.wait_for(scan(), timeout_s)
+    finally:
+        await agen.aclose()

@@ -27,6 +27,7 @@ from sim_harness.fleet import Fleet
 from sim_harness.flight_log import read_flight_log
 from sim_harness.geodesy import geodetic2ned
 from tests.conftest import free_udp_ports
+from tests.sim_harness.endpoint_helpers import first_matching
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -35,19 +36,6 @@ ALT_M = 8.0
 # Largest allowed distance of the logged path (in mission mode) from the planned polyline:
 # the vertical climb over home to the first waypoint's altitude, then waypoint to waypoint.
 TOLERANCE_M = 1.0  # measured: 0.40 m (2 m/s, fly-through, acceptance radius 0.5 m)
-
-
-async def _first(agen, pred=lambda _v: True, timeout_s: float = 30.0):
-    async def scan():
-        async for value in agen:
-            if pred(value):
-                return value
-        return None
-
-    try:
-        return await asyncio.wait_for(scan(), timeout_s)
-    finally:
-        await agen.aclose()
 
 
 def _square(home_lat: float, home_lon: float) -> list[tuple[float, float]]:
@@ -80,8 +68,8 @@ async def _flight(tmp_path: Path) -> None:
         assert system is not None
         assert await system.get_system_id() == 1
         tel = TelemetryAsync(system)
-        assert await _first(tel.subscribe_health_all_ok(), bool, 20.0)
-        home = await _first(tel.subscribe_home(), timeout_s=10.0)
+        assert await first_matching(tel.subscribe_health_all_ok(), bool, 20.0)
+        home = await first_matching(tel.subscribe_home(), timeout_s=10.0)
         assert home.latitude_deg == pytest.approx(ap.home[0], abs=1e-7)
         assert home.absolute_altitude_m == pytest.approx(ap.home[2], abs=0.01)
 
@@ -125,15 +113,15 @@ async def _flight(tmp_path: Path) -> None:
         await action.set_return_to_launch_altitude(12.0)  # param RTL_RETURN_ALT (default 60)
         assert ap.params.get("RTL_RETURN_ALT") == pytest.approx(12.0)
         await action.arm()
-        assert await _first(tel.subscribe_armed(), bool, 10.0)
+        assert await first_matching(tel.subscribe_armed(), bool, 10.0)
         await mission.start_mission()
-        progress = await _first(mission.subscribe_mission_progress(),
+        progress = await first_matching(mission.subscribe_mission_progress(),
                                 lambda p: p.total > 0 and p.current == p.total, 60.0)
         assert progress is not None
         assert await mission.is_mission_finished()
         await action.return_to_launch()
-        assert await _first(tel.subscribe_in_air(), lambda v: not v, 60.0) is not None
-        assert await _first(tel.subscribe_armed(), lambda v: not v, 30.0) is not None
+        assert await first_matching(tel.subscribe_in_air(), lambda v: not v, 60.0) is not None
+        assert await first_matching(tel.subscribe_armed(), lambda v: not v, 30.0) is not None
     mavsdk.destroy()
 
     rows = read_flight_log(tmp_path / "vehicle_1.csv")

@@ -18,21 +18,9 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from sim_harness.fleet import Fleet
 from sim_harness.geodesy import ned2geodetic
 from tests.conftest import free_udp_ports
+from tests.sim_harness.endpoint_helpers import first_matching
 
 pytestmark = pytest.mark.timeout(120)
-
-
-async def _first(agen, pred=lambda _v: True, timeout_s: float = 30.0):
-    async def scan():
-        async for value in agen:
-            if pred(value):
-                return value
-        return None
-
-    try:
-        return await asyncio.wait_for(scan(), timeout_s)
-    finally:
-        await agen.aclose()
 
 
 async def _connect(port: int):
@@ -46,24 +34,24 @@ async def _connect(port: int):
 async def _fly(fleet: Fleet, index: int, system) -> None:
     ap = fleet.vehicles[index].autopilot
     tel, action = TelemetryAsync(system), ActionAsync(system)
-    assert await _first(tel.subscribe_health_all_ok(), bool, 20.0)
+    assert await first_matching(tel.subscribe_health_all_ok(), bool, 20.0)
     await action.set_takeoff_altitude(5.0)
     await action.arm()
     await action.takeoff()
-    assert await _first(tel.subscribe_flight_mode(), lambda m: m == FlightMode.TAKEOFF, 10)
-    assert await _first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 4.5, 30)
+    assert await first_matching(tel.subscribe_flight_mode(), lambda m: m == FlightMode.TAKEOFF, 10)
+    assert await first_matching(tel.subscribe_position(), lambda p: p.relative_altitude_m > 4.5, 30)
     # goto 8 m east of home, 7 m above home (AMSL altitude)
     lat, lon, alt = ned2geodetic(0.0, 8.0, -7.0, *ap.home)
     await action.goto_location(lat, lon, alt, float("nan"))
-    pos = await _first(tel.subscribe_position(),
+    pos = await first_matching(tel.subscribe_position(),
                        lambda p: abs(p.longitude_deg - lon) < 2e-6
                        and abs(p.absolute_altitude_m - alt) < 0.3, 40)
     assert pos is not None
     await action.hold()
-    assert await _first(tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 10)
+    assert await first_matching(tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 10)
     await action.land()
-    assert await _first(tel.subscribe_flight_mode(), lambda m: m == FlightMode.LAND, 10)
-    assert await _first(tel.subscribe_armed(), lambda a: not a, 60) is not None
+    assert await first_matching(tel.subscribe_flight_mode(), lambda m: m == FlightMode.LAND, 10)
+    assert await first_matching(tel.subscribe_armed(), lambda a: not a, 60) is not None
     assert ap.alt_rel_home_m < 0.2
 
 
@@ -111,9 +99,9 @@ def test_two_vehicles_take_off_goto_hold_land() -> None:
                 assert origin.latitude_deg == pytest.approx(fleet.homes[0][0], abs=1e-7)
                 assert origin.altitude_m == pytest.approx(fleet.homes[0][2], abs=0.01)
                 await tel.set_rate_attitude_quaternion(20.0)
-                q = await _first(tel.subscribe_attitude_quaternion(), timeout_s=10)
+                q = await first_matching(tel.subscribe_attitude_quaternion(), timeout_s=10)
                 assert q.w ** 2 + q.x ** 2 + q.y ** 2 + q.z ** 2 == pytest.approx(1.0, abs=1e-5)
-                epoch_us = await _first(tel.subscribe_unix_epoch_time(), timeout_s=10)
+                epoch_us = await first_matching(tel.subscribe_unix_epoch_time(), timeout_s=10)
                 assert abs(epoch_us / 1e6 - time.time()) < 3600  # GPS-like, not boot time
                 await _fence_and_rally(fleet, s2)
                 await asyncio.gather(_fly(fleet, 0, s1), _fly(fleet, 1, s2))
