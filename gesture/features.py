@@ -5,16 +5,25 @@ on both axes; use `HandLandmarks.landmarks_px`), image axes (u right, v down); z
 2-D-only data. Normalization, in order:
 
 1. translation: the wrist is the origin;
-2. in-plane rotation: the palm axis (wrist -> mean of the four finger MCPs) points up;
-3. scale: divided by the palm size (mean 2-D length of wrist-MCP and index-pinky MCP segments);
+2. in-plane rotation: the palm's reference direction points up: the palm axis (wrist -> mean of
+   the four finger MCPs) plus the normal of the knuckle line (index MCP -> pinky MCP) turned to
+   the fingers' side and scaled by PALM_LENGTH_PER_WIDTH;
+3. scale: divided by the palm size, the larger of the mean wrist-MCP length and
+   PALM_LENGTH_PER_WIDTH x the knuckle-line width;
 4. chirality: mirrored (x -> -x) so that the index MCP is left of the pinky MCP.
+
+Steps 2 and 3 are built to survive foreshortening: a hand tipped toward or away from the camera
+(pointing down, or at the lens) shortens its palm axis but not its knuckle line, a hand turned
+edge-on the other way round, and whichever is less foreshortened sets the scale and (mostly) the
+direction. With the palm axis alone (v2) such hands came out scaled up 2-3x with an unstable
+rotation; v3 gained 0.5 points on Kazuhito's blocked cross-validation.
 
 Step 4 is geometric, not from the tracker's handedness label: two of the three training sets carry
 no handedness, labels are swapped for unmirrored images, and in a 2-D projection a right hand seen
 from the back *is* a left hand seen from the front, so a label could not decide it anyway. None of
 the 8 gestures depends on which side of the hand faces the camera.
 
-Features (FEATURE_VERSION "v2", FEATURE_DIM 312): normalized x, y (42); normalized z (21, zero if
+Features (FEATURE_VERSION "v3", FEATURE_DIM 312): normalized x, y (42); normalized z (21, zero if
 unknown); all 210 pairwise 2-D distances; 15 finger-joint bend cosines in 2-D; the same 15 in 3-D
 (zero if unknown); a has-z flag; and 8 *orientation* features — the image-frame unit directions
 (after the chirality mirror, before the rotation) of the palm axis, the thumb (2 -> 4), the index
@@ -30,7 +39,10 @@ import numpy as np
 from gesture.errors import LandmarkError
 from gesture.hand import HandLandmarks
 
-FEATURE_VERSION = "v2"
+FEATURE_VERSION = "v3"
+# median wrist-MCP length / knuckle-line width of frontal hands (1.33 in hagrid512, 1.39 in
+# hagrid_landmarks_train, 1.23 in the webcam rows)
+PALM_LENGTH_PER_WIDTH = 1.33
 _MCPS = np.array([5, 9, 13, 17])
 _CHAINS = [(0, 1, 2, 3, 4), (0, 5, 6, 7, 8), (0, 9, 10, 11, 12), (0, 13, 14, 15, 16),
            (0, 17, 18, 19, 20)]
@@ -43,7 +55,7 @@ _EPS = 1e-9
 
 
 def canonical_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalized (N, 21, 3) points (y up, palm axis up, palm size 1, canonical chirality), the
+    """Normalized (N, 21, 3) points (y up, palm reference up, palm size 1, canonical chirality), the
     (N,) boolean has-z mask and the (N, 8) image-frame orientation features (see module).
     Accepts (21, 2|3) or (N, 21, 2|3)."""
     p = np.asarray(points, dtype=np.float64)
@@ -62,14 +74,17 @@ def canonical_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     p[~has_z, :, 2] = 0.0
     axis = p[:, _MCPS, :2].mean(axis=1)
     p0 = p[..., :2].copy()
-    ang = np.arctan2(axis[:, 0], axis[:, 1])  # rotate so that axis -> +y
+    knuckles = p[:, 17, :2] - p[:, 5, :2]
+    normal = np.stack([-knuckles[:, 1], knuckles[:, 0]], axis=1)  # |normal| = knuckle width
+    normal *= np.where(np.sum(normal * axis, axis=1) < 0, -1.0, 1.0)[:, None]
+    ref = axis + PALM_LENGTH_PER_WIDTH * normal
+    ang = np.arctan2(ref[:, 0], ref[:, 1])  # rotate so that ref -> +y
     c, s = np.cos(ang), np.sin(ang)
     x = c[:, None] * p[..., 0] - s[:, None] * p[..., 1]
     y = s[:, None] * p[..., 0] + c[:, None] * p[..., 1]
     p = np.stack([x, y, p[..., 2]], axis=2)
-    segs = np.concatenate([np.linalg.norm(p[:, _MCPS, :2], axis=2),
-                           np.linalg.norm(p[:, 5, :2] - p[:, 17, :2], axis=1)[:, None]], axis=1)
-    size = segs.mean(axis=1)
+    length = np.linalg.norm(p[:, _MCPS, :2], axis=2).mean(axis=1)
+    size = np.maximum(length, PALM_LENGTH_PER_WIDTH * np.linalg.norm(knuckles, axis=1))
     if np.any(size < _EPS):
         bad = np.flatnonzero(size < _EPS)
         raise LandmarkError(f"degenerate hand (palm size 0) in row(s) {bad[:10].tolist()}")

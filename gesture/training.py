@@ -6,7 +6,14 @@ Validation split (by person where the data allows it):
 - hagrid_landmarks_train: no person ids in the file, so a stratified random 15 % (NOT
   person-disjoint: said so in the metrics);
 - kazuhito_format_keypoints: per (author, label) the last 20 % of the rows in file order — the
-  recordings are sequential, so this is a later, contiguous stretch of each recording session.
+  recordings are sequential, so this is a later, contiguous stretch of each recording session
+  (the hardest one: Kazuhito's rotated, downward and camera-aimed hands cluster there).
+
+`blocked_cross_validation` scores *every* webcam row instead (`--report-cv`): k contiguous blocks
+per (author, label) recording, each held out once with a 15-row buffer on both sides, so no
+model sees the frames next to the ones it is scored on. Rows whose label contradicts their
+finger geometry (`gesture.label_audit`, 45 of 10,317) are left out of training
+(`drop_disputed`), and every metric is also given on the undisputed rows.
 
 Augmentation (fresh each epoch, on the points before features): small out-of-plane 3-D rotation
 (rows with z); in-plane rotation by any angle, except at most `small_rot_deg` for thumbs up and
@@ -16,11 +23,12 @@ Out-of-plane tilt (up to `tilt_deg`) followed by dropping z (`drop_z_p`) turns t
 rows into 2-D views from other angles, like the webcam rows; optional `foreshorten_deg` squashes
 2-D rows along a random direction (the affine stand-in for tilting a flat hand; measured neutral,
 off by default). The loss weights every (source, label) cell equally so that no source's largest
-class dominates. Thumbs up is the take-off command, so its upside-down copies (turned by
+class dominates, the webcam cells `webcam_weight` times (3) more: they are the operator's view.
+Thumbs up is the take-off command, so its upside-down copies (turned by
 180 +- `inverted_range_deg`) are added as `none` (a thumbs down): without them any odd hand
 (fists, pointers seen edge-on, hands pointing down) was readily called a thumbs up. The loss uses
-label smoothing (the shared data has real annotation noise: runs of frames
-recorded under one label while the hand was changing pose). Temperature scaling is fitted on the
+label smoothing (the shared data has real annotation noise: runs of frames recorded under one
+label while the hand was changing pose). Temperature scaling is fitted on the
 validation split (min NLL), so smoothing does not leave the confidences too low.
 
 `leave_one_out` is the honest check for new people: one training per webcam author (and one
@@ -40,6 +48,9 @@ from torch import nn
 from gesture.classifier import GestureClassifier, GestureNet
 from gesture.datasets import CLASSES, LandmarkSet
 from gesture.features import features_from_points
+from gesture.label_audit import disputed_rows
+
+WEBCAM_FILE = "kazuhito_format_keypoints.csv"
 
 
 @dataclass(frozen=True)
@@ -65,6 +76,8 @@ class TrainConfig:
     foreshorten_deg: float = 0.0     # 2-D rows: affine stand-in for an out-of-plane tilt
     inverted_negatives: tuple[str, ...] = ("thumbs up",)  # upside-down copies are `none`
     inverted_range_deg: float = 60.0          # ... turned by 180 +- this
+    webcam_weight: float = 3.0       # loss weight of the webcam file's rows relative to HaGRID's
+    drop_disputed: bool = True       # leave out rows whose label contradicts their fingers
 
 
 def validation_mask(data: LandmarkSet, rng: np.random.Generator) -> np.ndarray:
@@ -77,7 +90,7 @@ def validation_mask(data: LandmarkSet, rng: np.random.Generator) -> np.ndarray:
         if len(rows):
             pick = rng.choice(rows, size=round(0.15 * len(rows)), replace=False)
             val[pick] = True
-    kz = data.source == "kazuhito_format_keypoints.csv"
+    kz = data.source == WEBCAM_FILE
     for author in np.unique(data.group[kz]):
         for lab in CLASSES:
             rows = np.flatnonzero(kz & (data.group == author) & (data.labels == lab))
@@ -137,10 +150,12 @@ def augment(points: np.ndarray, aspect_known: np.ndarray, cfg: TrainConfig,
     return p
 
 
-def sample_weights(data: LandmarkSet) -> np.ndarray:
+def sample_weights(data: LandmarkSet, webcam_weight: float = 1.0) -> np.ndarray:
+    """Every (source, label) cell weighs the same, the webcam file's cells `webcam_weight`
+    times as much (its rows are the operator's view: 2-D, mirrored, any orientation)."""
     keys = np.char.add(np.char.add(data.source.astype(str), "|"), data.labels.astype(str))
     _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    w = 1.0 / counts[inv]
+    w = (1.0 / counts[inv]) * np.where(data.source == WEBCAM_FILE, webcam_weight, 1.0)
     return w / w.mean()
 
 
@@ -162,8 +177,11 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    tr = data.subset(~val)
-    w = sample_weights(tr)
+    keep = ~val
+    if cfg.drop_disputed:
+        keep &= ~disputed_rows(data.points, data.labels, data.orig_label)
+    tr = data.subset(keep)
+    w = sample_weights(tr, cfg.webcam_weight)
     small_rot = np.isin(tr.labels, cfg.orientation_bound) | np.isin(tr.orig_label,
                                                                     cfg.orientation_bound_orig)
     inverted = np.zeros(len(tr), dtype=bool)
@@ -212,26 +230,84 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
         logits = clf.logits_from_features(features_from_points(va.points))
         clf.temperature = fit_temperature(logits, va.label_idx())
     metrics = evaluate_by_source(clf, va) if len(va) else {}
-    metrics["train_rows"] = int((~val).sum())  # real rows, without the turned copies
+    metrics["train_rows"] = int(keep.sum())  # real rows, without the turned copies
+    metrics["disputed_rows_left_out"] = int((~val).sum() - keep.sum())
     metrics["val_rows"] = len(va)
     metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
     return clf, metrics
 
 
 def evaluate_by_source(clf: GestureClassifier, data: LandmarkSet) -> dict:
-    """Accuracy overall, per source file, per HaGRID-val / webcam author."""
+    """Accuracy overall, per source file, per webcam author; each also on the undisputed rows
+    only (`accuracy_undisputed`, see gesture.label_audit)."""
     pred = np.argmax(clf.probs_from_points(data.points), axis=1)
     ok = pred == data.label_idx()
-    out: dict = {"accuracy": float(ok.mean()), "n": len(ok), "per_source": {},
-                 "per_author": {}}
+    fair = ~disputed_rows(data.points, data.labels, data.orig_label)
+
+    def cell(m: np.ndarray) -> dict:
+        return {"accuracy": float(ok[m].mean()), "n": int(m.sum()),
+                "accuracy_undisputed": float(ok[m & fair].mean()) if (m & fair).any() else None,
+                "n_disputed": int((m & ~fair).sum())}
+
+    out: dict = {**cell(np.ones(len(ok), dtype=bool)), "per_source": {}, "per_author": {}}
     for src in np.unique(data.source):
-        m = data.source == src
-        out["per_source"][str(src)] = {"accuracy": float(ok[m].mean()), "n": int(m.sum())}
-    kz = data.source == "kazuhito_format_keypoints.csv"
+        out["per_source"][str(src)] = cell(data.source == src)
+    kz = data.source == WEBCAM_FILE
+    for a in np.unique(data.group[kz]):
+        out["per_author"][str(a)] = cell(kz & (data.group == a))
+    return out
+
+
+def webcam_blocks(data: LandmarkSet, k: int = 5,
+                  buffer_rows: int = 15) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Blocked k-fold folds over the webcam recordings: every (author, label) run of rows, in file
+    order, is cut into k contiguous blocks; fold i tests block i of every run and keeps it and
+    `buffer_rows` rows on each side of it out of training (neighbouring frames of a recording are
+    near copies). Returns (test, left_out) masks per fold."""
+    folds = [(np.zeros(len(data), dtype=bool), np.zeros(len(data), dtype=bool))
+             for _ in range(k)]
+    kz = data.source == WEBCAM_FILE
+    for author in np.unique(data.group[kz]):
+        for lab in CLASSES:
+            rows = np.flatnonzero(kz & (data.group == author) & (data.labels == lab))
+            for (test, out), block in zip(folds, np.array_split(np.arange(len(rows)), k),
+                                          strict=True):
+                if len(block):
+                    test[rows[block]] = True
+                    out[rows[max(0, block[0] - buffer_rows):block[-1] + 1 + buffer_rows]] = True
+    return folds
+
+
+def blocked_cross_validation(data: LandmarkSet, cfg: TrainConfig, k: int = 5,
+                             buffer_rows: int = 15, log=None) -> dict:
+    """Every webcam row predicted by a model that never saw its stretch of the recording (see
+    `webcam_blocks`; k trainings): {author: {accuracy, n, accuracy_undisputed, n_disputed,
+    per_fold, errors}}. Unlike the last-20 % validation, every pose the author recorded,
+    including the rotated and downward hands near the ends of the recordings, is scored."""
+    probs = np.zeros((len(data), len(CLASSES)))
+    fold_of = np.full(len(data), -1)
+    for i, (test, out) in enumerate(webcam_blocks(data, k, buffer_rows)):
+        clf, _ = train(data, out, cfg)
+        probs[test] = clf.probs_from_points(data.points[test])
+        fold_of[test] = i
+        if log is not None:
+            log(f"blocked fold {i + 1}/{k} done")
+    pred, y = np.argmax(probs, axis=1), data.label_idx()
+    ok = pred == y
+    fair = ~disputed_rows(data.points, data.labels, data.orig_label)
+    res: dict = {}
+    kz = (data.source == WEBCAM_FILE) & (fold_of >= 0)
     for a in np.unique(data.group[kz]):
         m = kz & (data.group == a)
-        out["per_author"][str(a)] = {"accuracy": float(ok[m].mean()), "n": int(m.sum())}
-    return out
+        pairs = [f"{CLASSES[t]}->{CLASSES[q]}" for t, q in zip(y[m], pred[m], strict=True)
+                 if t != q]
+        keys, counts = np.unique(np.array(pairs, dtype=str), return_counts=True)
+        res[str(a)] = {
+            "accuracy": float(ok[m].mean()), "n": int(m.sum()),
+            "accuracy_undisputed": float(ok[m & fair].mean()), "n_disputed": int((m & ~fair).sum()),
+            "per_fold": [round(float(ok[m & (fold_of == i)].mean()), 4) for i in range(k)],
+            "errors": {str(e): int(c) for e, c in zip(keys, counts, strict=True)}}
+    return res
 
 
 def leave_one_out_units(data: LandmarkSet) -> list[tuple[str, np.ndarray]]:
@@ -240,7 +316,7 @@ def leave_one_out_units(data: LandmarkSet) -> list[tuple[str, np.ndarray]]:
     hagrid512 file is never held out whole: it alone has `three` and `four`, and its train rows
     carry no user ids (its val rows are person-disjoint already)."""
     units = []
-    kz = data.source == "kazuhito_format_keypoints.csv"
+    kz = data.source == WEBCAM_FILE
     for a in np.unique(data.group[kz]):
         units.append((f"author:{a}", kz & (data.group == a)))
     ht = data.source == "hagrid_landmarks_train.csv"

@@ -26,6 +26,9 @@ def register(subparsers) -> None:
     t.add_argument("--report-loso", action="store_true",
                    help="also train once per webcam author / HaGRID source left out and record "
                         "its accuracy (metadata metrics_leave_one_out; ~1 min per unit)")
+    t.add_argument("--report-cv", action="store_true",
+                   help="also score every webcam row by blocked 5-fold cross-validation "
+                        "(metadata metrics_blocked_cv; 5 more trainings)")
     t.set_defaults(func=_guarded(run_train))
 
     e = sub.add_parser("eval", help="accuracy, per-class precision/recall, confusion matrix")
@@ -79,7 +82,13 @@ def run_train(args: argparse.Namespace) -> int:
     import torch
 
     from gesture.datasets import read_shared_data
-    from gesture.training import TrainConfig, leave_one_out, train, validation_mask
+    from gesture.training import (
+        TrainConfig,
+        blocked_cross_validation,
+        leave_one_out,
+        train,
+        validation_mask,
+    )
 
     cfg = TrainConfig(seed=args.seed, epochs=args.epochs, threads=args.threads)
     data, hashes = read_shared_data(args.data)
@@ -92,12 +101,16 @@ def run_train(args: argparse.Namespace) -> int:
                    for k, v in cfg.__dict__.items()},
         "validation": "hagrid512 rows of HaGRID's user-disjoint val split; 15% stratified random "
                       "of hagrid_landmarks_train (no person ids); last 20% per (author, label) "
-                      "of the webcam recordings",
+                      "of the webcam recordings; rows whose label contradicts their finger "
+                      "geometry (gesture.label_audit) are not trained on",
         "metrics_validation": metrics,
         "torch": torch.__version__, "python": platform.python_version(),
     }
     if args.report_loso:
         meta["metrics_leave_one_out"] = leave_one_out(
+            data, cfg, log=lambda s: print(s, file=sys.stderr))
+    if args.report_cv:
+        meta["metrics_blocked_cv"] = blocked_cross_validation(
             data, cfg, log=lambda s: print(s, file=sys.stderr))
     clf.save(args.out, meta)
     print(json.dumps({"model": str(args.out), "val_accuracy": metrics.get("accuracy"),
@@ -105,7 +118,9 @@ def run_train(args: argparse.Namespace) -> int:
                       "per_author": metrics.get("per_author"),
                       "temperature": clf.temperature,
                       "leave_one_out": {k: v["accuracy"] for k, v in
-                                        meta.get("metrics_leave_one_out", {}).items()}}))
+                                        meta.get("metrics_leave_one_out", {}).items()},
+                      "blocked_cv": {k: v["accuracy"] for k, v in
+                                     meta.get("metrics_blocked_cv", {}).items()}}))
     return 0
 
 
@@ -125,6 +140,7 @@ def confusion_report(y: np.ndarray, pred: np.ndarray, classes: tuple[str, ...]) 
 
 def run_eval(args: argparse.Namespace) -> int:
     from gesture.datasets import CLASSES, LandmarkSet, read_landmark_csv
+    from gesture.label_audit import disputed_rows
 
     clf = _load(args.model)
     data = LandmarkSet.concat([read_landmark_csv(p) for p in args.landmarks])
@@ -133,7 +149,13 @@ def run_eval(args: argparse.Namespace) -> int:
     rep = confusion_report(y, pred, CLASSES)
     rep["per_source"] = {str(s): float(np.mean(pred[data.source == s] == y[data.source == s]))
                          for s in np.unique(data.source)}
+    fair = ~disputed_rows(data.points, data.labels, data.orig_label)
+    rep["n_disputed"] = int((~fair).sum())
+    rep["accuracy_undisputed"] = float(np.mean(pred[fair] == y[fair])) if fair.any() else None
     print(f"accuracy {rep['accuracy']:.4f} on {rep['n']} hands")
+    if rep["n_disputed"]:
+        print(f"  {rep['accuracy_undisputed']:.4f} without the {rep['n_disputed']} rows whose "
+              "label contradicts their finger geometry (gesture.label_audit)")
     for s, a in rep["per_source"].items():
         print(f"  {s}: {a:.4f}")
     print(f"{'class':>10} {'precision':>9} {'recall':>7} {'n':>6}")

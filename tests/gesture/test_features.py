@@ -5,7 +5,12 @@ from hypothesis import strategies as st
 
 from gesture.datasets import read_landmark_csv
 from gesture.errors import LandmarkError
-from gesture.features import FEATURE_DIM, canonical_points, features_from_points
+from gesture.features import (
+    FEATURE_DIM,
+    PALM_LENGTH_PER_WIDTH,
+    canonical_points,
+    features_from_points,
+)
 from tests.gesture.helpers import shared_path
 
 
@@ -43,9 +48,31 @@ def _gram(orient):
 def test_canonical_hand_points_up_with_unit_palm(hagrid_points):
     p, has_z, _ = canonical_points(hagrid_points)
     axis = p[:, [5, 9, 13, 17], :2].mean(axis=1)
-    assert np.allclose(axis[:, 0], 0, atol=1e-9) and np.all(axis[:, 1] > 0)
+    knuckles = p[:, 17, :2] - p[:, 5, :2]  # index -> pinky MCP, left to right (chirality)
+    ref = axis + PALM_LENGTH_PER_WIDTH * np.stack([-knuckles[:, 1], knuckles[:, 0]], axis=1)
+    assert np.allclose(ref[:, 0], 0, atol=1e-9) and np.all(ref[:, 1] > 0)
+    assert np.all(axis[:, 1] > 0)
+    size = np.maximum(np.linalg.norm(p[:, [5, 9, 13, 17], :2], axis=2).mean(axis=1),
+                      PALM_LENGTH_PER_WIDTH * np.linalg.norm(knuckles, axis=1))
+    np.testing.assert_allclose(size, 1.0, atol=1e-12)
     assert np.all(p[:, 5, 0] <= p[:, 17, 0])  # canonical chirality
     assert has_z.all()
+
+
+def test_a_hand_tipped_toward_the_camera_keeps_its_scale_and_direction(hagrid_points):
+    """Pitching the hand 70 degrees (pointing at the lens) shortens the palm axis to a third; the
+    knuckle line keeps its length, so the canonical knuckles barely move (v2: scaled up ~3x)."""
+    q = hagrid_points - hagrid_points[:, :1]
+    y_axis = q[:, [5, 9, 13, 17], :2].mean(axis=1)
+    up = y_axis / np.linalg.norm(y_axis, axis=1, keepdims=True)  # squash along the palm axis
+    along = np.einsum("nkd,nd->nk", q[..., :2], up)
+    q2 = q.copy()
+    q2[..., :2] -= (1 - np.cos(np.deg2rad(70)))[None, None] * along[..., None] * up[:, None, :]
+    p0, _, _ = canonical_points(q[..., :2])
+    p1, _, _ = canonical_points(q2[..., :2])
+    w0 = np.linalg.norm(p0[:, 17, :2] - p0[:, 5, :2], axis=1)
+    w1 = np.linalg.norm(p1[:, 17, :2] - p1[:, 5, :2], axis=1)
+    assert np.median(w1 / w0) < 1.5
 
 
 def test_thumbs_up_and_thumbs_down_differ_only_in_orientation(hagrid_points):

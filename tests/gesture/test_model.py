@@ -55,19 +55,20 @@ def test_validation_accuracy_per_source(probs, data_val):
     for author in ("0xSamantha", "CharlesCai7 (caiysh)", "Federico Ribaldi",
                    "Nikita Kiselov (kinivi)"):
         assert _acc(probs, data, val & (data.group == author)) >= 0.97, author
-    # Kazuhito's last 20 % per class: new poses and label noise (see README); measured 0.895
-    assert _acc(probs, data, val & (data.group == "Kazuhito Takahashi")) >= 0.88
+    # Kazuhito's last 20 % per class: new poses and label noise (see README); measured 0.924
+    assert _acc(probs, data, val & (data.group == "Kazuhito Takahashi")) >= 0.91
 
 
 def test_every_webcam_authors_rows_including_rotated_hands(probs, data_val):
-    """All rows of each author (80 % of them were trained on). Kazuhito's held-out 20 % holds
-    pointers aimed at the camera that look like fists in 2-D, and mislabelled runs: 0.972.
-    The others: the issue's 98 % (measured 0.9885-1.0). Label smoothing does not memorize the
+    """All rows of each author (80 % of them were trained on): measured 0.980 for Kazuhito,
+    whose held-out 20 % holds pointers aimed at the camera that look like fists in 2-D, and
+    0.992-1.0 for the others. The honest per-author figure is the blocked cross-validation
+    below. Label smoothing does not memorize the
     odd training rows plain cross-entropy fitted (kazuhito_format_keypoints.csv line 5321,
     a 0xSamantha "Thumbs Up", is a scrambled track)."""
     data, _ = data_val
     for author in np.unique(data.group[data.source == KZ]):
-        need = 0.97 if author == "Kazuhito Takahashi" else 0.98
+        need = 0.975 if author == "Kazuhito Takahashi" else 0.98
         assert _acc(probs, data, data.group == author) >= need, author
 
 
@@ -109,3 +110,25 @@ def test_metadata_records_leave_one_author_out(clf):
     for unit in loo.values():
         wrong = sum(unit["errors"].values())
         assert wrong == round((1 - unit["accuracy"]) * unit["n"])
+
+
+def test_metadata_records_blocked_cross_validation_of_every_webcam_row(clf, data_val):
+    """Trained with --report-cv: each author's every row scored by a model that never saw its
+    stretch of the recording. Measured: 0xSamantha 0.987, Charles 0.991, Federico 1.0, kinivi 1.0,
+    Kazuhito 0.962 (0.967 on undisputed rows; 0.919 on the last fifth). The recomputation of a
+    fold is the slow test in test_training."""
+    data, _ = data_val
+    cv = clf.metadata["metrics_blocked_cv"]
+    assert set(cv) == set(np.unique(data.group[data.source == KZ]))
+    for author, unit in cv.items():
+        assert unit["n"] == int(np.sum(data.group == author))
+        assert sum(unit["errors"].values()) == round((1 - unit["accuracy"]) * unit["n"])
+        assert len(unit["per_fold"]) == 5
+        assert unit["accuracy_undisputed"] >= unit["accuracy"]
+        need = 0.96 if author == "Kazuhito Takahashi" else 0.98
+        assert unit["accuracy"] >= need, author
+
+
+def test_disputed_rows_were_not_trained_on(clf):
+    assert clf.metadata["config"]["drop_disputed"] is True
+    assert 0 < clf.metadata["metrics_validation"]["disputed_rows_left_out"] < 60

@@ -5,11 +5,15 @@ import pytest
 
 from gesture.datasets import LandmarkSet, read_landmark_csv
 from gesture.training import (
+    WEBCAM_FILE,
     TrainConfig,
     augment,
     leave_one_out,
     leave_one_out_units,
+    sample_weights,
+    train,
     validation_mask,
+    webcam_blocks,
 )
 from tests.gesture.helpers import GESTURE_DATA
 
@@ -126,3 +130,61 @@ def test_inverted_rows_are_turned_upside_down_and_small_rot_rows_stay_upright():
     assert np.all(after[:n] < before[:n] + 25.01)
     assert np.all(after[n:] > 180 - 60 - before[n:] - 0.01)
     assert np.median(after[n:]) > 120
+
+
+def test_blocked_folds_score_every_webcam_row_once_and_keep_its_neighbours_out(webcam):
+    other = read_landmark_csv(GESTURE_DATA / "hagrid512_landmarks_trainval.csv")
+    data = LandmarkSet.concat([other, webcam])
+    folds = webcam_blocks(data, k=5, buffer_rows=15)
+    tested = np.sum([t for t, _ in folds], axis=0)
+    assert np.array_equal(tested, (data.source == WEBCAM_FILE).astype(int))
+    for test, out in folds:
+        assert np.all(out[test]) and not np.any(out & (data.source != WEBCAM_FILE))
+        for author in np.unique(data.group[test]):
+            for lab in np.unique(data.labels[test & (data.group == author)]):
+                run = np.flatnonzero((data.group == author) & (data.labels == lab)
+                                     & (data.source == WEBCAM_FILE))
+                pos = np.flatnonzero(test[run])
+                assert np.all(np.diff(pos) == 1)  # one contiguous block of the run
+                lo, hi = max(0, pos[0] - 15), min(len(run), pos[-1] + 16)
+                assert np.array_equal(np.flatnonzero(out[run]), np.arange(lo, hi))
+
+
+def test_webcam_cells_weigh_webcam_weight_times_a_hagrid_cell(webcam):
+    other = read_landmark_csv(GESTURE_DATA / "hagrid512_landmarks_trainval.csv")
+    data = LandmarkSet.concat([other, webcam])
+    w = sample_weights(data, webcam_weight=3.0)
+    cell = lambda src, lab: w[(data.source == src) & (data.labels == lab)].sum()  # noqa: E731
+    assert cell(WEBCAM_FILE, "five") == pytest.approx(3 * cell(other.source[0], "five"))
+    assert cell(WEBCAM_FILE, "okay") == pytest.approx(cell(WEBCAM_FILE, "five"))
+
+
+def test_training_leaves_the_disputed_rows_out(webcam):
+    data = webcam.subset(np.isin(webcam.labels, ["none", "five", "one"]))
+    val = np.zeros(len(data), dtype=bool)
+    val[::10] = True
+    _, m = train(data, val, TrainConfig(epochs=1, drop_disputed=True))
+    assert m["disputed_rows_left_out"] > 20
+    assert m["train_rows"] == int((~val).sum()) - m["disputed_rows_left_out"]
+    _, m = train(data, val, TrainConfig(epochs=1, drop_disputed=False))
+    assert m["disputed_rows_left_out"] == 0
+
+
+@pytest.mark.slow
+def test_last_blocked_fold_recomputes_the_recorded_figure():
+    """One training (about 30 s) without the last fifth of every webcam recording (plus a
+    15-row buffer): Kazuhito's hardest stretch, recorded in metrics_blocked_cv."""
+    from gesture.classifier import GestureClassifier
+    from gesture.datasets import read_shared_data
+
+    data, _ = read_shared_data(GESTURE_DATA)
+    meta = GestureClassifier.load_default().metadata
+    cfg = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v
+                         for k, v in meta["config"].items()})
+    test, out = webcam_blocks(data)[4]
+    clf, _ = train(data, out, cfg)
+    m = test & (data.group == "Kazuhito Takahashi")
+    acc = float(np.mean(np.argmax(clf.probs_from_points(data.points[m]), axis=1)
+                        == data.label_idx()[m]))
+    assert acc == pytest.approx(meta["metrics_blocked_cv"]["Kazuhito Takahashi"]["per_fold"][4],
+                                abs=0.01)
