@@ -34,6 +34,11 @@ def register(subparsers) -> None:
     e = sub.add_parser("eval", help="accuracy, per-class precision/recall, confusion matrix")
     e.add_argument("--landmarks", nargs="+", required=True, metavar="FILE.csv")
     e.add_argument("--model", default=None, help="model .pt (default: the committed one)")
+    e.add_argument("--commands", action="store_true",
+                   help="also replay the rows as a 30 FPS stream through the command recognizer "
+                        "and count right and false commands (JSON key `commands`)")
+    e.add_argument("--commands-config", default=None, metavar="FILE.toml",
+                   help="recognizer settings for --commands (default: the packaged TOML)")
     e.set_defaults(func=_guarded(run_eval))
 
     c = sub.add_parser("classify", help="one JSON line per image or CSV row")
@@ -165,6 +170,17 @@ def run_eval(args: argparse.Namespace) -> int:
     print("confusion (rows true, columns predicted): " + " ".join(c[:5] for c in CLASSES))
     for c, row in zip(CLASSES, rep["confusion"], strict=True):
         print(f"{c:>10} " + " ".join(f"{v:5d}" for v in row))
+    if args.commands:
+        from gesture.commands import CommandConfig
+        from gesture.stream_eval import replay_as_stream
+
+        cfg = (CommandConfig.from_toml(args.commands_config) if args.commands_config
+               else CommandConfig.from_toml())
+        stream = replay_as_stream(data, clf.probs_from_points(data.points), cfg)
+        rep["commands"] = stream.to_json()
+        print(f"as a 30 FPS stream ({stream.frames} frames, {stream.takes} takes, "
+              f"{stream.duration_s:.0f} s): right commands {stream.right_commands}, "
+              f"false commands {rep['commands']['false_commands'] or 'none'}")
     print(json.dumps(rep))
     return 0
 

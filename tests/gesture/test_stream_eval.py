@@ -1,0 +1,76 @@
+"""Labelled rows replayed as a stream through the command recognizer (gesture.stream_eval)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from gcs_plugin.cli.main import main
+from gesture.classifier import GestureClassifier
+from gesture.datasets import CLASSES, LandmarkSet, read_landmark_csv
+from gesture.stream_eval import replay_as_stream
+from tests.gesture.helpers import GESTURE_DATA
+
+KZ = GESTURE_DATA / "kazuhito_format_keypoints.csv"
+SAFETY = ("takeoff", "confirm", "land")
+
+
+@pytest.fixture(scope="module")
+def webcam():
+    return read_landmark_csv(KZ)
+
+
+def _take(data: LandmarkSet, label: str, n: int) -> LandmarkSet:
+    rows = np.flatnonzero(data.labels == label)[:n]
+    return data.subset(rows)
+
+
+def _onehot(labels, conf=0.97):
+    p = np.full((len(labels), len(CLASSES)), (1 - conf) / (len(CLASSES) - 1))
+    p[np.arange(len(labels)), [CLASSES.index(lab) for lab in labels]] = conf
+    return p
+
+
+def test_a_flicker_fires_nothing_and_a_held_wrong_gesture_is_a_false_command(webcam):
+    take = _take(webcam, "one", 120)  # 4 s of pointer frames
+    read = ["one"] * 120
+    read[60] = "thumbs up"            # one wrong frame: no take-off
+    rep = replay_as_stream(take, _onehot(read))
+    assert rep.right_commands == {"draw": 1} and rep.n_false == 0
+    read[40:80] = ["rock"] * 40       # 1.3 s of rock held: a (false) land
+    rep = replay_as_stream(take, _onehot(read))
+    assert rep.false_commands == {("one", "land"): 1}
+    assert rep.right_commands == {"draw": 2}  # the stroke resumes after it
+    assert rep.takes == 1 and rep.frames == 120
+
+
+def test_each_take_starts_with_the_hand_away(webcam):
+    data = LandmarkSet.concat([_take(webcam, "okay", 40), _take(webcam, "two", 40)])
+    rep = replay_as_stream(data, _onehot(["okay"] * 40 + ["two"] * 40))
+    assert rep.takes == 2 and rep.right_commands == {"confirm": 1, "erase": 1}
+    assert rep.duration_s == pytest.approx((80 + 60) / 30)
+
+
+def test_probs_must_match_the_rows(webcam):
+    with pytest.raises(ValueError, match="shape"):
+        replay_as_stream(_take(webcam, "one", 5), np.zeros((4, len(CLASSES))))
+
+
+def test_real_webcam_recordings_give_no_false_take_off_confirm_or_land(webcam):
+    """All 6463 real webcam frames (3.6 min at 30 FPS, 14 takes by 5 people) through the
+    committed model and the default recognizer. 80 % of the rows were trained on; out of fold
+    (each fifth scored by a model that never saw it), one false `draw` in a fist take and
+    nothing else was measured."""
+    rep = replay_as_stream(webcam, GestureClassifier.load_default().probs_from_points(
+        webcam.points))
+    assert rep.n_false_of(SAFETY) == 0
+    assert rep.n_false <= 1
+    assert rep.right_commands.get("takeoff", 0) >= 2 and rep.right_commands.get("land", 0) >= 1
+
+
+def test_cli_eval_commands_reports_the_stream(capsys):
+    assert main(["gesture", "eval", "--landmarks", str(KZ), "--commands"]) == 0
+    out = capsys.readouterr().out
+    assert "as a 30 FPS stream" in out
+    rep = json.loads(out.strip().splitlines()[-1])["commands"]
+    assert rep["frames"] == 6463 and rep["n_false"] <= 1
