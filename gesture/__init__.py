@@ -2,6 +2,9 @@
 
 Pipeline: `sources` (frames) -> `tracking` (MediaPipe -> `HandLandmarks`) -> `features` ->
 `classifier` (`GestureReading`) -> `commands` (`CommandRecognizer` -> `Command`).
+Training and measuring the classifier: `datasets` (the labelled CSVs), `training`, `label_audit`
+(rows whose label contradicts their fingers), `stream_eval` (labelled rows replayed as a stream
+through the recognizer); `synthetic_hands` is the demo's virtual operator.
 """
 
 from gesture.classifier import GestureClassifier, GestureReading

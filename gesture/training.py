@@ -329,8 +329,9 @@ def leave_one_out(data: LandmarkSet, cfg: TrainConfig, log=None,
                   units: list[tuple[str, np.ndarray]] | None = None,
                   keep_probs: bool = False) -> dict:
     """Train once per unit on all rows outside it and measure on it: {unit: {accuracy, n,
-    errors: {"true->pred": count}}} (plus the unit's out-of-fold `probs` (n, classes) array if
-    keep_probs). One full training per unit (a minute or so each)."""
+    errors: {"true->pred": count}, per_source_label: {source label: {accuracy, n}}}} (plus the
+    unit's out-of-fold `probs` (n, classes) array if keep_probs). One full training per unit
+    (30 s or so each)."""
     out: dict = {}
     for name, mask in (leave_one_out_units(data) if units is None else units):
         clf, _ = train(data, mask, cfg)
@@ -340,8 +341,13 @@ def leave_one_out(data: LandmarkSet, cfg: TrainConfig, log=None,
         y = held.label_idx()
         pairs = [f"{CLASSES[a]}->{CLASSES[b]}" for a, b in zip(y, pred, strict=True) if a != b]
         keys, counts = np.unique(np.array(pairs, dtype=str), return_counts=True)
-        out[name] = {"accuracy": float(np.mean(pred == y)), "n": int(mask.sum()),
-                     "errors": {str(k): int(c) for k, c in zip(keys, counts, strict=True)}}
+        ok = pred == y
+        out[name] = {"accuracy": float(np.mean(ok)), "n": int(mask.sum()),
+                     "errors": {str(k): int(c) for k, c in zip(keys, counts, strict=True)},
+                     "per_source_label": {
+                         str(lab): {"accuracy": float(ok[held.orig_label == lab].mean()),
+                                    "n": int(np.sum(held.orig_label == lab))}
+                         for lab in np.unique(held.orig_label)}}
         if keep_probs:
             out[name]["probs"] = probs
         if log is not None:

@@ -110,6 +110,20 @@ def test_metadata_records_leave_one_author_out(clf):
     for unit in loo.values():
         wrong = sum(unit["errors"].values())
         assert wrong == round((1 - unit["accuracy"]) * unit["n"])
+        assert sum(c["n"] for c in unit["per_source_label"].values()) == unit["n"]
+
+
+def test_hagrid_file_left_out_whole_is_read_right_on_the_gestures_seen_elsewhere(clf):
+    """Without all 3106 rows of hagrid_landmarks_train (other people than HaGRID's val split,
+    MediaPipe 0.10.10): its eight-gesture rows measured 0.983 (1551 rows). Its `call`, `mute`,
+    `stop` and `stop_inverted` negatives exist in no other file, so the whole unit reads 0.655."""
+    per = clf.metadata["metrics_leave_one_out"]["source:hagrid_landmarks_train.csv"][
+        "per_source_label"]
+    ours = ("like", "ok", "one", "palm", "peace", "rock")
+    n = sum(per[lab]["n"] for lab in ours)
+    assert n == 1551
+    assert sum(per[lab]["accuracy"] * per[lab]["n"] for lab in ours) / n >= 0.975
+    assert per["fist"]["accuracy"] >= 0.98
 
 
 def test_metadata_records_blocked_cross_validation_of_every_webcam_row(clf, data_val):
