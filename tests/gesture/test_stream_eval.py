@@ -74,3 +74,22 @@ def test_cli_eval_commands_reports_the_stream(capsys):
     assert "as a 30 FPS stream" in out
     rep = json.loads(out.strip().splitlines()[-1])["commands"]
     assert rep["frames"] == 6463 and rep["n_false"] <= 1
+
+
+@pytest.mark.slow
+def test_an_operator_never_seen_in_training_gets_no_false_command():
+    """One training (about 30 s) without Kazuhito's 4450 frames: 84 % of them are then read
+    right frame by frame (202 of his fists as thumbs up), yet streamed through the recognizer
+    they fire no false command at all: the wrong readings are neither confident nor held."""
+    from gesture.datasets import read_shared_data
+    from gesture.training import TrainConfig, leave_one_out
+
+    data, _ = read_shared_data(GESTURE_DATA)
+    meta = GestureClassifier.load_default().metadata
+    cfg = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v
+                         for k, v in meta["config"].items()})
+    mask = data.group == "Kazuhito Takahashi"
+    out = leave_one_out(data, cfg, units=[("k", mask)], keep_probs=True)["k"]
+    rep = replay_as_stream(data.subset(mask), out["probs"])
+    assert rep.n_false == 0
+    assert rep.right_commands.get("draw", 0) >= 1
