@@ -79,6 +79,11 @@ class TrainConfig:
     webcam_weight: float = 3.0       # loss weight of the webcam file's rows relative to HaGRID's
     drop_disputed: bool = True       # leave out rows whose label contradicts their fingers
 
+    @classmethod
+    def from_json(cls, obj: dict) -> TrainConfig:
+        """The config a model's metadata recorded (`config`; JSON lists back to tuples)."""
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in obj.items()})
+
 
 def validation_mask(data: LandmarkSet, rng: np.random.Generator) -> np.ndarray:
     """Boolean mask of validation rows (see module docstring)."""

@@ -86,8 +86,7 @@ def test_an_operator_never_seen_in_training_gets_no_false_command():
 
     data, _ = read_shared_data(GESTURE_DATA)
     meta = GestureClassifier.load_default().metadata
-    cfg = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v
-                         for k, v in meta["config"].items()})
+    cfg = TrainConfig.from_json(meta["config"])
     mask = data.group == "Kazuhito Takahashi"
     out = leave_one_out(data, cfg, units=[("k", mask)], keep_probs=True)["k"]
     rep = replay_as_stream(data.subset(mask), out["probs"])

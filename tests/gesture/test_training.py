@@ -102,8 +102,7 @@ def test_leave_kazuhito_out_recomputes_the_recorded_figure():
 
     data, _ = read_shared_data(GESTURE_DATA)
     meta = GestureClassifier.load_default().metadata
-    cfg = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v
-                         for k, v in meta["config"].items()})
+    cfg = TrainConfig.from_json(meta["config"])
     unit = "author:Kazuhito Takahashi"
     out = leave_one_out(data, cfg, units=[(unit, data.group == "Kazuhito Takahashi")])[unit]
     assert out["accuracy"] >= 0.80
@@ -179,8 +178,7 @@ def test_last_blocked_fold_recomputes_the_recorded_figure():
 
     data, _ = read_shared_data(GESTURE_DATA)
     meta = GestureClassifier.load_default().metadata
-    cfg = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v
-                         for k, v in meta["config"].items()})
+    cfg = TrainConfig.from_json(meta["config"])
     test, out = webcam_blocks(data)[4]
     clf, _ = train(data, out, cfg)
     m = test & (data.group == "Kazuhito Takahashi")
