@@ -3,7 +3,8 @@
 Model files: `<name>.pt` (a torch state_dict, loaded with `weights_only=True`) next to
 `<name>.json` (metadata: classes, feature version, temperature, data files + sha256, metrics).
 The committed default lives in `gesture/models/`. Inference is one tiny forward pass (about
-50-100 us per hand on one core); batches go through `probs_from_points`.
+0.3 ms per hand on one core, two thirds of it the features); batches go through
+`probs_from_points`.
 """
 
 from __future__ import annotations
