@@ -144,9 +144,14 @@ def confusion_report(y: np.ndarray, pred: np.ndarray, classes: tuple[str, ...]) 
 
 
 def run_eval(args: argparse.Namespace) -> int:
+    from gesture.commands import DEFAULT_COMMANDS_TOML, CommandConfig
     from gesture.datasets import CLASSES, LandmarkSet, read_landmark_csv
     from gesture.label_audit import disputed_rows
 
+    if args.commands_config and not args.commands:
+        raise UsageError("gesture eval: --commands-config needs --commands")
+    commands_cfg = (CommandConfig.from_toml(args.commands_config or DEFAULT_COMMANDS_TOML)
+                    if args.commands else None)
     clf = _load(args.model)
     data = LandmarkSet.concat([read_landmark_csv(p) for p in args.landmarks])
     pred = np.argmax(clf.probs_from_points(data.points), axis=1)
@@ -171,12 +176,9 @@ def run_eval(args: argparse.Namespace) -> int:
     for c, row in zip(CLASSES, rep["confusion"], strict=True):
         print(f"{c:>10} " + " ".join(f"{v:5d}" for v in row))
     if args.commands:
-        from gesture.commands import CommandConfig
         from gesture.stream_eval import replay_as_stream
 
-        cfg = (CommandConfig.from_toml(args.commands_config) if args.commands_config
-               else CommandConfig.from_toml())
-        stream = replay_as_stream(data, clf.probs_from_points(data.points), cfg)
+        stream = replay_as_stream(data, clf.probs_from_points(data.points), commands_cfg)
         rep["commands"] = stream.to_json()
         print(f"as a 30 FPS stream ({stream.frames} frames, {stream.takes} takes, "
               f"{stream.duration_s:.0f} s): right commands {stream.right_commands}, "

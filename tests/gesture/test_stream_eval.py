@@ -76,6 +76,18 @@ def test_cli_eval_commands_reports_the_stream(capsys):
     assert rep["frames"] == 6463 and rep["n_false"] <= 1
 
 
+
+def test_cli_eval_commands_bad_config_exits_2_before_any_work(tmp_path, capsys):
+    bad = tmp_path / "c.toml"
+    bad.write_text("x\n[[bad")
+    argv = ["gesture", "eval", "--landmarks", str(KZ), "--commands"]
+    assert main([*argv, "--commands-config", str(bad)]) == 2
+    captured = capsys.readouterr()
+    assert "invalid TOML" in captured.err and "accuracy" not in captured.out
+    assert main([*argv[:-1], "--commands-config", str(bad)]) == 2
+    assert "needs --commands" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_an_operator_never_seen_in_training_gets_no_false_command():
     """One training (about 30 s) without Kazuhito's 4450 frames: 84 % of them are then read
