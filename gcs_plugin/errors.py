@@ -60,6 +60,9 @@ class BatteryRefused(LinkError):
     """Before arming: the vehicle's battery cannot cover the planned flight plus the reserve
     (or reports nothing); the vehicle is not armed, the others fly."""
 
+    #: the check's record (`gcs_plugin.battery.battery_verdict`), when a report was checked
+    record: dict | None = None
+
 
 class LinkTimeout(LinkError):
     """A link step did not complete within its timeout."""

@@ -180,19 +180,16 @@ async def _check_battery(v: _Vehicle, opts: FlyOptions) -> None:
     """Before arming: the first battery report against the planned flight time (take-off,
     transit, PX4's stroke time, landing / RTL: `mission.safety.flight_time_s`). Raises
     BatteryRefused (the vehicle is left out, the others fly). A report without a charge
-    (voltage only) is recorded and let through; no report within the timeout refuses."""
+    (voltage only) is recorded and let through; no report within the timeout refuses
+    (`gcs_plugin.battery`, shared with the live loop)."""
+    from gcs_plugin.battery import battery_verdict, first_battery_sample
     from mission.config import SafetyLimits
     from mission.errors import SafetyError
     from mission.px4_tuning import px4_stroke_time_s
-    from mission.safety import check_battery, flight_time_s
+    from mission.safety import flight_time_s
 
     link = v.link
-    try:
-        async with asyncio.timeout(opts.battery_timeout_s):
-            sample = await anext(aiter(link.batteries()))
-    except TimeoutError:
-        raise BatteryRefused(link.name, "battery check", f"no battery report within "
-                             f"{opts.battery_timeout_s:g} s") from None
+    sample = await first_battery_sample(link, opts.battery_timeout_s)
     timing = _stroke_timing(v)
     painting_s = 0.0
     if timing is not None:
@@ -205,18 +202,11 @@ async def _check_battery(v: _Vehicle, opts: FlyOptions) -> None:
                                v.plan.cruise_speed_m_s)
     except SafetyError as exc:  # a virtual DronePaintError: re-raise as a real one
         raise BatteryRefused(link.name, "battery check", str(exc)) from exc
-    v.battery = {"remaining_frac": sample.remaining_frac, "voltage_v": _r(sample.voltage_v),
-                 "required_s": _r(phases["total"]), "endurance_s": opts.endurance_s,
-                 "reserve_frac": opts.battery_reserve_frac}
-    if sample.remaining_frac is None:
-        v.battery["checked"] = False
-        return
     try:
-        res = check_battery(v.plan.vehicle_id, phases, limits, sample.remaining_frac)
-    except SafetyError as exc:
-        v.battery.update(checked=True, ok=False, available_s=_r(exc.limit))
-        raise BatteryRefused(link.name, "battery check", str(exc)) from exc
-    v.battery.update(checked=True, ok=True, available_s=res["limit"])
+        v.battery = battery_verdict(link.name, v.plan.vehicle_id, sample, phases, limits)
+    except BatteryRefused as exc:
+        v.battery = exc.record
+        raise
 
 
 def _json_default(o):

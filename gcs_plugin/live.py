@@ -20,6 +20,18 @@ Planning: the mission pipeline (`mission.pipeline.trajectories_for_drawing`: alp
 canvas placement, resampling, timing) then `mission.swarm.plan_swarm` (formation copies, optimal
 assignment, potential-field deconfliction, verified separation). A plan that fails its checks is
 refused (the session goes back to drawing with the reason); it never reaches a vehicle.
+
+Battery (`gcs_plugin.battery`, the time model of `mission.safety`): before arming, every
+vehicle's charge must cover a take-off to `takeoff_alt_m` and a landing from there
+(`hover_flight_time_s`) plus the reserve, else no vehicle is armed (`takeoff_failed`); before a
+confirmed drawing is uploaded or streamed, every vehicle's latest charge must cover its transit
+from where it hovers to its trajectory's start (at the plan's cruise speed), the trajectory and a
+landing from the painting's highest point (`painting_flight_time_s`), else nothing is flown
+(`plan_failed`: the swarm keeps hovering, the operator can land). The latest report of each link
+is kept by a background consumer started at `connect`: the PLANNING → FLYING step then waits for
+nothing, and a link whose stream does not replay its last value on a new subscription is checked
+as well. Each check is kept in `SwarmExecutor.battery_checks`; the painting's is also in its plan
+summary (`"battery"`, journaled with `plan_ready`).
 """
 
 from __future__ import annotations
@@ -33,11 +45,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from gcs_plugin.battery import battery_verdict, first_battery_sample, no_report
 from gcs_plugin.console.model import ConsoleModel, VehicleView
-from gcs_plugin.errors import DRONEPAINT_ERRORS, LinkError, UsageError
+from gcs_plugin.errors import DRONEPAINT_ERRORS, BatteryRefused, LinkError, UsageError
 from gcs_plugin.execution import Corridor, OffboardStreamer, Schedule
 from gcs_plugin.flight_record import FlightRecorder
-from gcs_plugin.links.base import VehicleLink
+from gcs_plugin.links.base import BatterySample, VehicleLink
 from gcs_plugin.session import (
     Effect,
     FollowTarget,
@@ -55,9 +68,10 @@ from gcs_plugin.session import (
 from gesture.classifier import GestureClassifier, GestureReading
 from gesture.commands import Command, CommandRecognizer
 from gesture.hand import HandLandmarks
-from mission.config import PlanConfig
+from mission.config import PlanConfig, SafetyLimits
 from mission.geo import geodetic_to_enu
 from mission.model import Trajectory
+from mission.safety import hover_flight_time_s, painting_flight_time_s
 from mission.setpoints import SetpointSchedule, offboard_setpoints
 from mission.swarm import SwarmConfig, plan_swarm
 
@@ -95,6 +109,11 @@ class LiveConfig:
         at the drawing's first point before painting (all drones, after their transits).
     transit_speed_m_s: the light-off leg from the hover point to the trajectory start.
     corridor_m: a drone farther than this from its path is put into hold (execution.Corridor).
+    endurance_s / battery_reserve_frac: the battery model of `mission.safety.check_battery`
+        (a full battery's flight time; the fraction left at touchdown), checked before take-off
+        and before each painting (module docstring); endurance_s None = no battery checks.
+        Climb and descent speeds come from `plan.limits`. Defaults as `dronepaint fly`'s.
+    battery_timeout_s: how long to wait for a vehicle's first battery report.
     """
 
     plan: PlanConfig
@@ -111,10 +130,28 @@ class LiveConfig:
     corridor_m: float = 1.5
     start_lead_s: float = 1.5
     step_timeout_s: float = 60.0
+    endurance_s: float | None = 900.0
+    battery_reserve_frac: float = 0.25
+    battery_timeout_s: float = 10.0
 
     def __post_init__(self) -> None:
         if self.mode not in ("offboard", "mission"):
             raise UsageError(f"mode must be 'offboard' or 'mission', got {self.mode!r}")
+        if self.endurance_s is not None and not 0 < self.endurance_s < math.inf:
+            raise UsageError(f"endurance_s must be > 0 s (None: no battery check), got "
+                             f"{self.endurance_s!r}")
+        if not 0.0 <= self.battery_reserve_frac < 1.0:
+            raise UsageError(f"battery_reserve_frac must be in [0, 1), got "
+                             f"{self.battery_reserve_frac!r}")
+        if not self.battery_timeout_s > 0:
+            raise UsageError(f"battery_timeout_s must be > 0 s, got {self.battery_timeout_s!r}")
+
+    def battery_limits(self) -> SafetyLimits | None:
+        """`plan.limits` with this endurance and reserve; None when the checks are off."""
+        if self.endurance_s is None:
+            return None
+        return replace(self.plan.limits, endurance_s=self.endurance_s,
+                       battery_reserve_frac=self.battery_reserve_frac)
 
 
 @dataclass
@@ -227,6 +264,12 @@ class SwarmExecutor:
         self._tasks: list[asyncio.Task] = []
         self._follow_queue: asyncio.Queue | None = None
         self._follow_task: asyncio.Task | None = None
+        #: the latest battery report per link name (kept from `connect` on)
+        self.battery_latest: dict[str, BatterySample] = {}
+        self._battery_seen: dict[str, asyncio.Event] = {}
+        #: every battery check: {"check": "takeoff" | "painting", "t_s", "ok", "vehicles":
+        #: {name: record (gcs_plugin.battery)}, "reason"}
+        self.battery_checks: list[dict] = []
 
     # ---- lifetime --------------------------------------------------------------------------
     async def connect(self, timeout_s: float = 30.0) -> None:
@@ -242,9 +285,17 @@ class SwarmExecutor:
             self.homes_enu_m[link.name] = geodetic_to_enu(h.lat_deg, h.lon_deg, h.alt_amsl_m,
                                                           self.cfg.plan.origin)[0]
             self._tasks.append(asyncio.create_task(self.recorders[link.name].run()))
+            self._battery_seen[link.name] = asyncio.Event()
+            self._tasks.append(asyncio.create_task(self._watch_battery(link)))
             if self.model is not None:
                 self._tasks.append(asyncio.create_task(self._feed_console(link)))
         self.log(f"{len(self.links)} vehicle(s) connected and ready")
+
+    async def _watch_battery(self, link: VehicleLink) -> None:
+        seen = self._battery_seen[link.name]
+        async for b in link.batteries():
+            self.battery_latest[link.name] = b
+            seen.set()
 
     async def close(self) -> None:
         await self._stop_follow()
@@ -334,8 +385,74 @@ class SwarmExecutor:
             if p.alt_rel_home_m is not None and p.alt_rel_home_m >= 0.95 * alt_rel_m:
                 return
 
+    # ---- battery ---------------------------------------------------------------------------
+    async def _battery_sample(self, link: VehicleLink) -> BatterySample:
+        """The link's latest battery report; if none yet, wait up to `battery_timeout_s` for
+        the first (from the background consumer, or read one where none runs)."""
+        latest = self.battery_latest.get(link.name)
+        if latest is not None:
+            return latest
+        timeout = self.cfg.battery_timeout_s
+        seen = self._battery_seen.get(link.name)
+        if seen is None:  # e.g. an executor whose connect() starts no consumer
+            return await first_battery_sample(link, timeout)
+        try:
+            await asyncio.wait_for(seen.wait(), timeout)
+        except TimeoutError:
+            raise no_report(link.name, timeout) from None
+        return self.battery_latest[link.name]
+
+    async def check_batteries(self, check: str, phases: dict[str, dict]) -> str:
+        """Check every link's charge against its flight `phases` ({name: `mission.safety`
+        phases}); record the check in `battery_checks`; return "" or the refusal reason naming
+        each refused vehicle and its numbers. Unchecked (voltage-only) reports pass."""
+        limits = self.cfg.battery_limits()
+        assert limits is not None
+        records: dict[str, dict | None] = {}
+        errors: dict[str, str] = {}
+
+        async def one(k: int, link: VehicleLink) -> None:
+            try:
+                sample = await self._battery_sample(link)
+                records[link.name] = battery_verdict(link.name, k + 1, sample,
+                                                     phases[link.name], limits)
+            except BatteryRefused as exc:
+                records[link.name] = exc.record
+                errors[link.name] = str(exc)
+
+        await asyncio.gather(*(one(k, link) for k, link in enumerate(self.links)))
+        reason = "; ".join(errors[x.name] for x in self.links if x.name in errors)
+        self.battery_checks.append({"check": check, "t_s": self.now(), "ok": not errors,
+                                    "vehicles": {x.name: records.get(x.name)
+                                                 for x in self.links}, "reason": reason})
+        unchecked = [n for n, r in records.items() if r is not None and not r["checked"]]
+        if unchecked:
+            self.log(f"{check} battery check: no charge reported by {', '.join(unchecked)} "
+                     f"(voltage only): not checked")
+        return reason
+
+    def painting_phases(self, trajs: Sequence[Trajectory]) -> dict[str, dict]:
+        """Each vehicle's painting flight (`mission.safety.painting_flight_time_s`): from where
+        it is now to its trajectory's start at the plan's cruise speed, the trajectory, and a
+        landing from its highest point."""
+        limits = self.cfg.battery_limits() or self.cfg.plan.limits
+        out = {}
+        for link, traj in zip(self.links, trajs, strict=True):
+            home_up = float(self.homes_enu_m[link.name][2])
+            out[link.name] = painting_flight_time_s(
+                traj.duration_s, self._position(link), traj.pos_enu_m[0],
+                float(traj.pos_enu_m[:, 2].max()) - home_up, self.cfg.plan.speed_m_s, limits)
+        return out
+
     async def takeoff(self) -> None:
         alt = self.cfg.takeoff_alt_m
+        limits = self.cfg.battery_limits()
+        if limits is not None:
+            reason = await self.check_batteries(
+                "takeoff", {x.name: hover_flight_time_s(alt, limits) for x in self.links})
+            if reason:  # nothing armed yet: nothing to land
+                self.session.takeoff_failed(self.now(), reason)
+                return
         errors = await self._all("arm", lambda link: link.arm())
         if not errors:
             errors = await self._all("takeoff", lambda link: link.takeoff(alt))
@@ -369,6 +486,12 @@ class SwarmExecutor:
         try:
             base, trajs, summary = self.plan(eff.drawing, eff.formation)
             missions = await self._missions(trajs) if self.cfg.mode == "mission" else None
+            if self.cfg.battery_limits() is not None:
+                reason = await self.check_batteries("painting", self.painting_phases(trajs))
+                summary["battery"] = self.battery_checks[-1]["vehicles"]
+                if reason:
+                    s.plan_failed(self.now(), reason)
+                    return
         except DRONEPAINT_ERRORS as exc:
             s.plan_failed(self.now(), str(exc))
             return

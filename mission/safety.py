@@ -13,6 +13,8 @@ sample, the kinematics of `mission.timing.discrete_kinematics`) and on the missi
 - battery: the whole flight (`flight_time_s`: take-off climb, transit to the first waypoint,
   painting, landing or RTL) ≤ `limits.endurance_s * (charge - limits.battery_reserve_frac)`
   (`check_battery`; charge 1.0 at plan time, the vehicle's reported charge at fly time).
+  The live loop checks the same way with `hover_flight_time_s` (take-off + landing, before
+  arming) and `painting_flight_time_s` (from the hover: transit, painting, landing).
 """
 
 from __future__ import annotations
@@ -174,6 +176,34 @@ def flight_time_s(items, home: GeoPoint, painting_s: float, limits: SafetyLimits
     return {"takeoff": round(takeoff, 3), "transit": round(transit, 3),
             "painting": round(float(painting_s), 3), "end": round(end, 3),
             "end_action": end_action, "total": total}
+
+
+def hover_flight_time_s(alt_rel_home_m: float, limits: SafetyLimits) -> dict:
+    """`flight_time_s`'s phases for a take-off to `alt_rel_home_m` (climb at
+    `limits.climb_speed_m_s`) and a landing straight down from there (`limits.descent_speed_m_s`):
+    the least a vehicle must be able to fly before it is armed (the live loop's take-off)."""
+    up = max(float(alt_rel_home_m), 0.0)
+    takeoff, end = up / limits.climb_speed_m_s, up / limits.descent_speed_m_s
+    return {"takeoff": round(takeoff, 3), "transit": 0.0, "painting": 0.0,
+            "end": round(end, 3), "end_action": "land", "total": takeoff + end}
+
+
+def painting_flight_time_s(painting_s: float, here_enu_m, start_enu_m, top_rel_home_m: float,
+                           speed_m_s: float, limits: SafetyLimits) -> dict:
+    """`flight_time_s`'s phases for a painting flown from the hover: transit straight from
+    `here_enu_m` to the trajectory's first point `start_enu_m` (ENU metres) at `speed_m_s`, the
+    painting (`painting_s`, the planned trajectory's duration), then a landing straight down from
+    the painting's highest point, `top_rel_home_m` above home, at `limits.descent_speed_m_s`
+    (conservative: the painting ends at or below it). No take-off: the vehicle is airborne."""
+    if not (speed_m_s > 0):
+        raise SafetyError(f"transit speed must be > 0 m/s, got {speed_m_s!r}", check="battery")
+    d = float(np.linalg.norm(np.asarray(start_enu_m, dtype=float)
+                             - np.asarray(here_enu_m, dtype=float)))
+    transit = d / speed_m_s
+    end = max(float(top_rel_home_m), 0.0) / limits.descent_speed_m_s
+    paint = max(float(painting_s), 0.0)
+    return {"takeoff": 0.0, "transit": round(transit, 3), "painting": round(paint, 3),
+            "end": round(end, 3), "end_action": "land", "total": transit + paint + end}
 
 
 def check_battery(vehicle_id: int | None, phases: dict, limits: SafetyLimits,

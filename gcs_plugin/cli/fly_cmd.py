@@ -68,13 +68,31 @@ def register(subparsers) -> None:
                    help="MAVSDK instances: one per vehicle up to 12 vehicles, else a pool of 8 "
                         "shared ones (auto, default); pooled links take the plans' ids in order "
                         "as system ids")
+    add_battery_check_arguments(
+        p, "before arming, a vehicle whose reported charge cannot cover the planned flight plus "
+           "the reserve is refused")
+    p.set_defaults(func=run)
+
+
+def add_battery_check_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    """--endurance-s / --battery-reserve of the fly-time battery checks (`gcs_plugin.battery`),
+    shared by `dronepaint fly` and `dronepaint run`; `what`: when the check refuses."""
     p.add_argument("--endurance-s", type=float, default=900.0, metavar="S",
-                   help="flight time of a full battery (default 900); before arming, a vehicle "
-                        "whose reported charge cannot cover the planned flight plus the reserve "
-                        "is refused (0: no battery check)")
+                   help=f"flight time of a full battery (default 900); {what} "
+                        f"(0: no battery check)")
     p.add_argument("--battery-reserve", type=float, default=0.25, metavar="FRAC",
                    help="fraction of a full battery left at touchdown (default 0.25)")
-    p.set_defaults(func=run)
+
+
+def battery_check_options(args: argparse.Namespace) -> tuple[float | None, float]:
+    """(endurance_s or None = no check, reserve fraction) from the flags; UsageError if bad."""
+    if not (0.0 <= args.endurance_s < float("inf")):
+        raise UsageError(f"--endurance-s must be >= 0 s (0: no battery check), got "
+                         f"{args.endurance_s}")
+    if not 0.0 <= args.battery_reserve < 1.0:
+        raise UsageError(f"--battery-reserve must be a fraction in [0, 1), got "
+                         f"{args.battery_reserve}")
+    return (args.endurance_s if args.endurance_s > 0 else None), args.battery_reserve
 
 
 def parse_urls(connect: str | None, ports: str | None) -> list[str]:
@@ -171,7 +189,7 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
                           timeout_s=args.timeout, offboard_rate_hz=args.offboard_rate,
                           tune=not args.no_tune, start_lead_s=args.start_lead,
                           drag_coeff=args.drag,
-                          endurance_s=args.endurance_s if args.endurance_s > 0 else None,
+                          endurance_s=battery_check_options(args)[0],
                           battery_reserve_frac=args.battery_reserve)
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[state]}"), console=console) as progress:
@@ -225,12 +243,7 @@ def run(args) -> int:
                          f"got {args.start_lead}")
     if not 0.0 <= args.drag <= 5.0:
         raise UsageError(f"--drag must be 0..5 per second, got {args.drag}")
-    if not (0.0 <= args.endurance_s < float("inf")):
-        raise UsageError(f"--endurance-s must be >= 0 s (0: no battery check), got "
-                         f"{args.endurance_s}")
-    if not 0.0 <= args.battery_reserve < 1.0:
-        raise UsageError(f"--battery-reserve must be a fraction in [0, 1), got "
-                         f"{args.battery_reserve}")
+    battery_check_options(args)
     if args.corridor <= 0:
         raise UsageError(f"--corridor must be > 0 m, got {args.corridor}")
     DropoutPolicy.parse(args.policy)

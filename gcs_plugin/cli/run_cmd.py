@@ -3,7 +3,9 @@
 
 Frames (webcam, video file, or a recorded landmark stream) → MediaPipe hand tracking →
 gesture classifier → command recognizer → operator session → mission pipeline and swarm planner
-→ vehicles (simulated with --sim N, or PX4 over MAVLink with --connect). The web console is
+→ vehicles (simulated with --sim N, or PX4 over MAVLink with --connect). Before take-off and before
+each painting the vehicles' batteries are checked (--endurance-s, --battery-reserve, as in
+`dronepaint fly`; `gcs_plugin.live`). The web console is
 served on http://127.0.0.1:P/ (default P 8765; 0 turns it off); bound elsewhere with
 --console-host it needs the printed token. Every event goes to the session journal (default
 `sessions/<UTC time>.jsonl`); `dronepaint replay` rebuilds it.
@@ -29,6 +31,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+from gcs_plugin.cli.fly_cmd import add_battery_check_arguments, battery_check_options
 from gcs_plugin.cli.indoor_args import add_indoor_arguments
 from gcs_plugin.errors import UsageError
 
@@ -66,6 +69,9 @@ def register(subparsers) -> None:
     p.add_argument("--mode", choices=("mission", "offboard"), default="mission",
                    help="mission (default: PX4 missions, survive link loss) or offboard "
                         "(streamed setpoints, most precise, needs the link)")
+    add_battery_check_arguments(
+        p, "PX4 vehicles: take-off is refused unless every charge covers a take-off and a "
+           "landing plus the reserve, a painting unless it covers the painting's flight")
     p.set_defaults(func=run)
 
 
@@ -85,6 +91,8 @@ def _parse_origin(text: str | None):
 
 def run(args) -> int:
     from gcs_plugin.cli.fly_cmd import parse_urls
+
+    battery_check_options(args)
 
     if args.sim is not None and not 1 <= args.sim <= 50:
         raise UsageError(f"--sim must be 1..50, got {args.sim}")
@@ -147,6 +155,7 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
         print(f"dronepaint run: {msg}", file=sys.stderr)
 
     indoor = bool(args.crazyflie)
+    endurance_s = battery_check_options(args)[0]
     if indoor:
         from gcs_plugin.live_crazyflie import crazyflie_links
 
@@ -196,7 +205,9 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
                              # re-timing samples corners with jumps the indoor check refuses
                              mode="offboard", retime_rest_to_rest=False,
                              takeoff_alt_m=1.0, settle_s=1.0,
-                             max_acc_m_s2=1.0, start_lead_s=1.0)
+                             max_acc_m_s2=1.0, start_lead_s=1.0,
+                             # no endurance model for Crazyflies yet: no battery checks
+                             endurance_s=None)
             executor = CrazyflieExecutor(links, cfg, session, cf_opts=options_from_args(args),
                                          model=model, now=lambda: clock[0], log=log)
         else:
@@ -205,7 +216,8 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
                                              end_action="hold"),
                              swarm=SwarmConfig(formation="line", spacing_m=7.0,
                                                transit_speed_m_s=1.0), drag_coeff=1.0,
-                             mode=args.mode)
+                             mode=args.mode, endurance_s=endurance_s,
+                             battery_reserve_frac=args.battery_reserve)
             executor = SwarmExecutor(links, cfg, session, model=model, now=lambda: clock[0],
                                      log=log)
         if origin is None and not indoor:
