@@ -263,6 +263,13 @@ def evaluate_by_source(clf: GestureClassifier, data: LandmarkSet) -> dict:
     return out
 
 
+def error_counts(y: np.ndarray, pred: np.ndarray) -> dict[str, int]:
+    """{"true->predicted": count} of the wrong rows of label indices `y` vs `pred`."""
+    pairs = [f"{CLASSES[a]}->{CLASSES[b]}" for a, b in zip(y, pred, strict=True) if a != b]
+    keys, counts = np.unique(np.array(pairs, dtype=str), return_counts=True)
+    return {str(k): int(c) for k, c in zip(keys, counts, strict=True)}
+
+
 def webcam_blocks(data: LandmarkSet, k: int = 5,
                   buffer_rows: int = 15) -> list[tuple[np.ndarray, np.ndarray]]:
     """Blocked k-fold folds over the webcam recordings: every (author, label) run of rows, in file
@@ -304,14 +311,11 @@ def blocked_cross_validation(data: LandmarkSet, cfg: TrainConfig, k: int = 5,
     kz = (data.source == WEBCAM_FILE) & (fold_of >= 0)
     for a in np.unique(data.group[kz]):
         m = kz & (data.group == a)
-        pairs = [f"{CLASSES[t]}->{CLASSES[q]}" for t, q in zip(y[m], pred[m], strict=True)
-                 if t != q]
-        keys, counts = np.unique(np.array(pairs, dtype=str), return_counts=True)
         res[str(a)] = {
             "accuracy": float(ok[m].mean()), "n": int(m.sum()),
             "accuracy_undisputed": float(ok[m & fair].mean()), "n_disputed": int((m & ~fair).sum()),
             "per_fold": [round(float(ok[m & (fold_of == i)].mean()), 4) for i in range(k)],
-            "errors": {str(e): int(c) for e, c in zip(keys, counts, strict=True)}}
+            "errors": error_counts(y[m], pred[m])}
     return res
 
 
@@ -344,11 +348,9 @@ def leave_one_out(data: LandmarkSet, cfg: TrainConfig, log=None,
         probs = clf.probs_from_points(held.points)
         pred = np.argmax(probs, axis=1)
         y = held.label_idx()
-        pairs = [f"{CLASSES[a]}->{CLASSES[b]}" for a, b in zip(y, pred, strict=True) if a != b]
-        keys, counts = np.unique(np.array(pairs, dtype=str), return_counts=True)
         ok = pred == y
         out[name] = {"accuracy": float(np.mean(ok)), "n": int(mask.sum()),
-                     "errors": {str(k): int(c) for k, c in zip(keys, counts, strict=True)},
+                     "errors": error_counts(y, pred),
                      "per_source_label": {
                          str(lab): {"accuracy": float(ok[held.orig_label == lab].mean()),
                                     "n": int(np.sum(held.orig_label == lab))}
