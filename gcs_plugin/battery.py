@@ -10,8 +10,10 @@ record kept in fly_summary.json / the live loop's painting records:
     {"remaining_frac", "voltage_v", "required_s", "endurance_s", "reserve_frac", "phases_s",
      "end_action", "checked", "ok", "available_s"}
 
-A report without a charge (voltage only) is recorded with `checked: False` and let through; no
-report within the timeout and a charge that does not cover the flight raise `BatteryRefused`.
+A report without a charge (voltage only: MAVLink battery_remaining -1, as from an airframe
+without a calibrated battery monitor; `dronepaint sim --faults 1:battery_unknown` makes one) is
+recorded with `checked: False` and let through; no report within the timeout and a charge that
+does not cover the flight raise `BatteryRefused`.
 """
 
 from __future__ import annotations

@@ -198,6 +198,7 @@ class Autopilot:
         self._armed_at = 0.0
         self._took_off = False
         self._battery = 1.0
+        self._battery_unknown = False
         self._gps_lost = False
         self._gps_noise_m = float(gps_noise_m)
         self._noise_tau_s = 2.0
@@ -319,7 +320,13 @@ class Autopilot:
 
     @property
     def battery_remaining_frac(self) -> float:
+        """The true charge (0..1), also while the vehicle reports it as unknown."""
         return self._battery
+
+    @property
+    def battery_remaining_known(self) -> bool:
+        """False while the vehicle does not estimate its charge (`inject_battery_unknown`)."""
+        return not self._battery_unknown
 
     @property
     def battery_voltage_v(self) -> float:
@@ -409,7 +416,7 @@ class Autopilot:
                 if not self.sensors_healthy:
                     self._text("Arming denied: no GPS fix / position estimate", SEV_CRITICAL)
                     return TEMPORARILY_REJECTED
-                if self._battery <= self._params.get("BAT_CRIT_THR"):
+                if not self._battery_unknown and self._battery <= self._params.get("BAT_CRIT_THR"):
                     self._text("Arming denied: battery critically low", SEV_CRITICAL)
                     return TEMPORARILY_REJECTED
                 if self._mode == PX4Mode.OFFBOARD and not self._offboard_signal_ok():
@@ -714,6 +721,13 @@ class Autopilot:
         """Set the remaining battery fraction (0..1); failsafes follow from BAT_*_THR."""
         self._battery = min(max(float(remaining_frac), 0.0), 1.0)
 
+    def inject_battery_unknown(self, unknown: bool) -> None:
+        """The vehicle stops / resumes estimating its charge, as an airframe without a
+        calibrated battery monitor: it reports the charge (and current) as unknown, keeps
+        reporting the voltage, arms, and takes no charge-based arming check or low-battery
+        failsafe (it cannot know the charge). The true charge still drains."""
+        self._battery_unknown = bool(unknown)
+
     # ================================================================== failsafes
     def _failsafe(self, reason: str, action: str) -> None:
         """Apply a failsafe action: hold / rtl / land / descend / disarm / warn / none."""
@@ -761,7 +775,9 @@ class Autopilot:
                 self._nav.loiter_at(self._stop_point())
         # battery
         level = 0
-        if self._battery <= p.get("BAT_EMERGEN_THR"):
+        if self._battery_unknown:
+            pass  # no charge estimate: no charge-based failsafe
+        elif self._battery <= p.get("BAT_EMERGEN_THR"):
             level = 3
         elif self._battery <= p.get("BAT_CRIT_THR"):
             level = 2

@@ -10,13 +10,18 @@ Spec syntax (CLI `--faults`, or `parse_fault_spec` from Python)::
              | outage=T0-T1        no datagram in or out while T0 <= t < T1 (vehicle time, s)
              | gps_loss=T          GPS fix lost from vehicle time T on
              | battery=FRAC@T      battery drops to FRAC (0..1) of capacity at vehicle time T
+             | battery_unknown[=T] charge reported as unknown from vehicle time T (default 0) on,
+                                   as by an airframe without a calibrated battery monitor:
+                                   SYS_STATUS / BATTERY_STATUS battery_remaining -1 and current
+                                   -1, voltage still reported; the vehicle still arms
              | silent=T            the vehicle stops answering (sends and hears nothing) from T
              | reject_mission      every mission/fence/rally upload ends in MISSION_ACK DENIED
 
     DUR     := number with unit "ms" or "s" (bare number: milliseconds)
     T       := seconds of vehicle (virtual) time since the fleet started
 
-Example: ``1:loss=20,latency=50ms;2:outage=10-20;3:gps_loss=30;*:battery=0.2@60;2:silent=40``.
+Example: ``1:loss=20,latency=50ms;2:outage=10-20;3:gps_loss=30;*:battery=0.2@60;2:silent=40``,
+``2:battery_unknown`` (vehicle 2 never reports a charge), ``1:battery_unknown=30``.
 Entries for one vehicle merge with the ``*`` entry; a vehicle's own value wins.
 Randomness (packet loss) comes from a seeded `numpy.random.Generator` per vehicle.
 """
@@ -45,6 +50,7 @@ class VehicleFaults:
     gps_loss_at_s: float | None = None
     battery_frac: float | None = None
     battery_at_s: float | None = None
+    battery_unknown_at_s: float | None = None
     silent_at_s: float | None = None
     reject_mission: bool = False
 
@@ -88,6 +94,9 @@ def _parse_fault(token: str, faults: VehicleFaults, where: str) -> VehicleFaults
         if value:
             raise SimConfigError(f"fault spec {where}: reject_mission takes no value")
         return replace(faults, reject_mission=True)
+    if key == "battery_unknown":
+        t = _num(value, "battery_unknown", where) if value else 0.0
+        return replace(faults, battery_unknown_at_s=t)
     if not value:
         raise SimConfigError(f"fault spec {where}: {key!r} needs a value (key=value)")
     if key == "loss":
@@ -118,7 +127,7 @@ def _parse_fault(token: str, faults: VehicleFaults, where: str) -> VehicleFaults
         return replace(faults, silent_at_s=_num(value, "silent", where))
     raise SimConfigError(
         f"fault spec {where}: unknown fault {key!r} (known: loss, latency, outage, gps_loss, "
-        "battery, silent, reject_mission)"
+        "battery, battery_unknown, silent, reject_mission)"
     )
 
 
@@ -172,6 +181,9 @@ def format_fault_spec(spec: dict[int | str, VehicleFaults]) -> str:
             tokens.append(f"gps_loss={_fmt(f.gps_loss_at_s)}")
         if f.battery_frac is not None:
             tokens.append(f"battery={_fmt(f.battery_frac)}@{_fmt(f.battery_at_s or 0.0)}")
+        if f.battery_unknown_at_s is not None:
+            t = f.battery_unknown_at_s
+            tokens.append(f"battery_unknown={_fmt(t)}" if t else "battery_unknown")
         if f.silent_at_s is not None:
             tokens.append(f"silent={_fmt(f.silent_at_s)}")
         if f.reject_mission:

@@ -26,9 +26,10 @@ The data-link-loss failsafe (COM_DL_LOSS_T, vehicle time) would then fire once K
 COM_DL_LOSS_T / 1 s; `Fleet` therefore raises COM_DL_LOSS_T to at least 3·K s (at most 300)
 unless the caller sets it in `params`.
 
-Faults (see sim_harness.faults) apply per vehicle: link faults in the transport, GPS loss and
-battery drops at their vehicle times through the autopilot, mission rejection in the mission
-protocol. `fleet.vehicles[i].set_faults(VehicleFaults(...))` changes them while running.
+Faults (see sim_harness.faults) apply per vehicle: link faults in the transport, GPS loss,
+battery drops and an unknown charge at their vehicle times through the autopilot, mission
+rejection in the mission protocol. `fleet.vehicles[i].set_faults(VehicleFaults(...))` changes
+them while running.
 Flight logs go to `log_dir/vehicle_<id>.csv` (flushed on stop).
 """
 
@@ -108,12 +109,14 @@ class SimVehicle:
     log: FlightLog | None = None
     _gps_lost: bool = False
     _battery_done: bool = False
+    _battery_unknown: bool = False
 
     def set_faults(self, faults: VehicleFaults) -> None:
         """Replace this vehicle's faults while it runs (times stay vehicle times since start).
 
         Link faults apply to the next datagram; a GPS loss that the new faults no longer
-        contain ends (GPS restored); a battery drop already applied stays applied.
+        contain ends (GPS restored), and so does an unknown charge (reported again); a battery
+        drop already applied stays applied.
         """
         self.faults = faults
         if self.link_filter is not None:
@@ -124,6 +127,9 @@ class SimVehicle:
             self._gps_lost = False
         if faults.battery_frac is not None:
             self._battery_done = False
+        if self._battery_unknown and faults.battery_unknown_at_s is None:
+            self.autopilot.inject_battery_unknown(False)
+            self._battery_unknown = False
 
     def apply_timed_faults(self) -> None:
         t = self.autopilot.t_s
@@ -134,6 +140,10 @@ class SimVehicle:
         if f.battery_frac is not None and not self._battery_done and t >= (f.battery_at_s or 0.0):
             self._battery_done = True
             self.autopilot.inject_battery(f.battery_frac)
+        if (f.battery_unknown_at_s is not None and not self._battery_unknown
+                and t >= f.battery_unknown_at_s):
+            self._battery_unknown = True
+            self.autopilot.inject_battery_unknown(True)
 
 
 class Fleet:

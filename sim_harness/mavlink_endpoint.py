@@ -14,7 +14,8 @@ of the step on which it falls due, so its rate is exact up to the physics step (
 
 Streams and default rates (Hz, vehicle time): HEARTBEAT 1, SYS_STATUS 1, EXTENDED_SYS_STATE 2,
 GLOBAL_POSITION_INT / LOCAL_POSITION_NED / ATTITUDE `telemetry_hz` (default 10), VFR_HUD 4,
-ALTITUDE 2, GPS_RAW_INT 2, BATTERY_STATUS 1, HOME_POSITION 0.5, SYSTEM_TIME 1,
+ALTITUDE 2, GPS_RAW_INT 2, BATTERY_STATUS 1 (battery_remaining -1 while the charge is unknown,
+as in SYS_STATUS), HOME_POSITION 0.5, SYSTEM_TIME 1,
 MISSION_CURRENT 1 (and on change), SERVO_OUTPUT_RAW 1 (and on every light change).
 MAV_CMD_SET_MESSAGE_INTERVAL changes any of them (and starts others that have a builder:
 also ATTITUDE_QUATERNION, GPS_GLOBAL_ORIGIN = home, AUTOPILOT_VERSION); MAV_CMD_REQUEST_MESSAGE
@@ -78,6 +79,14 @@ def px4_custom_mode(main: int, sub: int) -> int:
 def _rint(x: float) -> int:
     """Nearest integer (half up) as a Python int, also for numpy floats."""
     return math.floor(x + 0.5)
+
+
+def _battery_remaining_pct(ap: Any) -> int:
+    """SYS_STATUS / BATTERY_STATUS battery_remaining: percent 0..100, or -1 (MAVLink: the
+    autopilot does not estimate the remaining charge) while the charge is unknown."""
+    if not ap.battery_remaining_known:
+        return -1
+    return max(0, min(100, _rint(ap.battery_remaining_frac * 100)))
 
 
 def _int(x: float, default: int = 0) -> int:
@@ -438,7 +447,7 @@ class VehicleEndpoint:
             health |= _PREARM_BIT
         return self.mav.sys_status_encode(
             present, present, health, 250, int(ap.battery_voltage_v * 1000), -1,
-            _rint(ap.battery_remaining_frac * 100), 0, 0, 0, 0, 0, 0,
+            _battery_remaining_pct(ap), 0, 0, 0, 0, 0, 0,
         )
 
     def _extended_sys_state(self) -> Any:
@@ -524,10 +533,9 @@ class VehicleEndpoint:
     def _battery_status(self) -> Any:
         ap = self.ap
         voltages = [min(int(ap.battery_voltage_v * 1000), 65534)] + [65535] * 9
-        remaining = _rint(ap.battery_remaining_frac * 100)
         return self.mav.battery_status_encode(
             0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, voltages, -1, -1, -1,
-            max(0, min(100, remaining)),
+            _battery_remaining_pct(ap),
         )
 
     def _home_position(self) -> Any:

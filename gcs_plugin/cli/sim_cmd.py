@@ -46,7 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Fault SPEC: '1:loss=20,latency=50ms;2:outage=10-20;3:gps_loss=30;"
-        "*:battery=0.2@60;2:silent=40;1:reject_mission' (ids are system ids, times vehicle s).",
+        "*:battery=0.2@60;2:silent=40;1:reject_mission;3:battery_unknown' (ids are system ids, "
+        "times vehicle s; battery_unknown[=T]: charge reported as unknown, MAVLink "
+        "battery_remaining -1, voltage kept; see sim_harness.faults).",
     )
     p.add_argument("--vehicles", type=int, default=1, help="number of vehicles (default 1)")
     p.add_argument("--origin", type=_origin, default=(47.397742, 8.545594, 488.0),

@@ -35,6 +35,8 @@ class VelocitySample:
 
 @dataclass(frozen=True)
 class BatterySample:
+    """`remaining_frac` is the charge 0..1, None when the vehicle reports none (unknown)."""
+
     t_s: float
     voltage_v: float
     remaining_frac: float | None

@@ -334,7 +334,7 @@ class PX4Link:
                   VelocitySample(self._clock(), (v.east_m_s, v.north_m_s, -v.down_m_s)))
 
         def on_battery(b, _ud) -> None:
-            frac = b.remaining_percent / 100.0 if math.isfinite(b.remaining_percent) else None
+            frac = battery_remaining_frac(b.remaining_percent)
             _post(loop, self.battery_hub.publish, BatterySample(self._clock(), b.voltage_v, frac))
 
         def on_mode(m, _ud) -> None:
@@ -758,6 +758,17 @@ class PX4Link:
 
 
 # --------------------------------------------------------------------- item conversion
+def battery_remaining_frac(remaining_percent: float) -> float | None:
+    """MAVSDK's `Battery.remaining_percent` as a fraction 0..1, or None when the vehicle gives
+    no charge. MAVSDK 4 passes MAVLink's battery_remaining through unchanged, so a vehicle that
+    does not estimate its charge (SYS_STATUS / BATTERY_STATUS battery_remaining = -1) arrives as
+    -1.0, not NaN (measured against sim_harness's `battery_unknown` fault); NaN (no report yet)
+    and anything outside 0..100 are no charge either."""
+    if not math.isfinite(remaining_percent) or not 0.0 <= remaining_percent <= 100.0:
+        return None
+    return remaining_percent / 100.0
+
+
 def _to_raw(it: MissionItem, mission_type: int) -> RawItem:
     return RawItem(seq=it.seq, frame=it.frame, command=it.command, current=int(it.current),
                    autocontinue=int(it.autocontinue), param1=it.param1, param2=it.param2,

@@ -65,3 +65,30 @@ def test_fly_rejects_bad_battery_options(tmp_path):
     plan_dir, _ = _plan(tmp_path)
     assert main(["fly", str(plan_dir), "--ports", "1", "--battery-reserve", "1.0"]) == 2
     assert main(["fly", str(plan_dir), "--ports", "1", "--endurance-s", "-5"]) == 2
+
+
+def test_unknown_charge_vehicle_flies_unchecked(tmp_path):
+    # Vehicle 2 does not estimate its charge (SYS_STATUS / BATTERY_STATUS battery_remaining -1,
+    # as an airframe without a calibrated battery monitor): its check cannot be made, so it is
+    # recorded unchecked with its voltage and the vehicle arms and flies like vehicle 1.
+    plan_dir, home = _plan(tmp_path)
+    log = tmp_path / "log"
+    with FleetThread(2, origin=home, spacing_m=8.0, speedup=5.0,
+                     faults="2:battery_unknown") as ft:
+        code = main(["fly", str(plan_dir), "--connect", ",".join(ft.urls()), "--land-at-end",
+                     "--no-tune", "--endurance-s", "200", "--battery-reserve", "0.25",
+                     "--log", str(log)])
+    assert code == 0
+    summary = json.loads((log / "fly_summary.json").read_text())
+    assert summary["failed"] == []
+    v1, v2 = sorted(summary["vehicles"], key=lambda v: v["id"])
+    assert v1["battery"]["checked"] is True and v1["battery"]["ok"] is True
+    bat = v2["battery"]
+    assert bat["checked"] is False and bat["remaining_frac"] is None, bat
+    assert "ok" not in bat and "available_s" not in bat
+    assert 14.0 < bat["voltage_v"] < 17.0
+    assert bat["required_s"] == pytest.approx(v1["battery"]["required_s"], abs=2.0)
+    assert v2["ok"] is True and v2["state"] == "finished", v2
+    assert v2["items_reached"] == v2["items_total"]
+    rows = list(csv.DictReader((log / "flight_2.csv").open()))
+    assert any(r["armed"] == "1" for r in rows) and any(r["in_air"] == "1" for r in rows)

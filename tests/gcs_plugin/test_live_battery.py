@@ -195,3 +195,23 @@ def test_run_rejects_bad_battery_options(tmp_path):
     rec = tmp_path / "none.jsonl"
     assert main(["run", "--recording", str(rec), "--sim", "1", "--battery-reserve", "1.0"]) == 2
     assert main(["run", "--recording", str(rec), "--sim", "1", "--endurance-s", "-5"]) == 2
+
+
+@async_test
+async def test_unknown_charge_passes_takeoff_check_unchecked():
+    # Vehicle 2 reports its charge as unknown (MAVLink battery_remaining -1; MAVSDK 4 passes it
+    # on as remaining_percent -1.0): the take-off check lets it through, recorded unchecked.
+    async with live(2, faults="2:battery_unknown", endurance_s=200.0,
+                    battery_reserve_frac=0.25) as (fleet, ex, loop, session, cmd):
+        cmd("takeoff")
+        await loop.wait_idle(40)
+        assert session.state is SessionState.AIRBORNE, session.last_refusal
+        assert _armed(fleet) == [True, True]
+        check = ex.battery_checks[-1]
+        assert check["check"] == "takeoff" and check["ok"] is True
+        v1, v2 = check["vehicles"]["px4:1"], check["vehicles"]["px4:2"]
+        assert v1["checked"] is True and v1["ok"] is True
+        assert v2["checked"] is False and v2["remaining_frac"] is None, v2
+        assert 14.0 < v2["voltage_v"] < 17.0
+        assert v2["required_s"] == pytest.approx(5 / 1.5 + 5 / 0.7, abs=0.01)
+        assert ex.battery_latest["px4:2"].remaining_frac is None

@@ -8,7 +8,7 @@ import pytest
 
 from gcs_plugin.errors import LinkError, LinkTimeout, MissionRejected
 from gcs_plugin.links.base import VehicleLink
-from gcs_plugin.links.px4 import PX4Link
+from gcs_plugin.links.px4 import PX4Link, battery_remaining_frac
 from gcs_plugin.swarm import SwarmController
 from tests.conftest import free_udp_ports
 from tests.gcs_plugin.sim_helpers import async_test, sim_links, waypoint_items
@@ -117,3 +117,22 @@ async def test_port_already_taken_is_a_link_error_naming_the_url():
                 await link.connect(1.0)
         finally:
             await link.close()
+
+
+@async_test
+async def test_unknown_charge_reports_voltage_without_a_charge():
+    # The vehicle sends battery_remaining -1 (unknown) in SYS_STATUS and BATTERY_STATUS; MAVSDK
+    # 4 hands that on as remaining_percent -1.0 (not NaN), which must not become -1 %.
+    async with sim_links(2, faults="2:battery_unknown") as (_fleet, (known, unknown)):
+        b = await asyncio.wait_for(anext(unknown.batteries()), 5.0)
+        assert b.remaining_frac is None and 14.0 < b.voltage_v < 17.0
+        b1 = await asyncio.wait_for(anext(known.batteries()), 5.0)
+        assert b1.remaining_frac == pytest.approx(1.0, abs=0.01)
+        assert b1.voltage_v == pytest.approx(b.voltage_v, abs=0.05)
+
+
+def test_battery_remaining_frac_maps_mavsdk_unknowns_to_none():
+    assert battery_remaining_frac(57.0) == pytest.approx(0.57)
+    assert battery_remaining_frac(0.0) == 0.0 and battery_remaining_frac(100.0) == 1.0
+    for unknown in (-1.0, float("nan"), float("inf"), 101.0):
+        assert battery_remaining_frac(unknown) is None

@@ -108,6 +108,7 @@ def _vehicle_faults(draw) -> VehicleFaults:
         gps_loss_at_s=draw(st.none() | _times),
         battery_frac=battery,
         battery_at_s=None if battery is None else draw(_times),
+        battery_unknown_at_s=draw(st.none() | _times),
         silent_at_s=draw(st.none() | _times),
         reject_mission=draw(st.booleans()),
     )
