@@ -15,8 +15,9 @@ on both axes; use `HandLandmarks.landmarks_px`), image axes (u right, v down); z
 Steps 2 and 3 are built to survive foreshortening: a hand tipped toward or away from the camera
 (pointing down, or at the lens) shortens its palm axis but not its knuckle line, a hand turned
 edge-on the other way round, and whichever is less foreshortened sets the scale and (mostly) the
-direction. With the palm axis alone (v2) such hands came out scaled up 2-3x with an unstable
-rotation; v3 gained 0.5 points on Kazuhito's blocked cross-validation.
+direction. With the palm axis alone (v2) such hands came out scaled up (1.9x at a 70 degree
+tip; v3 1.03x) with an unstable rotation; v3 gained 0.4-0.5 points on Kazuhito's blocked
+cross-validation.
 
 Step 4 is geometric, not from the tracker's handedness label: two of the three training sets carry
 no handedness, labels are swapped for unmirrored images, and in a 2-D projection a right hand seen

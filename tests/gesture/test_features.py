@@ -61,7 +61,8 @@ def test_canonical_hand_points_up_with_unit_palm(hagrid_points):
 
 def test_a_hand_tipped_toward_the_camera_keeps_its_scale_and_direction(hagrid_points):
     """Pitching the hand 70 degrees (pointing at the lens) shortens the palm axis to a third; the
-    knuckle line keeps its length, so the canonical knuckles barely move (v2: scaled up ~3x)."""
+    knuckle line keeps its length, so the canonical knuckles barely move (measured: the palm
+    size of v2 scaled the hand up 1.9x, v3 1.03x)."""
     q = hagrid_points - hagrid_points[:, :1]
     y_axis = q[:, [5, 9, 13, 17], :2].mean(axis=1)
     up = y_axis / np.linalg.norm(y_axis, axis=1, keepdims=True)  # squash along the palm axis
