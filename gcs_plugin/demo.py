@@ -157,8 +157,8 @@ def layout(cfg: DemoConfig) -> list[tuple[str, tuple[float, float]]]:
     return [(s, (float(x), h * 0.45)) for s, x in zip(cfg.shapes, xs, strict=True)]
 
 
-def _along(path: np.ndarray, speed_px_s: float, fps: float) -> np.ndarray:
-    """Points along `path` at constant speed, one per frame."""
+def points_along(path: np.ndarray, speed_px_s: float, fps: float) -> np.ndarray:
+    """Points along `path` (pixels) at constant speed, one per frame, both ends included."""
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     n = max(math.ceil(s[-1] / (speed_px_s / fps)), 1)
@@ -200,7 +200,7 @@ class VirtualOperator:
             await self._frame(gesture, self.pos)
 
     async def move(self, to_px: np.ndarray, gesture: str = "five") -> None:
-        for p in _along(np.vstack([self.pos, to_px]), self.cfg.hand_speed_px_s * 1.5,
+        for p in points_along(np.vstack([self.pos, to_px]), self.cfg.hand_speed_px_s * 1.5,
                         self.cfg.fps)[1:]:
             await self._frame(gesture, p)
 
@@ -212,7 +212,7 @@ class VirtualOperator:
             await self._frame(gesture, path_px[0])
             if self.loop.perception.recognizer.stroke_open:
                 break
-        for p in _along(path_px, self.cfg.hand_speed_px_s, self.cfg.fps)[1:]:
+        for p in points_along(path_px, self.cfg.hand_speed_px_s, self.cfg.fps)[1:]:
             await self._frame(gesture, p)
         await self.show("five", 0.3)
 

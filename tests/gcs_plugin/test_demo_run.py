@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.demo import shape_path_px
+from gcs_plugin.demo import points_along, shape_path_px
 from gcs_plugin.journal import read_journal, replay
 from gcs_plugin.session import SessionState
 from gesture.sources import RecordingWriter
@@ -84,12 +84,7 @@ def test_run_full_show_from_a_recording(tmp_path, capsys):
     sc.show("five", 0.5)
     sc.show("thumbs up", 1.6)
     sc.show("five", 0.5)
-    square = shape_path_px("square", (320.0, 220.0), 160.0)
-    seg = np.linalg.norm(np.diff(square, axis=0), axis=1).sum()
-    n = int(seg / 170.0 * FPS)
-    s = np.linspace(0, 1, n)
-    cum = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(square, axis=0), axis=1))])
-    path = np.column_stack([np.interp(s * cum[-1], cum, square[:, k]) for k in (0, 1)])
+    path = points_along(shape_path_px("square", (320.0, 220.0), 160.0), 170.0, FPS)
     sc.show("five", 0.3, [path[0]] * 9)
     sc.show("one", 0.5, [path[0]] * 15)
     sc.show("one", 0.0, path)

@@ -7,11 +7,10 @@ import re
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.demo import shape_path_px
+from gcs_plugin.demo import points_along, shape_path_px
 from gcs_plugin.journal import read_journal, replay
 from gcs_plugin.session import SessionState
 from tests.gcs_plugin.test_crazyflie_cli import consecutive_free_udp_ports
@@ -25,10 +24,7 @@ def _show(path) -> None:
     sc.show("five", 0.5)
     sc.show("thumbs up", 1.6)
     sc.show("five", 0.5)
-    square = shape_path_px("square", (320.0, 220.0), 160.0)
-    cum = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(square, axis=0), axis=1))])
-    s = np.linspace(0, 1, int(cum[-1] / 170.0 * FPS))
-    path = np.column_stack([np.interp(s * cum[-1], cum, square[:, k]) for k in (0, 1)])
+    path = points_along(shape_path_px("square", (320.0, 220.0), 160.0), 170.0, FPS)
     sc.show("five", 0.3, [path[0]] * 9)
     sc.show("one", 0.5, [path[0]] * 15)
     sc.show("one", 0.0, path)
