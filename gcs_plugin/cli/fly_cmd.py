@@ -46,7 +46,21 @@ def register(subparsers) -> None:
     p.add_argument("--no-land", action="store_true", help="Crazyflie: hover at the end")
     p.add_argument("--mode", choices=("mission", "offboard"), default="mission",
                    help="mission (default; survives link loss) or offboard (most precise)")
-    p.add_argument("--land-at-end", action="store_true", help="land every vehicle at the end")
+    p.add_argument("--land-at-end", action="store_true",
+                   help="land every vehicle still in the air at the end (finished or not)")
+    p.add_argument("--on-abort", choices=("land", "rtl", "hold"), default="land",
+                   help="what a vehicle still in the air gets when the flight ends without "
+                        "--land-at-end, fails, is interrupted (SIGINT/SIGTERM) or loses a "
+                        "vehicle: hold, then land (default) or RTL after --abort-hold; "
+                        "hold = hold and leave it to the operator")
+    p.add_argument("--abort-hold", type=float, default=10.0, metavar="S",
+                   help="hold this long before the --on-abort landing / RTL (default 10)")
+    p.add_argument("--low-battery", choices=("rtl", "land"), default="rtl",
+                   help="mid-flight, a vehicle whose charge falls below --battery-reserve "
+                        "returns (default) or lands; the others follow --policy")
+    p.add_argument("--params-dir", metavar="DIR", type=Path,
+                   help="where each vehicle's own PX4 parameters are saved before tuning, "
+                        "params_saved_sys<ID>.json (default PLAN_DIR)")
     p.add_argument("--log", metavar="DIR", type=Path, help="where to write logs (default PLAN_DIR)")
     p.add_argument("--policy", default="hold_all",
                    help="when a vehicle drops out: hold_all (default), return_all or continue")
@@ -128,15 +142,41 @@ def load_plans(plan_dir: Path):
         m = PLAN_RE.match(f.name)
         if not m:
             continue
-        pf = read_plan(f)
+        try:
+            pf = read_plan(f)
+        except (UnicodeDecodeError, RecursionError, ValueError, TypeError) as exc:
+            raise UsageError(f"{f}: not a readable .plan file ({type(exc).__name__})") from None
+        vid = int(m.group(1))
+        cruise = pf.cruise_speed_m_s or 1.0  # 0: not in the file (NaN stays and fails)
+        check_loaded_plan(vid, pf, cruise)
         fence = ()
         if pf.fence_polygons:
             fence = fence_items(pf.fence_polygons[0])
-        plans[int(m.group(1))] = VehiclePlan(int(m.group(1)), tuple(pf.items), pf.home,
-                                             pf.cruise_speed_m_s or 1.0, tuple(fence))
+        plans[vid] = VehiclePlan(vid, tuple(pf.items), pf.home, cruise, tuple(fence))
     if not plans:
         raise UsageError(f"{plan_dir}: no vehicle_<id>.plan files")
+    if len(plans) > MAX_VEHICLES:
+        raise UsageError(f"{plan_dir}: {len(plans)} plans is more than this tool flies "
+                         f"({MAX_VEHICLES})")
     return dict(sorted(plans.items()))
+
+
+MAX_VEHICLES = 256
+
+
+def check_loaded_plan(vehicle_id: int, pf, cruise_speed_m_s: float) -> dict:
+    """The `dronepaint plan` safety checks that apply to a mission read from a file
+    (`mission.plan_checks`: home, counts, finite numbers, commands PX4 runs, altitudes above
+    home, distance from home, speeds, geofence). Raises SafetyError (exit 2) naming the vehicle
+    and the item; nothing is connected before every plan passed."""
+    from mission.config import SafetyLimits
+    from mission.plan_checks import check_plan_items
+
+    if not (1 <= vehicle_id <= 255):
+        raise UsageError(f"vehicle_{vehicle_id}.plan: a MAVLink system id is 1..255")
+    fence = pf.fence_polygons[0] if pf.fence_polygons else None
+    return check_plan_items(pf.items, pf.home, SafetyLimits(), vehicle_id, cruise_speed_m_s,
+                            fence)
 
 
 def match_plans(plans: dict, system_ids: list[int]) -> list[int]:
@@ -230,22 +270,38 @@ async def _recheck_separation(args, pairs, console) -> None:
                       f"{rep['min_separation_m']} m ≥ {rep['limit_m']} m{missing}")
 
 
+#: (option, attribute, low, high, low inclusive, unit): every numeric `fly` option's range.
+#: NaN fails every comparison and so every range.
+NUMERIC_RANGES = (
+    ("--corridor", "corridor", 0.0, 100.0, False, "m"),
+    ("--timeout", "timeout", 0.0, 86400.0, False, "s"),
+    ("--offboard-rate", "offboard_rate", 1.0, 50.0, True, "Hz"),
+    ("--start-lead", "start_lead", 0.0, 10.0, True, "s (PX4 disarms after ~10 s)"),
+    ("--drag", "drag", 0.0, 5.0, True, "per second"),
+    ("--abort-hold", "abort_hold", 0.0, 600.0, True, "s"),
+)
+
+
+def check_numeric_options(args: argparse.Namespace) -> None:
+    """Every numeric option inside its range (UsageError naming it: exit 2)."""
+    for flag, attr, lo, hi, lo_incl, unit in NUMERIC_RANGES:
+        v = getattr(args, attr, None)
+        if v is None:
+            continue
+        ok = (lo <= v <= hi) if lo_incl else (lo < v <= hi)
+        if not ok:
+            bound = "[" if lo_incl else "("
+            raise UsageError(f"{flag} must be in {bound}{lo:g}, {hi:g}] {unit}, got {v}")
+    battery_check_options(args)
+
+
 def run(args) -> int:
     if getattr(args, "crazyflie", None):
         from gcs_plugin.crazyflie_fly import run_fly
 
         return run_fly(args)
     urls = parse_urls(args.connect, args.ports)
-    if not 1.0 <= args.offboard_rate <= 50.0:
-        raise UsageError(f"--offboard-rate must be 1..50 Hz, got {args.offboard_rate}")
-    if not 0.0 <= args.start_lead <= 10.0:
-        raise UsageError(f"--start-lead must be 0..10 s (PX4 disarms after ~10 s), "
-                         f"got {args.start_lead}")
-    if not 0.0 <= args.drag <= 5.0:
-        raise UsageError(f"--drag must be 0..5 per second, got {args.drag}")
-    battery_check_options(args)
-    if args.corridor <= 0:
-        raise UsageError(f"--corridor must be > 0 m, got {args.corridor}")
+    check_numeric_options(args)
     DropoutPolicy.parse(args.policy)
     plans = load_plans(args.plan_dir)
     from gcs_plugin.links.mavsdk_bridge import route_mavsdk_log
