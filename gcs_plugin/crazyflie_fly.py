@@ -42,10 +42,11 @@ from gcs_plugin.trajectory_files import (  # noqa: F401  (re-exported: the Crazy
 )
 from mission.config import LightConfig
 from mission.errors import MissionFileError, PlanError
+from mission.items import light_of_item
 from mission.model import GeoPoint, Trajectory
 
 PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
-NAV_WAYPOINT, DO_CHANGE_SPEED, DO_SET_SERVO = 16, 178, 183
+NAV_WAYPOINT, DO_CHANGE_SPEED = 16, 178
 
 
 def trajectory_from_plan(pf: Any, *, light: LightConfig | None = None, max_acc_m_s2: float = 2.0,
@@ -57,14 +58,13 @@ def trajectory_from_plan(pf: Any, *, light: LightConfig | None = None, max_acc_m
     light = light or LightConfig()
     home: GeoPoint = pf.home
     speed = pf.cruise_speed_m_s or 0.5
-    pen_threshold = 0.5 * (light.pwm_on_us + light.pwm_off_us)
     pts, pen, speeds = [], [], []
     on = False
     for it in pf.items:
         if it.command == DO_CHANGE_SPEED and it.param2 > 0:
             speed = float(it.param2)
-        elif it.command == DO_SET_SERVO and int(it.param1) == light.servo:
-            on = it.param2 > pen_threshold
+        elif (state := light_of_item(it, light)) is not None:
+            on = state
         elif it.command == NAV_WAYPOINT:
             alt = it.z + (home.alt_amsl_m if it.frame == 6 else 0.0)
             enu = geodetic_to_enu(np.array([it.x / 1e7]), np.array([it.y / 1e7]),

@@ -29,10 +29,12 @@ import pymap3d
 from gcs_plugin.errors import LinkError
 from gcs_plugin.flight_record import polyline_distance_m
 from gcs_plugin.links.base import PositionSample, VehicleLink
+from mission.config import LightConfig
+from mission.items import light_of_item
 from mission.model import GeoPoint, MissionItem, Trajectory
 
 NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF = 16, 21, 22
-DO_CHANGE_SPEED, DO_SET_SERVO = 178, 183
+DO_CHANGE_SPEED = 178
 FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT = 5, 6
 
 
@@ -147,25 +149,27 @@ def trajectory_from_path(path_enu_m: np.ndarray, speed_m_s: float) -> Trajectory
 
 
 def waypoint_plan_from_items(items, origin: GeoPoint, home: GeoPoint | None = None,
-                             cruise_speed_m_s: float = 1.0, light_on_above_pwm: float = 1500.0,
+                             cruise_speed_m_s: float = 1.0, light: LightConfig | None = None,
                              corner_angle_deg: float = 30.0):
     """Rebuild a `mission.waypoints.WaypointPlan` from uploaded items (a .plan file).
 
     Leg speeds follow DO_CHANGE_SPEED (param2; `cruise_speed_m_s` before the first), the light
-    follows DO_SET_SERVO (param2 PWM above `light_on_above_pwm` = on), corners are the first and
+    follows the plan's light items (`mission.items.light_of_item` with `light`, default
+    DO_SET_ACTUATOR set 1), corners are the first and
     last waypoint and turns sharper than `corner_angle_deg`. `mission.px4_tuning.px4_params_for`
     takes it to choose the PX4 parameters for the flight.
     """
     from mission.waypoints import WaypointPlan
 
+    light_cfg = light or LightConfig()
     speed, light = float(cruise_speed_m_s), False
     speeds, lights, holds = [], [], []
     n_wp = 0
     for it in items:
         if it.command == DO_CHANGE_SPEED and it.param2 > 0:
             speed = float(it.param2)
-        elif it.command == DO_SET_SERVO:
-            light = it.param2 > light_on_above_pwm
+        elif (state := light_of_item(it, light_cfg)) is not None:
+            light = state
         elif it.command == NAV_WAYPOINT:
             if n_wp > 0:
                 speeds.append(speed)
@@ -237,19 +241,34 @@ def px4_waypoint_times_s(wp, params: Mapping[str, float] | None,
 # ----------------------------------------------------------------------------- offboard
 @dataclass(frozen=True)
 class Schedule:
-    """Setpoints at times `t_s` (s from the schedule start): ENU position/velocity/acceleration."""
+    """Setpoints at times `t_s` (s from the schedule start): ENU position/velocity/acceleration,
+    and the light state at each setpoint (`light_on`, None = the schedule commands no light)."""
 
     t_s: np.ndarray
     pos_enu_m: np.ndarray
     vel_enu_m_s: np.ndarray
     acc_enu_m_s2: np.ndarray
+    light_on: np.ndarray | None = None
 
     @classmethod
-    def of(cls, s) -> Schedule:
-        """Adopt any object with those four arrays (e.g. mission.setpoints.SetpointSchedule)."""
+    def of(cls, s, *, with_light: bool = True) -> Schedule:
+        """Adopt any object with those arrays (e.g. mission.setpoints.SetpointSchedule)."""
+        light = getattr(s, "light_on", None) if with_light else None
         return cls(np.asarray(s.t_s, float), np.asarray(s.pos_enu_m, float).reshape(-1, 3),
                    np.asarray(s.vel_enu_m_s, float).reshape(-1, 3),
-                   np.asarray(s.acc_enu_m_s2, float).reshape(-1, 3))
+                   np.asarray(s.acc_enu_m_s2, float).reshape(-1, 3),
+                   None if light is None else np.asarray(light, dtype=bool).reshape(-1))
+
+    def light_events(self) -> list[tuple[float, bool]]:
+        """(t_s from the schedule start, on) at every change of the light, the first setpoint's
+        state included when it is on; [] when the schedule commands no light."""
+        if self.light_on is None or len(self.light_on) == 0:
+            return []
+        lo, t0 = self.light_on, float(self.t_s[0])
+        out = [(0.0, True)] if lo[0] else []
+        for i in np.flatnonzero(lo[1:] != lo[:-1]) + 1:
+            out.append((float(self.t_s[i]) - t0, bool(lo[i])))
+        return out
 
     def at(self, t: float) -> tuple[tuple, tuple, tuple]:
         """Linear interpolation of the schedule at time t (clamped to its ends)."""
@@ -278,6 +297,9 @@ class StreamReport:
     max_late_s: float
     started_unix_s: float
     finished_unix_s: float
+    light_lead_s: float = 0.0
+    #: (Unix s sent, on, error or "") for every light command of the stream
+    light_commands: tuple[tuple[float, bool, str], ...] = ()
 
 
 class OffboardStreamer:
@@ -292,6 +314,7 @@ class OffboardStreamer:
         max_late_s: float = 0.25,
         link_timeout_s: float = 1.5,
         corridor: Corridor | None = None,
+        lights: bool = True,
         clock: Callable[[], float] = time.time,
     ) -> None:
         if not 1.0 <= rate_hz <= 100.0:
@@ -302,6 +325,7 @@ class OffboardStreamer:
         self.max_late_s = max_late_s
         self.link_timeout_s = link_timeout_s
         self.corridor = corridor
+        self.lights = lights          # command the schedule's light changes (set_light)
         self._clock = clock
         self._last_position: PositionSample | None = None
         self._last_heard_s: float | None = None
@@ -327,11 +351,15 @@ class OffboardStreamer:
         corridor breach.
         """
         watcher = asyncio.create_task(self._watch_positions())
+        events = schedule.light_events() if self.lights else []
+        lights = LightSwitcher(self.link, events, self._clock) if events else None
         period = 1.0 / self.rate_hz
         sent, worst_late = 0, 0.0
         try:
             p0, _, _ = schedule.at(float(schedule.t_s[0]))
             zero = (0.0, 0.0, 0.0)
+            if lights is not None:
+                await lights.measure_lead()         # the light starts off
             t_pre_end = self._clock() + self.pre_stream_s
             while self._clock() < t_pre_end:
                 await self._send(p0, zero, zero)
@@ -348,33 +376,43 @@ class OffboardStreamer:
             duration = float(schedule.t_s[-1] - schedule.t_s[0])
             k = 0
             while True:
-                due = t0 + k * period
                 now = self._clock()
-                late = now - due
-                worst_late = max(worst_late, late)
-                if late > self.max_late_s:
-                    await self._abort(f"stream fell {late:.2f} s behind its {self.rate_hz:g} Hz "
-                                      "schedule")
-                if now - (self._last_heard_s or now) > self.link_timeout_s:
-                    await self._abort(f"no telemetry for {now - self._last_heard_s:.1f} s")
-                await self._check_corridor()
+                worst_late = max(worst_late, await self._check_health(now, t0 + k * period))
                 t_rel = min(now - t0, duration)
                 pos, vel, acc = schedule.at(float(schedule.t_s[0]) + t_rel)
                 await self._send(pos, vel, acc)
                 sent += 1
+                if lights is not None:
+                    lights.due(t_rel)
                 if now - t0 >= duration:
                     break
                 k += 1
                 await asyncio.sleep(max(0.0, t0 + k * period - self._clock()))
             t1 = self._clock()
+            if lights is not None:
+                await lights.finish()
             if hold_at_end:
                 await self.link.hold()
             return StreamReport(sent, sent / max(t1 - t0 + self.pre_stream_s, 1e-9), worst_late,
-                                t0, t1)
+                                t0, t1, lights.lead_s if lights else 0.0,
+                                tuple(lights.commands) if lights else ())
         finally:
             watcher.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await watcher
+            if lights is not None and not lights.finished:
+                await lights.abort()
+
+    async def _check_health(self, now: float, due: float) -> float:
+        """Abort on a late loop, silent telemetry or a corridor breach; returns the lateness."""
+        late = now - due
+        if late > self.max_late_s:
+            await self._abort(f"stream fell {late:.2f} s behind its {self.rate_hz:g} Hz "
+                              "schedule")
+        if now - (self._last_heard_s or now) > self.link_timeout_s:
+            await self._abort(f"no telemetry for {now - self._last_heard_s:.1f} s")
+        await self._check_corridor()
+        return late
 
     async def _check_corridor(self) -> None:
         if self.corridor is None or self._last_position is None:
@@ -394,3 +432,62 @@ class OffboardStreamer:
             await self.link.hold()
         raise OffboardAbortedError(self.link.name, "offboard stream",
                                    f"{why}; vehicle put into hold")
+
+
+class LightSwitcher:
+    """Sends a schedule's light changes to a link on the stream's clock, each `lead_s` early —
+    half the measured command round trip, so the light changes when the vehicle is at the
+    planned point — without holding up the setpoint loop (each command is its own task).
+    Every command is recorded (`commands`); a failed one is recorded, not fatal: the flight
+    record shows the light the vehicle reported."""
+
+    MAX_LEAD_S = 0.5
+
+    def __init__(self, link: VehicleLink, events: list[tuple[float, bool]],
+                 clock: Callable[[], float]) -> None:
+        self.link, self.events, self._clock = link, events, clock
+        self.lead_s = 0.0
+        self.commands: list[tuple[float, bool, str]] = []
+        self.finished = False
+        self._next = 0
+        self._tasks: list[asyncio.Task] = []
+
+    async def _send(self, on: bool) -> None:
+        t = self._clock()
+        try:
+            await self.link.set_light(on)
+            self.commands.append((t, on, ""))
+        except LinkError as exc:
+            self.commands.append((t, on, str(exc)))
+
+    async def measure_lead(self) -> float:
+        """Switch the light off and time the command's round trip: lead = half of it."""
+        t = self._clock()
+        await self._send(False)
+        self.lead_s = min(max(0.0, (self._clock() - t) / 2.0), self.MAX_LEAD_S)
+        return self.lead_s
+
+    def due(self, t_rel_s: float) -> None:
+        """Start the commands due by `t_rel_s` (s from the schedule start)."""
+        while self._next < len(self.events) and \
+                self.events[self._next][0] - self.lead_s <= t_rel_s:
+            on = self.events[self._next][1]
+            self._tasks.append(asyncio.create_task(self._send(on)))
+            self._next += 1
+
+    async def finish(self) -> None:
+        """Wait for the commands in flight, then make sure the light ends off."""
+        await asyncio.gather(*self._tasks)
+        self.finished = True
+        if self.events and self.events[-1][1]:     # the schedule ends lit: switch it off
+            await self._send(False)
+
+    async def abort(self) -> None:
+        """The stream stopped early: cancel what is pending and switch the light off."""
+        for t in self._tasks:
+            t.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        self.finished = True
+        with contextlib.suppress(LinkError, TimeoutError):
+            async with asyncio.timeout(5.0):
+                await self._send(False)

@@ -20,20 +20,85 @@ END_ACTIONS = ("land", "rtl", "hold")
 PX4_DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)
 
 
+#: How the light is switched: PX4's actuator set (default) or a servo command.
+LIGHT_COMMANDS = ("actuator", "servo")
+
+
 @dataclass(frozen=True)
 class LightConfig:
-    """How the light is switched with MAV_CMD_DO_SET_SERVO (183) items.
+    """How the light is switched, and which vehicle output drives the LED controller.
 
-    servo: servo/actuator output number (param1) of the on/off LED controller.
-    pwm_on_us / pwm_off_us: PWM (param2) for light on / off, microseconds.
-    rgb_servos: optional three outputs (red, green, blue); when set, pen-down sets each to a PWM
-        scaled from the stroke colour 0..255 onto pwm_off_us..pwm_on_us, pen-up sets them off.
+    command: "actuator" (default) — `MAV_CMD_DO_SET_ACTUATOR` (187), PX4's way to drive a
+        payload: param `actuator_set` carries +1 (on) / −1 (off), the other params are NaN
+        (unchanged). The output `output` must have the function "Peripheral via Actuator Set n"
+        (PX4 `PWM_MAIN_FUNC<output>` = 300 + n): `dronepaint fly` checks and sets it before arming.
+        "servo" — `MAV_CMD_DO_SET_SERVO` (183) with param1 = output, param2 = PWM, only for
+        autopilots that accept it: PX4's mission protocol rejects 183 (MAV_MISSION_UNSUPPORTED).
+    actuator_set: 1..6, the DO_SET_ACTUATOR parameter of the on/off light.
+    output: the autopilot output (1..16) wired to the LED controller: the output whose reported
+        value (SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS) confirms the light, and the servo number
+        of the "servo" command.
+    pwm_on_us / pwm_off_us: "servo" command PWM for on / off; the reported output reads on above
+        their midpoint (PX4 maps actuator set +1 → 2000 µs, −1 → 1000 µs, so 1500 for both).
+    rgb_sets: optional three actuator sets (red, green, blue), e.g. (2, 3, 4): pen-down sets each
+        to −1..+1 from the stroke colour 0..255, pen-up to −1. With "servo", the three servo
+        numbers, driven pwm_off_us..pwm_on_us.
     """
 
-    servo: int = 9
+    command: str = "actuator"
+    actuator_set: int = 1
+    output: int = 9
     pwm_on_us: int = 1900
     pwm_off_us: int = 1100
-    rgb_servos: tuple[int, int, int] | None = None
+    rgb_sets: tuple[int, int, int] | None = None
+
+    def __post_init__(self) -> None:
+        if self.command not in LIGHT_COMMANDS:
+            raise PlanError(f"LightConfig.command must be one of {LIGHT_COMMANDS}, got "
+                            f"{self.command!r}")
+        if not 1 <= self.output <= 16:
+            raise PlanError(f"LightConfig.output must be an output number 1..16, got "
+                            f"{self.output!r}")
+        sets = (self.actuator_set, *(self.rgb_sets or ()))
+        if self.command == "actuator" and not all(1 <= s <= 6 for s in sets):
+            raise PlanError(f"LightConfig: actuator sets must be 1..6, got {sets!r}")
+        if self.command == "servo" and not all(1 <= s <= 16 for s in (self.rgb_sets or ())):
+            raise PlanError(f"LightConfig.rgb_sets: servo numbers must be 1..16, got "
+                            f"{self.rgb_sets!r}")
+        if not 800 <= self.pwm_off_us < self.pwm_on_us <= 2200:
+            raise PlanError(f"LightConfig: PWM must satisfy 800 <= off < on <= 2200 µs, got "
+                            f"off {self.pwm_off_us!r}, on {self.pwm_on_us!r}")
+
+    @property
+    def px4_output_function(self) -> int:
+        """PX4's PWM_MAIN_FUNCn value for the light output: 300 + actuator set (301..306)."""
+        return 300 + self.actuator_set
+
+    @property
+    def on_above_us(self) -> float:
+        """A reported output above this many µs means the light is on."""
+        if self.command == "actuator":
+            return 1500.0
+        return 0.5 * (self.pwm_on_us + self.pwm_off_us)
+
+    def to_json(self) -> dict:
+        return {"command": self.command, "actuator_set": self.actuator_set,
+                "output": self.output, "pwm_on_us": self.pwm_on_us,
+                "pwm_off_us": self.pwm_off_us,
+                "rgb_sets": list(self.rgb_sets) if self.rgb_sets else None}
+
+    @classmethod
+    def from_json(cls, d: dict) -> LightConfig:
+        """The inverse of to_json; PlanError naming the field when it does not fit."""
+        try:
+            rgb = d.get("rgb_sets")
+            return cls(command=str(d.get("command", "actuator")),
+                       actuator_set=int(d.get("actuator_set", 1)), output=int(d.get("output", 9)),
+                       pwm_on_us=int(d.get("pwm_on_us", 1900)),
+                       pwm_off_us=int(d.get("pwm_off_us", 1100)),
+                       rgb_sets=tuple(int(v) for v in rgb) if rgb else None)
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise PlanError(f"light settings {d!r}: {exc}") from None
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,8 @@ Item order (seq 0 is the first mission item; PX4 over MAVLink keeps home apart):
     [NAV_TAKEOFF at home, to the first waypoint's altitude]        optional
     DO_CHANGE_SPEED (pen-up speed), NAV_WAYPOINT (first point)
     for every further waypoint:
-        DO_SET_SERVO …             when the light changes at the waypoint just reached
+        DO_SET_ACTUATOR …          when the light changes at the waypoint just reached
+                                   (DO_SET_SERVO only with LightConfig(command="servo"))
         DO_CHANGE_SPEED            when the next leg's speed differs from the current one
         NAV_WAYPOINT               param1 hold s, param2 acceptance radius m, param4 yaw deg
     NAV_LAND at the last point | NAV_RETURN_TO_LAUNCH | nothing (PX4 holds)
@@ -17,9 +18,12 @@ vehicle faces the audience, `heading_deg`), so PX4 does not turn at every corner
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from mission.config import PlanConfig
+from mission.config import LightConfig, PlanConfig
+from mission.errors import PlanError
 from mission.geo import enu_to_geodetic, to_e7
 from mission.model import GeoPoint, MissionItem
 from mission.waypoints import WaypointPlan
@@ -30,6 +34,7 @@ NAV_LAND = 21
 NAV_TAKEOFF = 22
 DO_CHANGE_SPEED = 178
 DO_SET_SERVO = 183
+DO_SET_ACTUATOR = 187
 NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
 FRAME_MISSION = 2
 FRAME_GLOBAL_INT = 5
@@ -40,15 +45,37 @@ def _speed_step(v: float, step: float) -> float:
 
 
 def light_items(on: bool, color_rgb: tuple[int, int, int], cfg: PlanConfig) -> list[tuple]:
-    """(command, param1, param2) tuples switching the light on (with colour) or off."""
+    """(command, param1, param2, param3, param4) tuples switching the light on (with colour) or
+    off, as `cfg.light` says (DO_SET_ACTUATOR by default, DO_SET_SERVO on request)."""
     lc = cfg.light
-    out = [(DO_SET_SERVO, float(lc.servo), float(lc.pwm_on_us if on else lc.pwm_off_us))]
-    if lc.rgb_servos is not None:
-        for servo, c in zip(lc.rgb_servos, color_rgb, strict=True):
+    if lc.command == "servo":
+        out = [(DO_SET_SERVO, float(lc.output), float(lc.pwm_on_us if on else lc.pwm_off_us),
+                0.0, 0.0)]
+        for servo, c in zip(lc.rgb_sets or (), color_rgb, strict=False):
             pwm = lc.pwm_off_us + (lc.pwm_on_us - lc.pwm_off_us) * (c / 255.0) if on \
                 else lc.pwm_off_us
-            out.append((DO_SET_SERVO, float(servo), float(round(pwm))))
-    return out
+            out.append((DO_SET_SERVO, float(servo), float(round(pwm)), 0.0, 0.0))
+        return out
+    values = [math.nan] * 6                     # NaN: PX4 leaves that actuator set unchanged
+    values[lc.actuator_set - 1] = 1.0 if on else -1.0
+    for s, c in zip(lc.rgb_sets or (), color_rgb, strict=False):
+        values[s - 1] = round(-1.0 + 2.0 * c / 255.0, 4) if on else -1.0
+    if any(math.isfinite(v) for v in values[4:]):
+        raise PlanError("DO_SET_ACTUATOR: this planner drives actuator sets 1..4 only "
+                        "(sets 5/6 are the integer x/y fields of MISSION_ITEM_INT)")
+    return [(DO_SET_ACTUATOR, *values[:4])]
+
+
+def light_of_item(item: MissionItem, light: LightConfig) -> bool | None:
+    """The light state an item commands (True on, False off), or None when it is no light
+    item of `light` — the one decoder the ground station uses on loaded plans."""
+    if item.command == DO_SET_ACTUATOR:
+        v = (item.param1, item.param2, item.param3, item.param4)[light.actuator_set - 1] \
+            if light.actuator_set <= 4 else math.nan
+        return None if not math.isfinite(v) else v > 0.0
+    if item.command == DO_SET_SERVO and int(item.param1) == light.output:
+        return item.param2 > light.on_above_us
+    return None
 
 
 def mission_items(wp: WaypointPlan, colors_rgb: np.ndarray, cfg: PlanConfig,
@@ -70,8 +97,8 @@ def mission_items(wp: WaypointPlan, colors_rgb: np.ndarray, cfg: PlanConfig,
     def nav(k: int) -> None:
         rows.append((frame, NAV_WAYPOINT, hold_s[k], accept, 0.0, yaw, x[k], y[k], z[k]))
 
-    def do(cmd: int, p1: float, p2: float, p3: float = 0.0) -> None:
-        rows.append((FRAME_MISSION, cmd, p1, p2, p3, 0.0, 0, 0, 0.0))
+    def do(cmd: int, p1: float, p2: float, p3: float = 0.0, p4: float = 0.0) -> None:
+        rows.append((FRAME_MISSION, cmd, p1, p2, p3, p4, 0, 0, 0.0))
 
     if cfg.takeoff:
         hz = home.alt_amsl_m if frame == FRAME_GLOBAL_INT else 0.0
@@ -86,8 +113,8 @@ def mission_items(wp: WaypointPlan, colors_rgb: np.ndarray, cfg: PlanConfig,
             want = leg_light[k - 1]
             if want != light:
                 c = tuple(int(v) for v in colors_rgb[k - 1])
-                for cmd, p1, p2 in light_items(want, c, cfg):  # type: ignore[arg-type]
-                    do(cmd, p1, p2)
+                for cmd, p1, p2, p3, p4 in light_items(want, c, cfg):  # type: ignore[arg-type]
+                    do(cmd, p1, p2, p3, p4)
                 light = want
             v = _speed_step(leg_speed[k - 1], speed_step_m_s)
             if abs(v - current) > 1e-9:
@@ -96,8 +123,8 @@ def mission_items(wp: WaypointPlan, colors_rgb: np.ndarray, cfg: PlanConfig,
         if k < len(wp):
             nav(k)
     if light:
-        for cmd, p1, p2 in light_items(False, (0, 0, 0), cfg):
-            do(cmd, p1, p2)
+        for cmd, p1, p2, p3, p4 in light_items(False, (0, 0, 0), cfg):
+            do(cmd, p1, p2, p3, p4)
     if cfg.end_action == "land":
         rows.append((frame, NAV_LAND, 0.0, 0.0, 0.0, yaw, x[-1], y[-1], z[-1]))
     elif cfg.end_action == "rtl":

@@ -12,6 +12,8 @@ each field's name. Frames (see DESIGN.md):
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -134,6 +136,20 @@ class MissionItem:
     autocontinue: bool = True
     current: bool = False
     mission_type: int = 0
+
+    def _key(self) -> tuple:
+        """The fields, NaN as None: a NaN parameter means 'unchanged' to PX4 (DO_SET_ACTUATOR),
+        so two items that both say NaN are the same item."""
+        return tuple(None if isinstance(v, float) and math.isnan(v) else v
+                     for v in dataclasses.astuple(self))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, MissionItem):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
 
 @dataclass(frozen=True)

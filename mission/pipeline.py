@@ -203,6 +203,7 @@ def plan_missions(trajs: Sequence[Trajectory], cfg: PlanConfig,
             "spacing_m": cfg.spacing_m, "max_acc_m_s2": cfg.max_acc_m_s2,
             "acceptance_radius_m": cfg.acceptance_radius_m,
             "altitude_frame": cfg.altitude_frame, "end_action": cfg.end_action,
+            "light": cfg.light.to_json(),
         },
     }
     return PlanResult(missions=tuple(missions), waypoints=tuple(wps), px4_params=tuple(params),

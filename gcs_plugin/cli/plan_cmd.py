@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
+from gcs_plugin.cli.arg_types import float_in, int_in
 from gcs_plugin.errors import UsageError
 from gcs_plugin.trajectory_files import trajectory_path, write_trajectory_csv
 from mission.config import (
@@ -36,6 +37,16 @@ from mission.pipeline import PlanResult, plan_missions, trajectories_for_drawing
 from mission.swarm import SwarmConfig
 from mission.swarm_pipeline import plan_swarm_drawing
 
+#: Ranges of the numeric options (a value outside is refused, never clamped).
+MAX_SPEED_M_S = SafetyLimits().max_speed_m_s  # what the safety check allows
+MAX_CANVAS_WIDTH_M = 2 * SafetyLimits().max_distance_from_home_m
+MIN_SPACING_M = 0.001
+MAX_ALT_M = 1000.0
+MAX_VEHICLES = 250  # MAVLink system ids 1..250 for vehicles
+SPEED = float_in(0, MAX_SPEED_M_S, unit="m/s", lo_open=True)
+CANVAS_WIDTH = float_in(0, MAX_CANVAS_WIDTH_M, unit="m", lo_open=True)
+SPACING = float_in(MIN_SPACING_M, 10, unit="m")
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -48,33 +59,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--origin", required=True, metavar="LAT,LON,ALT_AMSL",
                    help="geodetic origin of the canvas (degrees, degrees, metres AMSL)")
     p.add_argument("--home", metavar="LAT,LON,ALT_AMSL", help="home position (default: origin)")
-    p.add_argument("--heading", type=float, default=180.0, metavar="DEG",
+    p.add_argument("--heading", type=float_in(-360, 360, unit="deg"), default=180.0, metavar="DEG",
                    help="compass direction the drawing faces (default 180: seen from the south)")
-    p.add_argument("--canvas-width", type=float, default=6.0, metavar="M")
-    p.add_argument("--base-alt", type=float, default=5.0, metavar="M",
+    p.add_argument("--canvas-width", type=CANVAS_WIDTH, default=6.0, metavar="M")
+    p.add_argument("--base-alt", type=float_in(-MAX_ALT_M, MAX_ALT_M, unit="m"), default=5.0, metavar="M",
                    help="height of the canvas bottom above the origin")
-    p.add_argument("--speed", type=float, default=1.0, metavar="M_S")
-    p.add_argument("--spacing", type=float, default=0.05, metavar="M",
+    p.add_argument("--speed", type=SPEED, default=1.0, metavar="M_S",
+                   help=f"painting speed, at most the safety limit {MAX_SPEED_M_S:g} m/s")
+    p.add_argument("--spacing", type=SPACING, default=0.05, metavar="M",
                    help="trajectory resampling spacing")
-    p.add_argument("--max-acc", type=float, default=1.5, metavar="M_S2")
-    p.add_argument("--acceptance-radius", type=float, default=0.3, metavar="M")
-    p.add_argument("--max-deviation", type=float, default=0.05, metavar="M",
+    p.add_argument("--max-acc", type=float_in(0, SafetyLimits().max_acc_m_s2, unit="m/s²",
+                                             lo_open=True), default=1.5, metavar="M_S2")
+    p.add_argument("--acceptance-radius", type=float_in(0, 100, unit="m", lo_open=True),
+                   default=0.3, metavar="M")
+    p.add_argument("--max-deviation", type=float_in(0, 10, unit="m", lo_open=True), default=0.05, metavar="M",
                    help="allowed distance between the trajectory and the waypoint polyline")
     p.add_argument("--alt-frame", choices=("amsl", "relative"), default="amsl",
                    help="mission altitude frame (default amsl: immune to PX4's home-altitude "
                         "re-estimation)")
     p.add_argument("--end", choices=("land", "rtl", "hold"), default="land")
     p.add_argument("--no-takeoff", action="store_true", help="no NAV_TAKEOFF item")
-    p.add_argument("--servo", type=int, default=9, help="light servo output number")
-    p.add_argument("--pwm-on", type=int, default=1900)
-    p.add_argument("--pwm-off", type=int, default=1100)
-    p.add_argument("--rgb-servos", metavar="R,G,B",
-                   help="three servo outputs driven with the stroke colour (PWM off..on)")
-    p.add_argument("--transition-speed", type=float, metavar="M_S",
+    p.add_argument("--light-command", choices=("actuator", "servo"), default="actuator",
+                   help="actuator (default): MAV_CMD_DO_SET_ACTUATOR, PX4's payload outputs; "
+                        "servo: MAV_CMD_DO_SET_SERVO, only for autopilots that accept it (PX4 "
+                        "rejects it in missions)")
+    p.add_argument("--light-output", type=int, default=9, metavar="N",
+                   help="autopilot output wired to the LED controller (default 9; PX4: fly sets "
+                        "PWM_MAIN_FUNC<N> to 300 + --light-set)")
+    p.add_argument("--light-set", type=int, default=1, metavar="N",
+                   help="DO_SET_ACTUATOR parameter 1..4 of the light (default 1)")
+    p.add_argument("--pwm-on", type=int, default=1900, help="servo command: PWM on, µs")
+    p.add_argument("--pwm-off", type=int, default=1100, help="servo command: PWM off, µs")
+    p.add_argument("--rgb-sets", metavar="R,G,B",
+                   help="three actuator sets (or servo outputs) driven with the stroke colour")
+    p.add_argument("--transition-speed", type=SPEED, metavar="M_S",
                    help="pen-up speed between strokes (default: --speed)")
-    p.add_argument("--pen-hold", type=float, default=0.0, metavar="S",
+    p.add_argument("--pen-hold", type=float_in(0, 600, unit="s"), default=0.0, metavar="S",
                    help="hold at each stroke start before painting")
-    p.add_argument("--depth-span", type=float, default=1.0, metavar="M",
+    p.add_argument("--depth-span", type=float_in(0, 100, unit="m"), default=1.0, metavar="M",
                    help="canvas depth the hand distance maps onto (0: flat)")
     p.add_argument("--geofence", metavar="FILE",
                    help="geofence JSON ({polygon_latlon_deg, min/max_alt_rel_home_m}) or .plan")
@@ -86,10 +108,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def add_battery_arguments(p: argparse.ArgumentParser) -> None:
     """Battery margin (`mission.safety.check_battery`), shared with `dronepaint fly`."""
-    p.add_argument("--endurance-s", type=float, default=900.0, metavar="S",
+    p.add_argument("--endurance-s", type=float_in(0, 86400, unit="s", lo_open=True), default=900.0, metavar="S",
                    help="flight time of a full battery, seconds (default 900: a typical "
                         "light-painting quad; use your airframe's measured hover time)")
-    p.add_argument("--battery-reserve", type=float, default=0.25, metavar="FRAC",
+    p.add_argument("--battery-reserve", type=float_in(0, 1, hi_open=True), default=0.25, metavar="FRAC",
                    help="fraction of a full battery that must be left at touchdown "
                         "(default 0.25)")
 
@@ -110,11 +132,11 @@ def battery_limits(args: argparse.Namespace, limits: SafetyLimits | None = None)
 def add_swarm_arguments(p: argparse.ArgumentParser) -> None:
     """Swarm options (issue 6): formation, sharing, verified separation, obstacles."""
     g = p.add_argument_group("swarm", "several vehicles: formation, deconfliction, separation")
-    g.add_argument("--vehicles", type=int, default=1, metavar="N",
+    g.add_argument("--vehicles", type=int_in(1, MAX_VEHICLES), default=1, metavar="N",
                    help="number of vehicles (ids 1..N); > 1, or --obstacles, plans a swarm")
     g.add_argument("--formation", default="line", metavar="line|grid|circle|v|FILE",
                    help="slot layout for --share copy, or a JSON file {offsets_enu_m: [[e,n,u]]}")
-    g.add_argument("--formation-spacing", type=float, default=8.0, metavar="M",
+    g.add_argument("--formation-spacing", type=float_in(0, 1000, unit="m", lo_open=True), default=8.0, metavar="M",
                    help="distance between neighbouring slots (copies), default 8")
     g.add_argument("--formation-plane", choices=("vertical", "horizontal"), default="vertical",
                    help="vertical: copies tiled on the canvas plane (default); horizontal: on "
@@ -122,11 +144,11 @@ def add_swarm_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--share", choices=("copy", "split"), default="copy",
                    help="copy: every vehicle flies the whole drawing at its slot; split: the "
                         "vehicles share the strokes (cut by length) and draw together")
-    g.add_argument("--min-separation", type=float, default=1.5, metavar="M",
+    g.add_argument("--min-separation", type=float_in(0, 100, unit="m", lo_open=True), default=1.5, metavar="M",
                    help="verified minimum distance between vehicles (1.5 outdoors, 0.3 indoors)")
     g.add_argument("--obstacles", metavar="FILE.json",
                    help="obstacles in ENU metres (spheres, cylinders, boxes, ground, geofence)")
-    g.add_argument("--home-spacing", type=float, metavar="M",
+    g.add_argument("--home-spacing", type=float_in(0, 1000, unit="m", lo_open=True), metavar="M",
                    help="spacing of the default home grid around --home")
 
 
@@ -155,19 +177,20 @@ def config_from_args(args: argparse.Namespace) -> PlanConfig:
         altitude_frame=FRAME_GLOBAL_INT if args.alt_frame == "amsl"
         else FRAME_GLOBAL_RELATIVE_ALT_INT,
         end_action=args.end, takeoff=not args.no_takeoff,
-        light=LightConfig(servo=args.servo, pwm_on_us=args.pwm_on, pwm_off_us=args.pwm_off,
-                          rgb_servos=_servos(args.rgb_servos)),
+        light=LightConfig(command=args.light_command, actuator_set=args.light_set,
+                          output=args.light_output, pwm_on_us=args.pwm_on,
+                          pwm_off_us=args.pwm_off, rgb_sets=_rgb_sets(args.rgb_sets)),
         transition_speed_m_s=args.transition_speed, pen_hold_s=args.pen_hold,
         depth_span_m=args.depth_span, geofence=fence, limits=battery_limits(args))
 
 
-def _servos(text: str | None) -> tuple[int, int, int] | None:
+def _rgb_sets(text: str | None) -> tuple[int, int, int] | None:
     if not text:
         return None
     try:
         r, g, b = (int(v) for v in text.split(","))
     except ValueError:
-        raise UsageError(f"--rgb-servos must be three integers R,G,B, got {text!r}") from None
+        raise UsageError(f"--rgb-sets must be three integers R,G,B, got {text!r}") from None
     return r, g, b
 
 

@@ -512,6 +512,12 @@ class CrazyflieLink:
                 return
             await self._set_light(ev.color_rgb)
 
+    async def set_light(self, on: bool, color_rgb: tuple[int, int, int] | None = None,
+                        rgb_sets: tuple[int, int, int] | None = None,
+                        timeout_s: float = 5.0) -> None:
+        """The `VehicleLink` light: the LED ring in `color_rgb` (white by default) or off."""
+        await self._set_light((color_rgb or (255, 255, 255)) if on else None)
+
     async def _set_light(self, rgb: tuple[int, int, int] | None) -> None:
         """Colour on (solid effect) or off; the writes queue in cflib's parameter thread."""
         cf = self.cf

@@ -224,8 +224,9 @@ class PX4Link:
         enu_origin: GeoPoint | None = None,
         host: MavsdkHost | None = None,
         telemetry_rate_hz: float = 10.0,
-        light_servo: int | None = None,
-        light_on_above_pwm: int = 1500,
+        light_output: int | None = None,
+        light_on_above_us: float = 1500.0,
+        light_set: int = 1,
         clock: Callable[[], float] = time.time,
     ) -> None:
         self.url = url
@@ -238,8 +239,9 @@ class PX4Link:
         self._connection = None
         self._system = None
         self._telemetry_rate_hz = telemetry_rate_hz
-        self._light_servo = light_servo
-        self._light_on_above_pwm = light_on_above_pwm
+        self._light_output = light_output
+        self._light_on_above_us = light_on_above_us
+        self._light_set = light_set
         self._clock = clock
         self._subs: list[tuple[Callable, object]] = []
         self._home: GeoPoint | None = None
@@ -361,8 +363,8 @@ class PX4Link:
                   MissionProgress(self._clock(), int(p.current), int(p.total)))
 
         def on_actuators(a, _ud) -> None:
-            if self._light_servo is not None and len(a.actuator) >= self._light_servo:
-                on = a.actuator[self._light_servo - 1] > self._light_on_above_pwm
+            if self._light_output is not None and len(a.actuator) >= self._light_output:
+                on = a.actuator[self._light_output - 1] > self._light_on_above_us
                 _post(loop, self._on_state, "light", on)
 
         def on_connected(c, _ud) -> None:
@@ -382,7 +384,7 @@ class PX4Link:
             (self._system.unsubscribe_is_connected,
              self._system.subscribe_is_connected(on_connected)),
         ]
-        if self._light_servo is not None:
+        if self._light_output is not None:
             self._subs.append((tel.unsubscribe_actuator_output_status,
                                tel.subscribe_actuator_output_status(on_actuators)))
         self._connected = True
@@ -621,6 +623,21 @@ class PX4Link:
 
     async def hold(self, timeout_s: float = 10.0) -> None:
         await self._action("hold", lambda cb: self._act.hold_async(cb), timeout_s)
+
+    async def set_light(self, on: bool, color_rgb: tuple[int, int, int] | None = None,
+                        rgb_sets: tuple[int, int, int] | None = None,
+                        timeout_s: float = 5.0) -> None:
+        """Light on/off: MAV_CMD_DO_SET_ACTUATOR (187) as COMMAND_LONG, actuator set
+        `light_set` = +1 / −1 (PX4 drives the output whose PWM_MAIN_FUNCn is 300 + set); with
+        `rgb_sets`, each colour channel 0..255 → −1..+1. The ACK says PX4 took the command; the
+        light itself is confirmed by the reported output (`statuses()` light_on, from
+        ACTUATOR_OUTPUT_STATUS of `light_output`)."""
+        values = [(self._light_set, 1.0 if on else -1.0)]
+        for s, c in zip(rgb_sets or (), color_rgb or (0, 0, 0), strict=False):
+            values.append((s, -1.0 + 2.0 * c / 255.0 if on else -1.0))
+        for index, value in values:
+            await self._action("light", lambda cb, i=index, v=value:
+                               self._act.set_actuator_async(i, float(v), cb), timeout_s)
 
     async def resume(self, timeout_s: float = 10.0) -> None:
         """Continue the mission from the current item (MISSION_START from current)."""

@@ -72,9 +72,10 @@ def test_trajectory_from_qgc_plan():
         items.append({"type": "SimpleItem", "autoContinue": True, "command": 16, "frame": 3,
                       "doJumpId": len(items) + 1, "params": [0, 0.2, 0, 0, lat, lon, alt]})
 
-    def servo(pwm):
-        items.append({"type": "SimpleItem", "autoContinue": True, "command": 183, "frame": 2,
-                      "doJumpId": len(items) + 1, "params": [9, pwm, 0, 0, 0, 0, 0]})  # fmt: skip
+    def servo(pwm):  # the light as PX4's actuator set 1 (DO_SET_ACTUATOR): +1 on, -1 off
+        items.append({"type": "SimpleItem", "autoContinue": True, "command": 187, "frame": 2,
+                      "doJumpId": len(items) + 1,
+                      "params": [1 if pwm > 1500 else -1, None, None, None, 0, 0, 0]})
 
     d_lon = 1.0 / (111320.0 * np.cos(np.radians(home[0])))  # ~1 m east
     wp(home[0], home[1], 1.0)

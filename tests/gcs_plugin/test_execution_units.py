@@ -73,9 +73,9 @@ def test_path_from_items_roundtrips_enu_in_both_frames():
 
 def test_waypoint_plan_from_items_speeds_light_corners():
     items = [_wp(0, 0, 0, 5), MissionItem(seq=1, frame=2, command=178, param1=1, param2=2.0),
-             MissionItem(seq=2, frame=2, command=183, param1=9, param2=1900),
+             MissionItem(seq=2, frame=2, command=187, param1=1.0, param2=float("nan")),
              _wp(3, 4, 0, 5), _wp(4, 8, 0, 5), _wp(5, 8, 0, 9),
-             MissionItem(seq=6, frame=2, command=183, param1=9, param2=1100), _wp(7, 0, 0, 9)]
+             MissionItem(seq=6, frame=2, command=187, param1=-1.0), _wp(7, 0, 0, 9)]
     wp = waypoint_plan_from_items(items, ORIGIN, ORIGIN, cruise_speed_m_s=1.0)
     assert len(wp) == 5
     np.testing.assert_allclose(wp.leg_speed_m_s, [2, 2, 2, 2])

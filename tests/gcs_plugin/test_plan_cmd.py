@@ -67,13 +67,17 @@ def test_bad_files_exit_2_with_where(tmp_path, capsys):
 
 def test_light_and_timing_options(tmp_path):
     out = tmp_path / "out"
-    assert main(["plan", EXAMPLE, "--origin", ORIGIN, "--out", str(out), "--rgb-servos",
-                 "5,6,7", "--pen-hold", "1.5", "--transition-speed", "2", "--depth-span",
-                 "0"]) == 0
+    assert main(["plan", EXAMPLE, "--origin", ORIGIN, "--out", str(out), "--rgb-sets",
+                 "5,6,7", "--light-command", "servo", "--pen-hold", "1.5",
+                 "--transition-speed", "2", "--depth-span", "0"]) == 0
     items = read_plan(out / "vehicle_1.plan").items
     servos = {int(it.param1) for it in items if it.command == 183}
     assert servos == {9, 5, 6, 7}
     assert sum(1 for it in items if it.command == 16 and it.param1 == 1.5) == 2
     assert any(it.command == 178 and it.param2 == 2.0 for it in items)
-    assert main(["plan", EXAMPLE, "--origin", ORIGIN, "--out", str(out), "--rgb-servos",
+    assert main(["plan", EXAMPLE, "--origin", ORIGIN, "--out", str(out)]) == 0
+    items = read_plan(out / "vehicle_1.plan").items
+    assert not any(it.command == 183 for it in items)            # PX4's way by default
+    assert {it.param1 for it in items if it.command == 187} == {1.0, -1.0}
+    assert main(["plan", EXAMPLE, "--origin", ORIGIN, "--out", str(out), "--rgb-sets",
                  "5,6"]) == 2

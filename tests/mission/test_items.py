@@ -5,11 +5,13 @@ from mission.config import LightConfig, PlanConfig
 from mission.geo import enu_to_geodetic, to_e7
 from mission.items import (
     DO_CHANGE_SPEED,
+    DO_SET_ACTUATOR,
     DO_SET_SERVO,
     NAV_LAND,
     NAV_RETURN_TO_LAUNCH,
     NAV_TAKEOFF,
     NAV_WAYPOINT,
+    light_of_item,
     mission_items,
 )
 from mission.model import Trajectory
@@ -41,8 +43,11 @@ def test_item_sequence_takeoff_speed_light_land():
     assert items[0].current and not any(it.current for it in items[1:])
     assert cmds[0] == NAV_TAKEOFF and cmds[-1] == NAV_LAND
     assert cmds.count(NAV_WAYPOINT) == len(wp) == 4
-    servo = [(it.param1, it.param2) for it in items if it.command == DO_SET_SERVO]
-    assert servo == [(9.0, 1900.0), (9.0, 1100.0), (9.0, 1900.0), (9.0, 1100.0)]
+    assert not any(it.command == DO_SET_SERVO for it in items)   # PX4 rejects 183 in missions
+    act = [it for it in items if it.command == DO_SET_ACTUATOR]
+    assert [it.param1 for it in act] == [1.0, -1.0, 1.0, -1.0]   # actuator set 1: on / off
+    assert all(np.isnan([it.param2, it.param3, it.param4]).all() for it in act)  # unchanged
+    assert [light_of_item(it, cfg.light) for it in act] == [True, False, True, False]
     speeds = [it.param2 for it in items if it.command == DO_CHANGE_SPEED]
     assert speeds == [1.0, 0.5]  # pen-up/first leg at 1, the slow third stroke at 0.5
     for it in items:
@@ -61,7 +66,7 @@ def test_item_sequence_takeoff_speed_light_land():
 
 def test_relative_frame_rtl_hold_and_rgb_servos():
     cfg = PlanConfig(origin=ORIGIN, altitude_frame=6, end_action="rtl", takeoff=False,
-                     light=LightConfig(servo=5, rgb_servos=(6, 7, 8)))
+                     light=LightConfig(command="servo", output=5, rgb_sets=(6, 7, 8)))
     wp, items = _items(cfg)
     assert items[0].command == DO_CHANGE_SPEED
     assert items[-1].command == NAV_RETURN_TO_LAUNCH
@@ -70,5 +75,21 @@ def test_relative_frame_rtl_hold_and_rgb_servos():
     assert np.allclose([it.z for it in navs], wp.pos_enu_m[:, 2], atol=1e-3)  # home = origin
     on = [it for it in items if it.command == DO_SET_SERVO][:4]
     assert [(it.param1, it.param2) for it in on] == [(5, 1900), (6, 1900), (7, 1900), (8, 1900)]
+    assert [light_of_item(it, cfg.light) for it in on] == [True, None, None, None]
     hold = _items(PlanConfig(origin=ORIGIN, end_action="hold"))[1]
-    assert hold[-1].command == DO_SET_SERVO
+    assert hold[-1].command == DO_SET_ACTUATOR and hold[-1].param1 == -1.0
+
+
+def test_actuator_rgb_sets_and_bad_light_configs():
+    from mission.errors import PlanError
+
+    light = LightConfig(rgb_sets=(2, 3, 4))
+    cfg = PlanConfig(origin=ORIGIN, light=light)
+    first = next(it for it in _items(cfg)[1] if it.command == DO_SET_ACTUATOR)
+    assert first.param1 == 1.0 and -1.0 <= first.param2 <= 1.0   # colour 0..255 -> -1..+1
+    assert light.px4_output_function == 301
+    for bad in ({"command": "relay"}, {"output": 0}, {"actuator_set": 7},
+                {"rgb_sets": (2, 3, 9)}, {"pwm_on_us": 1000}):
+        with pytest.raises(PlanError):
+            LightConfig(**bad)
+    assert LightConfig.from_json(light.to_json()) == light
