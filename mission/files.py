@@ -72,14 +72,9 @@ def drawing_from_dict(d: object, source: str = "<drawing>") -> Drawing:
         for k in ("t_s", "points_px"):
             if k not in s:
                 raise MissionFileError(f"{where}: missing key {k!r}")
-        try:
-            t = np.asarray(s["t_s"], dtype=float)
-            p = np.asarray(s["points_px"], dtype=float)
-            depth = None if s.get("depth_m") is None else np.asarray(s["depth_m"], dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise MissionFileError(f"{where}: not numeric ({exc})") from None
-        if p.size == 0:
-            p = p.reshape(0, 2)
+        t = _numbers(s["t_s"], f"{where}.t_s")
+        p = _pairs(s["points_px"], f"{where}.points_px")
+        depth = None if s.get("depth_m") is None else _numbers(s["depth_m"], f"{where}.depth_m")
         color = s.get("color_rgb", [255, 255, 255])
         if not (isinstance(color, list) and len(color) == 3
                 and all(type(c) is int and 0 <= c <= 255 for c in color)):
@@ -89,6 +84,38 @@ def drawing_from_dict(d: object, source: str = "<drawing>") -> Drawing:
                                    f"of [u, v] pairs")
         strokes.append(Stroke(t_s=t, points_px=p, depth_m=depth, color_rgb=tuple(color)))
     return Drawing(image_size_px=(size[0], size[1]), strokes=tuple(strokes))
+
+
+def _is_number(x: object) -> bool:
+    """A JSON number: int or float, not a bool (which Python counts as an int), not a string."""
+    return type(x) is int or type(x) is float
+
+
+def _floats(v: list, where: str) -> np.ndarray:
+    try:
+        return np.asarray(v, dtype=float)
+    except OverflowError:
+        raise MissionFileError(f"{where}: a number is too large for a float") from None
+
+
+def _numbers(v: object, where: str) -> np.ndarray:
+    """A JSON list of numbers as (N,) floats; anything else names the first bad element."""
+    if not isinstance(v, list):
+        raise MissionFileError(f"{where}: must be a list of numbers, got {type(v).__name__}")
+    for j, x in enumerate(v):
+        if not _is_number(x):
+            raise MissionFileError(f"{where}[{j}]: expected a number, got {x!r:.40}")
+    return _floats(v, where)
+
+
+def _pairs(v: object, where: str) -> np.ndarray:
+    """A JSON list of [u, v] number pairs as (N, 2) floats."""
+    if not isinstance(v, list):
+        raise MissionFileError(f"{where}: must be a list of [u, v] pairs, got {type(v).__name__}")
+    for j, x in enumerate(v):
+        if not (type(x) is list and len(x) == 2 and _is_number(x[0]) and _is_number(x[1])):
+            raise MissionFileError(f"{where}[{j}]: expected [u, v] (two numbers), got {x!r:.40}")
+    return _floats(v, where).reshape(-1, 2)
 
 
 def drawing_to_dict(drawing: Drawing) -> dict:
@@ -112,15 +139,34 @@ def write_drawing(path: str | Path, drawing: Drawing) -> None:
 
 
 def _load_json(path: str | Path) -> object:
+    return _parse_json(_read_text(path), str(path))
+
+
+def _read_text(path: str | Path) -> str:
+    """The file as UTF-8 text; MissionFileError naming the file when it cannot be read or is
+    not text (a binary file)."""
     try:
-        text = Path(path).read_text()
+        return Path(path).read_text(encoding="utf-8")
     except OSError as exc:
-        raise MissionFileError(f"{path}: cannot read ({exc.strerror})") from None
+        raise MissionFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise MissionFileError(f"{path}: not a UTF-8 text file (byte {exc.start}: "
+                               f"{exc.reason})") from None
+
+
+def _parse_json(text: str, source: str) -> object:
+    """json.loads with every failure a MissionFileError naming `source`: syntax errors (line,
+    column), numbers Python refuses (over 4300 digits) and nesting deeper than the parser's
+    recursion limit (a file of 100,000 brackets)."""
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise MissionFileError(f"{path}: invalid JSON at line {exc.lineno} column {exc.colno}: "
-                               f"{exc.msg}") from None
+        raise MissionFileError(f"{source}: invalid JSON at line {exc.lineno} column "
+                               f"{exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise MissionFileError(f"{source}: invalid JSON: nested too deeply") from None
+    except ValueError as exc:
+        raise MissionFileError(f"{source}: invalid JSON: {exc}") from None
 
 
 # ----------------------------------------------------------------------------- QGC .plan
@@ -195,17 +241,37 @@ def _f(v: object, where: str) -> float:
     if v is None:
         return float("nan")
     if isinstance(v, bool) or not isinstance(v, int | float):
-        raise MissionFileError(f"{where}: expected a number, got {v!r}")
-    return float(v)
+        raise MissionFileError(f"{where}: expected a number, got {v!r:.40}")
+    try:
+        return float(v)
+    except OverflowError:
+        raise MissionFileError(f"{where}: number too large for a float") from None
+
+
+def _xy_int(a: float, b: float, frame: int, where: str) -> tuple[int, int]:
+    """MISSION_ITEM_INT x, y of a file's (lat°, lon°) or local (x, y): degE7 for global frames.
+    A global coordinate must be a finite latitude/longitude; a local one, finite or NaN (0)."""
+    if frame in _GLOBAL_FRAMES:
+        if not (math.isfinite(a) and math.isfinite(b) and abs(a) <= 90 and abs(b) <= 180):
+            raise MissionFileError(f"{where}: latitude/longitude ({a!r}, {b!r}) is not a "
+                                   f"position")
+        return round(a * 1e7), round(b * 1e7)
+    if not all(math.isfinite(v) or math.isnan(v) for v in (a, b)) or max(abs(a), abs(b)) > 2**31:
+        raise MissionFileError(f"{where}: x, y ({a!r}, {b!r}) out of range")
+    return (0 if math.isnan(a) else round(a)), (0 if math.isnan(b) else round(b))
+
+
+def _list_at(d: object, key: str, where: str) -> list:
+    """d[key] if it is a list, [] when absent; MissionFileError otherwise."""
+    v = d.get(key, []) if isinstance(d, dict) else []
+    if not isinstance(v, list):
+        raise MissionFileError(f"{where}.{key}: must be a list, got {type(v).__name__}")
+    return v
 
 
 def plan_from_text(text: str, source: str = "<plan>") -> PlanFile:
     """Parse a QGroundControl .plan document (SimpleItems only)."""
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise MissionFileError(f"{source}: invalid JSON at line {exc.lineno} column "
-                               f"{exc.colno}: {exc.msg}") from None
+    doc = _parse_json(text, source)
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise MissionFileError(f"{source}: fileType must be \"Plan\"")
     if doc.get("version") != 1:
@@ -232,24 +298,20 @@ def plan_from_text(text: str, source: str = "<plan>") -> PlanFile:
             raise MissionFileError(f"{where}.frame: unsupported frame {frame}")
         p = [_f(v, f"{where}.params") for v in params]
         f_int = _FROM_FILE_FRAME[frame]
-        glob = f_int in _GLOBAL_FRAMES
-        x = round(p[4] * 1e7) if glob else round(p[4])
-        y = round(p[5] * 1e7) if glob else round(p[5])
+        x, y = _xy_int(p[4], p[5], f_int, f"{where}.params")
         items.append(MissionItem(seq=i, frame=f_int, command=cmd, param1=p[0], param2=p[1],
-                                 param3=p[2], param4=p[3], x=int(x), y=int(y), z=p[6],
+                                 param3=p[2], param4=p[3], x=x, y=y, z=p[6],
                                  autocontinue=auto, current=(i == 0)))
     polys: list[tuple] = []
-    fence = doc.get("geoFence", {})
-    for j, poly in enumerate(fence.get("polygons", []) if isinstance(fence, dict) else []):
+    for j, poly in enumerate(_list_at(doc.get("geoFence"), "polygons", f"{source}: geoFence")):
         where = f"{source}: geoFence.polygons[{j}]"
         pts = _req(poly, "polygon", where, list)
         try:
             polys.append(tuple((float(a), float(b)) for a, b in pts))
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise MissionFileError(f"{where}.polygon: expected [[lat, lon], ...]") from None
     rally: list[tuple] = []
-    rp = doc.get("rallyPoints", {})
-    for j, pt in enumerate(rp.get("points", []) if isinstance(rp, dict) else []):
+    for j, pt in enumerate(_list_at(doc.get("rallyPoints"), "points", f"{source}: rallyPoints")):
         if not (isinstance(pt, list) and len(pt) == 3):
             raise MissionFileError(f"{source}: rallyPoints.points[{j}]: expected [lat, lon, alt]")
         rally.append(tuple(_f(v, f"{source}: rallyPoints.points[{j}]") for v in pt))
@@ -260,11 +322,7 @@ def plan_from_text(text: str, source: str = "<plan>") -> PlanFile:
 
 
 def read_plan(path: str | Path) -> PlanFile:
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise MissionFileError(f"{path}: cannot read ({exc.strerror})") from None
-    return plan_from_text(text, str(path))
+    return plan_from_text(_read_text(path), str(path))
 
 
 # ----------------------------------------------------------------------------- QGC WPL 110
@@ -314,11 +372,9 @@ def wpl_from_text(text: str, source: str = "<wpl>") -> tuple[GeoPoint, tuple[Mis
         if frame not in _FROM_FILE_FRAME:
             raise MissionFileError(f"{source}, line {n}: unsupported frame {frame}")
         f_int = _FROM_FILE_FRAME[frame]
-        glob = f_int in _GLOBAL_FRAMES
-        x = round(p[4] * 1e7) if glob else round(p[4])
-        y = round(p[5] * 1e7) if glob else round(p[5])
+        x, y = _xy_int(p[4], p[5], f_int, f"{source}, line {n}")
         items.append(MissionItem(seq=seq - 1, frame=f_int, command=cmd, param1=p[0], param2=p[1],
-                                 param3=p[2], param4=p[3], x=int(x), y=int(y), z=p[6],
+                                 param3=p[2], param4=p[3], x=x, y=y, z=p[6],
                                  autocontinue=bool(auto), current=(seq == 1)))
     if home is None:
         raise MissionFileError(f"{source}: no home line (line 0) found")
@@ -326,11 +382,7 @@ def wpl_from_text(text: str, source: str = "<wpl>") -> tuple[GeoPoint, tuple[Mis
 
 
 def read_wpl(path: str | Path) -> tuple[GeoPoint, tuple[MissionItem, ...]]:
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise MissionFileError(f"{path}: cannot read ({exc.strerror})") from None
-    return wpl_from_text(text, str(path))
+    return wpl_from_text(_read_text(path), str(path))
 
 
 # ----------------------------------------------------------------------------- geofence
@@ -358,9 +410,13 @@ def read_geofence(path: str | Path) -> Geofence:
 
 
 def _fence(poly: object, d: dict, where: str) -> Geofence:
+    if not (isinstance(poly, list | tuple) and all(
+            isinstance(p, list | tuple) and len(p) == 2 and all(map(_is_number, p))
+            for p in poly)):
+        raise MissionFileError(f"{where}: polygon must be [[lat, lon], ...] (numbers)")
     try:
-        pts = tuple((float(a), float(b)) for a, b in poly)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
+        pts = tuple((float(a), float(b)) for a, b in poly)
+    except OverflowError:
         raise MissionFileError(f"{where}: polygon must be [[lat, lon], ...]") from None
     if len(pts) < 3 or not all(math.isfinite(v) for p in pts for v in p):
         raise MissionFileError(f"{where}: polygon needs at least 3 finite [lat, lon] vertices")

@@ -4,6 +4,11 @@ The polyline of length L is cut into n = ceil(L / spacing) equal pieces, so ever
 exactly L / n ≤ `spacing_m`, both end points are kept and the arc length of the result never
 exceeds the input's (it equals it for straight runs; corners falling between samples are cut
 by at most spacing/2).
+
+The point count is checked before anything is allocated: more than `MAX_RESAMPLED_POINTS`
+(one million, ~24 MB per (M, 3) array, several such arrays per stroke downstream) is a
+DrawingError naming the length, the spacing and the count — a typo such as a spacing of 1e-9 m
+or a canvas 1e9 m wide is refused in milliseconds instead of exhausting memory.
 """
 
 from __future__ import annotations
@@ -14,6 +19,9 @@ import numpy as np
 
 from mission.errors import DrawingError
 
+#: Most samples one resampled polyline may have (see the module docstring).
+MAX_RESAMPLED_POINTS = 1_000_000
+
 
 def arc_length(points: np.ndarray) -> np.ndarray:
     """Cumulative arc length (N,) of a polyline (N, D), starting at 0."""
@@ -23,22 +31,30 @@ def arc_length(points: np.ndarray) -> np.ndarray:
 
 
 def resample_equidistant(points: np.ndarray, spacing_m: float,
-                         extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+                         extra: np.ndarray | None = None,
+                         max_points: int = MAX_RESAMPLED_POINTS,
+                         ) -> tuple[np.ndarray, np.ndarray | None]:
     """Resample `points` (N, D) at equal arc-length steps of at most `spacing_m`.
 
     `extra` (N,) or (N, K) values riding along (e.g. depth) are interpolated at the same arc
     lengths. Returns (points (M, D), extra (M, ...) or None). Raises DrawingError on a
-    polyline with zero length.
+    polyline with zero or non-finite length and when M would exceed `max_points`.
     """
     p = np.asarray(points, dtype=float)
     if p.ndim != 2 or len(p) < 2:
         raise DrawingError(f"resampling needs a polyline of at least 2 points, got {p.shape}")
-    if not spacing_m > 0:
-        raise DrawingError(f"spacing_m must be > 0, got {spacing_m!r}")
+    if not (spacing_m > 0 and math.isfinite(spacing_m)):
+        raise DrawingError(f"spacing_m must be a finite number > 0, got {spacing_m!r}")
     s = arc_length(p)
     total = s[-1]
+    if not math.isfinite(total):
+        raise DrawingError(f"polyline length is not finite ({total!r} m)")
     if not total > 0:
         raise DrawingError("polyline has zero length (all points equal)")
+    if total / spacing_m > max_points:
+        raise DrawingError(f"resampling {total:.6g} m every {spacing_m:g} m would make "
+                           f"{total / spacing_m:.3g} points, more than the limit of {max_points:,}"
+                           f"; use a larger spacing or a smaller canvas")
     # keep only points that advance, so that np.interp sees increasing abscissae
     adv = np.concatenate([[True], np.diff(s) > 0])
     s_u, p_u = s[adv], p[adv]

@@ -62,7 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--heading", type=float_in(-360, 360, unit="deg"), default=180.0, metavar="DEG",
                    help="compass direction the drawing faces (default 180: seen from the south)")
     p.add_argument("--canvas-width", type=CANVAS_WIDTH, default=6.0, metavar="M")
-    p.add_argument("--base-alt", type=float_in(-MAX_ALT_M, MAX_ALT_M, unit="m"), default=5.0, metavar="M",
+    p.add_argument("--base-alt", type=float_in(-MAX_ALT_M, MAX_ALT_M, unit="m"),
+                   default=5.0, metavar="M",
                    help="height of the canvas bottom above the origin")
     p.add_argument("--speed", type=SPEED, default=1.0, metavar="M_S",
                    help=f"painting speed, at most the safety limit {MAX_SPEED_M_S:g} m/s")
@@ -72,7 +73,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                              lo_open=True), default=1.5, metavar="M_S2")
     p.add_argument("--acceptance-radius", type=float_in(0, 100, unit="m", lo_open=True),
                    default=0.3, metavar="M")
-    p.add_argument("--max-deviation", type=float_in(0, 10, unit="m", lo_open=True), default=0.05, metavar="M",
+    p.add_argument("--max-deviation", type=float_in(0, 10, unit="m", lo_open=True),
+                   default=0.05, metavar="M",
                    help="allowed distance between the trajectory and the waypoint polyline")
     p.add_argument("--alt-frame", choices=("amsl", "relative"), default="amsl",
                    help="mission altitude frame (default amsl: immune to PX4's home-altitude "
@@ -108,10 +110,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def add_battery_arguments(p: argparse.ArgumentParser) -> None:
     """Battery margin (`mission.safety.check_battery`), shared with `dronepaint fly`."""
-    p.add_argument("--endurance-s", type=float_in(0, 86400, unit="s", lo_open=True), default=900.0, metavar="S",
+    p.add_argument("--endurance-s", type=float_in(0, 86400, unit="s", lo_open=True),
+                   default=900.0, metavar="S",
                    help="flight time of a full battery, seconds (default 900: a typical "
                         "light-painting quad; use your airframe's measured hover time)")
-    p.add_argument("--battery-reserve", type=float_in(0, 1, hi_open=True), default=0.25, metavar="FRAC",
+    p.add_argument("--battery-reserve", type=float_in(0, 1, hi_open=True),
+                   default=0.25, metavar="FRAC",
                    help="fraction of a full battery that must be left at touchdown "
                         "(default 0.25)")
 
@@ -136,7 +140,8 @@ def add_swarm_arguments(p: argparse.ArgumentParser) -> None:
                    help="number of vehicles (ids 1..N); > 1, or --obstacles, plans a swarm")
     g.add_argument("--formation", default="line", metavar="line|grid|circle|v|FILE",
                    help="slot layout for --share copy, or a JSON file {offsets_enu_m: [[e,n,u]]}")
-    g.add_argument("--formation-spacing", type=float_in(0, 1000, unit="m", lo_open=True), default=8.0, metavar="M",
+    g.add_argument("--formation-spacing", type=float_in(0, 1000, unit="m", lo_open=True),
+                   default=8.0, metavar="M",
                    help="distance between neighbouring slots (copies), default 8")
     g.add_argument("--formation-plane", choices=("vertical", "horizontal"), default="vertical",
                    help="vertical: copies tiled on the canvas plane (default); horizontal: on "
@@ -144,7 +149,8 @@ def add_swarm_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--share", choices=("copy", "split"), default="copy",
                    help="copy: every vehicle flies the whole drawing at its slot; split: the "
                         "vehicles share the strokes (cut by length) and draw together")
-    g.add_argument("--min-separation", type=float_in(0, 100, unit="m", lo_open=True), default=1.5, metavar="M",
+    g.add_argument("--min-separation", type=float_in(0, 100, unit="m", lo_open=True),
+                   default=1.5, metavar="M",
                    help="verified minimum distance between vehicles (1.5 outdoors, 0.3 indoors)")
     g.add_argument("--obstacles", metavar="FILE.json",
                    help="obstacles in ENU metres (spheres, cylinders, boxes, ground, geofence)")

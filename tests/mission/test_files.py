@@ -149,7 +149,7 @@ def test_drawing_json_round_trip_and_errors(planned, tmp_path):
         ({"strokes": []}, "missing key 'image_size_px'"),
         ({"image_size_px": [640.5, 480], "strokes": []}, "image_size_px"),
         ({"image_size_px": [640, 480], "strokes": [{"t_s": [0, "a"], "points_px": [[1, 2]] * 2}]},
-         "not numeric"),
+         r"t_s\[1\]: expected a number"),
         ({"image_size_px": [640, 480], "strokes": [{"t_s": [0, 1], "points_px": [1, 2]}]},
          "points_px"),
         ({"image_size_px": [640, 480],
