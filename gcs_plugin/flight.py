@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -31,7 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs_plugin.errors import BatteryRefused, DronePaintError, LinkError
+from gcs_plugin.end_action import (
+    EndAction,
+    EndReport,
+    airborne,
+    latest_status,
+    run_detached,
+    secure_airborne,
+)
+from gcs_plugin.errors import DRONEPAINT_ERRORS, BatteryRefused, LinkError, UsageError
 from gcs_plugin.execution import (
     Corridor,
     OffboardStreamer,
@@ -45,6 +52,7 @@ from gcs_plugin.execution import (
     waypoint_plan_from_items,
 )
 from gcs_plugin.flight_record import FlightRecorder, deviation_stats
+from gcs_plugin.fly_summary import write_json_atomic
 from gcs_plugin.links.base import VehicleLink
 from gcs_plugin.swarm import DropoutPolicy, FlightState, SwarmController, VehicleTrack
 from mission.model import GeoPoint, MissionItem
@@ -86,6 +94,24 @@ class FlyOptions:
     endurance_s: float | None = 900.0
     battery_reserve_frac: float = 0.25
     battery_timeout_s: float = 10.0       # wait this long for the first battery report
+    # The end of every flight (gcs_plugin.end_action): the vehicles still in the air are held,
+    # then after abort_hold_s landed / returned (on_abort; land_at_end on a normal end lands
+    # at once); wait at most land_wait_s for them to be on the ground.
+    on_abort: EndAction = EndAction.LAND
+    abort_hold_s: float = 10.0
+    land_wait_s: float = 180.0
+    # Mid-flight: a charge below battery_reserve_frac sends that vehicle home ("return") or
+    # down ("land"); the others follow `policy`. None: not watched.
+    low_battery: str | None = "return"
+    # Where each vehicle's own PX4 parameters are saved before tuning (gcs_plugin.param_store);
+    # None: not saved to a file (kept in memory only).
+    params_dir: Path | None = None
+    summary_every_s: float = 2.0          # fly_summary.json rewritten this often during flight
+
+
+class VehicleAirborne(UsageError):
+    """A vehicle is already in the air (e.g. still flying the mission of an earlier run): fly
+    refuses to upload and restart it from item 0 (exit 2, nothing sent)."""
 
 
 @dataclass
@@ -104,6 +130,11 @@ class _Vehicle:
     stroke_params: dict[str, float] = field(default_factory=dict)
     schedule_s: float | None = None       # offboard: the streamed schedule's duration
     battery: dict | None = None           # the pre-arm battery check (fly_summary.json)
+    armed_by_us: bool = False             # an arm command was sent: ours to bring down
+    params_file: Path | None = None       # gcs_plugin.param_store file of its own values
+    params_restored_from_file: dict[str, float] = field(default_factory=dict)
+    params_restored: bool | None = None   # None: not tuned
+    end: EndReport | None = None
 
     @property
     def ok(self) -> bool:
@@ -115,6 +146,40 @@ def _fail(v: _Vehicle, step: str, res) -> None:
         v.error, v.failed_step = res.error or "failed", step
 
 
+@dataclass
+class _Run:
+    """One fly_swarm call: the vehicles, the swarm, what happened so far (for the summary)."""
+
+    vs: dict[str, _Vehicle]
+    swarm: SwarmController
+    opts: FlyOptions
+    clock: Callable[[], float]
+    log_dir: Path | None
+    t_begin: float
+    start_spread_s: float = math.nan
+    aborted: str | None = None
+    rec_tasks: list[asyncio.Task] = field(default_factory=list)
+    cleanup_errors: list[str] = field(default_factory=list)
+
+    def summary(self, complete: bool) -> dict:
+        out = _summary(self.swarm, self.vs, self.opts, self.start_spread_s,
+                       self.clock() - self.t_begin)
+        out.update(complete=complete, aborted=self.aborted, on_abort=self.opts.on_abort.value,
+                   land_at_end=self.opts.land_at_end, cleanup_errors=list(self.cleanup_errors))
+        return out
+
+    def write_summary(self, complete: bool) -> dict:
+        out = self.summary(complete)
+        if self.log_dir is not None:
+            write_json_atomic(Path(self.log_dir) / "fly_summary.json", out)
+        return out
+
+    async def write_periodically(self) -> None:
+        while True:
+            await asyncio.sleep(self.opts.summary_every_s)
+            self.write_summary(complete=False)
+
+
 async def fly_swarm(
     pairs: Sequence[tuple[VehiclePlan, VehicleLink]],
     opts: FlyOptions = FlyOptions(),
@@ -123,57 +188,124 @@ async def fly_swarm(
     on_update: Callable[[str, VehicleTrack], None] | None = None,
     clock: Callable[[], float] = time.time,
 ) -> dict:
-    """Fly every (plan, link) pair; return the summary (also written to log_dir)."""
+    """Fly every (plan, link) pair; return the summary (also written to log_dir, and rewritten
+    there every `opts.summary_every_s` during the flight; flight_<id>.csv streamed as it flies).
+
+    Whatever ends the flight — the normal end, failed or dropped vehicles, an exception, a
+    cancellation (SIGINT/SIGTERM in `dronepaint fly`) — every vehicle this run armed that is
+    still in the air gets the end action (`gcs_plugin.end_action`), the parameters are restored,
+    the records closed and the summary written (`complete: true`, `aborted`: why, or null)."""
     if opts.mode not in ("mission", "offboard"):
         raise ValueError(f"mode must be 'mission' or 'offboard', not {opts.mode!r}")
     vs = {link.name: _Vehicle(plan, link) for plan, link in pairs}
     swarm = SwarmController([v.link for v in vs.values()], policy=opts.policy,
                             dropout_after_s=opts.dropout_after_s, clock=clock)
-    t_begin = clock()
-    rec_tasks: list[asyncio.Task] = []
-    start_spread = math.nan
+    run = _Run(vs, swarm, opts, clock, Path(log_dir) if log_dir is not None else None, clock())
+    writer = asyncio.create_task(run.write_periodically()) if log_dir is not None else None
     try:
-        for name, res in (await swarm.connect_all(opts.connect_timeout_s)).items():
-            _fail(vs[name], "connect", res)
-        names = [n for n, v in vs.items() if v.ok]
-        for name, res in (await swarm.wait_ready_all(opts.ready_timeout_s, names)).items():
-            _fail(vs[name], "wait_ready", res)
-        for v in vs.values():
-            if not v.ok:
-                continue
-            v.origin = v.plan.home or await v.link.home()
-            if hasattr(v.link, "enu_origin"):
-                v.link.enu_origin = v.origin
-            v.path_enu_m = path_from_items(list(v.plan.items), v.origin, v.origin)
-            v.recorder = FlightRecorder(v.link)
-            rec_tasks.append(asyncio.create_task(v.recorder.run()))
-        if opts.endurance_s is not None:
-            names = [n for n, v in vs.items() if v.ok]
-            for name, res in (await swarm.each(lambda link: _check_battery(vs[link.name], opts),
-                                               names)).items():
-                _fail(vs[name], "battery check", res)
-        if opts.mode == "mission":
-            start_spread = await _fly_mission(swarm, vs, opts, on_update)
-        else:
-            start_spread = await _fly_offboard(swarm, vs, opts, clock)
+        await _connect_and_fly(run, on_update)
+    except asyncio.CancelledError:
+        run.aborted = "interrupted (cancelled, e.g. SIGINT/SIGTERM)"
+        raise
+    except BaseException as exc:
+        run.aborted = f"{type(exc).__name__}: {exc}"
+        raise
     finally:
-        for t in rec_tasks:
-            t.cancel()
-        for t in rec_tasks:
-            with contextlib.suppress(asyncio.CancelledError, DronePaintError):
-                await t
-        await swarm.close_all()
-    summary = _summary(swarm, vs, opts, start_spread, clock() - t_begin)
-    if log_dir is not None:
-        log_dir = Path(log_dir)
-        log_dir.mkdir(parents=True, exist_ok=True)
-        for v in vs.values():
-            if v.recorder is not None:
-                v.recorder.write_csv(log_dir / f"flight_{v.plan.vehicle_id}.csv")
-        tmp = log_dir / "fly_summary.json.tmp"
-        tmp.write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
-        tmp.replace(log_dir / "fly_summary.json")
-    return summary
+        await run_detached(_wrap_up(run, writer))
+    return run.summary(complete=True)
+
+
+async def _connect_and_fly(run: _Run, on_update) -> None:
+    vs, swarm, opts = run.vs, run.swarm, run.opts
+    for name, res in (await swarm.connect_all(opts.connect_timeout_s)).items():
+        _fail(vs[name], "connect", res)
+    names = [n for n, v in vs.items() if v.ok]
+    for name, res in (await swarm.wait_ready_all(opts.ready_timeout_s, names)).items():
+        _fail(vs[name], "wait_ready", res)
+    for v in vs.values():
+        if not v.ok:
+            continue
+        v.origin = v.plan.home or await v.link.home()
+        if hasattr(v.link, "enu_origin"):
+            v.link.enu_origin = v.origin
+        v.path_enu_m = path_from_items(list(v.plan.items), v.origin, v.origin)
+        csv_path = run.log_dir / f"flight_{v.plan.vehicle_id}.csv" if run.log_dir else None
+        v.recorder = FlightRecorder(v.link, csv_path)
+        run.rec_tasks.append(asyncio.create_task(v.recorder.run()))
+    await _refuse_airborne(vs)
+    if opts.endurance_s is not None:
+        names = [n for n, v in vs.items() if v.ok]
+        for name, res in (await swarm.each(lambda link: _check_battery(vs[link.name], opts),
+                                           names)).items():
+            _fail(vs[name], "battery check", res)
+    if opts.mode == "mission":
+        run.start_spread_s = await _fly_mission(swarm, vs, opts, on_update)
+    else:
+        run.start_spread_s = await _fly_offboard(swarm, vs, opts, run.clock)
+
+
+async def _refuse_airborne(vs: dict[str, _Vehicle]) -> None:
+    """A vehicle already in the air (armed and in air, e.g. flying an earlier run's mission) is
+    never re-uploaded and restarted from item 0: VehicleAirborne (exit 2) naming it."""
+    flying = []
+    for v in vs.values():
+        if not v.ok:
+            continue
+        st = await latest_status(v.link)
+        if airborne(st):
+            flying.append(f"vehicle {v.plan.vehicle_id} ({v.link.name}) is already in the air "
+                          f"({st.flight_mode})")
+    if flying:
+        raise VehicleAirborne("; ".join(flying) + ": refusing to upload and restart its mission "
+                              "from item 0 (no --restart: let it finish or land it first)")
+
+
+async def _wrap_up(run: _Run, writer: asyncio.Task | None) -> None:
+    """Every exit path: end action for the vehicles still in the air, parameters restored,
+    records closed, links closed, the final summary. A failed step is recorded, never skips
+    the next one."""
+    vs, opts = run.vs, run.opts
+    mine = [v.link for v in vs.values() if v.armed_by_us]
+    clean = run.aborted is None
+    action = EndAction.LAND if (opts.land_at_end and clean) else opts.on_abort
+    if mine:
+        ends = await secure_airborne(mine, action, hold_s=opts.abort_hold_s,
+                                     immediate=opts.land_at_end and clean,
+                                     wait_s=opts.land_wait_s, clock=run.clock)
+        for name, rep in ends.items():
+            vs[name].end = rep
+    for v in vs.values():
+        if v.params_restored is False:
+            await _restore(v, run)
+    for t in run.rec_tasks:
+        t.cancel()
+    for t in run.rec_tasks:
+        with contextlib.suppress(asyncio.CancelledError, *DRONEPAINT_ERRORS):
+            await t
+    if writer is not None:
+        writer.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await writer
+    try:
+        await run.swarm.close_all()
+    except DRONEPAINT_ERRORS as exc:
+        run.cleanup_errors.append(f"close: {exc}")
+    run.write_summary(complete=True)
+
+
+async def _restore(v: _Vehicle, run: _Run) -> None:
+    """The vehicle's own parameter values back; its saved file removed once they are."""
+    from gcs_plugin.param_store import forget_saved
+
+    try:
+        await restore_params(v.link, v.previous_params)
+    except LinkError as exc:
+        run.cleanup_errors.append(f"restore parameters of {v.link.name}: {exc}"
+                                  + (f" (saved in {v.params_file})" if v.params_file else ""))
+        return
+    v.params_restored = True
+    if v.params_file is not None:
+        forget_saved(v.params_file)
 
 
 async def _check_battery(v: _Vehicle, opts: FlyOptions) -> None:
@@ -209,63 +341,71 @@ async def _check_battery(v: _Vehicle, opts: FlyOptions) -> None:
         raise
 
 
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+async def _tune(v: _Vehicle, opts: FlyOptions) -> None:
+    """Set the stroke's PX4 parameters; the vehicle's own values are saved first (to
+    `opts.params_dir` when given, restoring what an interrupted run left: param_store)."""
+    from mission.px4_tuning import px4_params_for
+
+    wp = waypoint_plan_from_items(v.plan.items, v.origin, v.origin, v.plan.cruise_speed_m_s)
+    params = px4_params_for(wp)
+    if opts.params_dir is not None:
+        from gcs_plugin.param_store import prepare_tuning
+
+        prep = await prepare_tuning(v.link, params, opts.params_dir)
+        v.params_file, v.params_restored_from_file = prep.path, prep.restored_from_file
+        v.previous_params = dict(prep.own_values)
+        v.params_restored = False
+        await apply_params(v.link, params)
+    else:
+        v.previous_params = await apply_params(v.link, params)
+        v.params_restored = False
+    v.stroke_params = params
 
 
 async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
                        on_update) -> float:
+    """Tune, upload, arm, start together, monitor. Parameters are restored and the vehicles
+    brought down by fly_swarm's wrap-up, on every exit path."""
     names = [n for n, v in vs.items() if v.ok]
-    tuned: list[str] = []
-    try:
-        if opts.tune and names:
-            from mission.px4_tuning import px4_params_for
+    if opts.tune and names:
+        for name, res in (await swarm.each(lambda link: _tune(vs[link.name], opts),
+                                           names)).items():
+            _fail(vs[name], "set PX4 parameters", res)
+        names = [n for n in names if vs[n].ok]
+    missions = {n: vs[n].plan.items for n in names}
+    for name, res in (await swarm.upload_all(missions)).items():
+        _fail(vs[name], "upload_mission", res)
+    fences = {n: vs[n].plan.fence_items for n in names if vs[n].ok and vs[n].plan.fence_items}
+    if fences:
+        for name, res in (await swarm.upload_geofence_all(fences)).items():
+            _fail(vs[name], "upload_geofence", res)
+    names = [n for n in names if vs[n].ok]
+    for n in names:
+        vs[n].armed_by_us = True
+    for name, res in (await swarm.arm_all(names)).items():
+        _fail(vs[name], "arm", res)
+    names = [n for n in names if vs[n].ok]
+    if not names:
+        return math.nan
+    report = await swarm.start_all(names, lead_s=opts.start_lead_s)
+    for name, res in report.results.items():
+        _fail(vs[name], "start_mission", res)
+    names = [n for n in names if vs[n].ok]
+    corridors = {n: _painting_only(swarm, n, vs[n], Corridor(vs[n].path_enu_m,
+                                                               opts.corridor_m))
+                 for n in names if vs[n].path_enu_m is not None and len(vs[n].path_enu_m)}
+    await swarm.monitor(names, timeout_s=opts.timeout_s, corridors=corridors,
+                        on_update=(lambda tr: on_update(tr.vehicle, tr)) if on_update else None,
+                        **_battery_watch(opts))
+    return report.ack_spread_s
 
-            async def tune(link: VehicleLink) -> None:
-                v = vs[link.name]
-                wp = waypoint_plan_from_items(v.plan.items, v.origin, v.origin,
-                                              v.plan.cruise_speed_m_s)
-                params = px4_params_for(wp)
-                v.previous_params = await apply_params(link, params)
-                v.stroke_params = params
 
-            for name, res in (await swarm.each(tune, names)).items():
-                _fail(vs[name], "set PX4 parameters", res)
-                if res.ok:
-                    tuned.append(name)
-            names = [n for n in names if vs[n].ok]
-        missions = {n: vs[n].plan.items for n in names}
-        for name, res in (await swarm.upload_all(missions)).items():
-            _fail(vs[name], "upload_mission", res)
-        fences = {n: vs[n].plan.fence_items for n in names if vs[n].ok and vs[n].plan.fence_items}
-        if fences:
-            for name, res in (await swarm.upload_geofence_all(fences)).items():
-                _fail(vs[name], "upload_geofence", res)
-        names = [n for n in names if vs[n].ok]
-        for name, res in (await swarm.arm_all(names)).items():
-            _fail(vs[name], "arm", res)
-        names = [n for n in names if vs[n].ok]
-        if not names:
-            return math.nan
-        report = await swarm.start_all(names, lead_s=opts.start_lead_s)
-        for name, res in report.results.items():
-            _fail(vs[name], "start_mission", res)
-        names = [n for n in names if vs[n].ok]
-        corridors = {n: _painting_only(swarm, n, vs[n], Corridor(vs[n].path_enu_m,
-                                                                   opts.corridor_m))
-                     for n in names if vs[n].path_enu_m is not None and len(vs[n].path_enu_m)}
-        await swarm.monitor(names, timeout_s=opts.timeout_s, corridors=corridors,
-                            on_update=(lambda tr: on_update(tr.vehicle, tr)) if on_update else None)
-        if opts.land_at_end:
-            await _land(swarm, [n for n in names
-                                if swarm.tracks[n].state is FlightState.FINISHED])
-        return report.ack_spread_s
-    finally:
-        for n in tuned:
-            with contextlib.suppress(LinkError):
-                await restore_params(vs[n].link, vs[n].previous_params)
+def _battery_watch(opts: FlyOptions) -> dict:
+    """swarm.monitor's mid-flight battery options from FlyOptions."""
+    if opts.low_battery is None or opts.battery_reserve_frac <= 0:
+        return {}
+    return {"battery_floor_frac": opts.battery_reserve_frac,
+            "low_battery_verb": opts.low_battery}
 
 
 def _painting_only(swarm: SwarmController, name: str, v: _Vehicle, corridor: Corridor):
@@ -284,22 +424,6 @@ def _painting_only(swarm: SwarmController, name: str, v: _Vehicle, corridor: Cor
     return check
 
 
-async def _land(swarm: SwarmController, names: list[str], timeout_s: float = 60.0) -> None:
-    """Land the named vehicles (unless already landing) and wait until they are disarmed."""
-    todo = [n for n in names if (swarm.tracks[n].status is None
-                                 or swarm.tracks[n].status.flight_mode != "AUTO.LAND")]
-    await swarm.land_all(todo)
-
-    async def landed(name: str) -> None:
-        async for st in swarm.links[name].statuses():
-            if not st.armed and not st.in_air:
-                return
-
-    with contextlib.suppress(TimeoutError):
-        async with asyncio.timeout(timeout_s):
-            await asyncio.gather(*(landed(n) for n in names))
-
-
 async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
                         clock) -> float:
     from mission.setpoints import offboard_setpoints
@@ -313,6 +437,7 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
             traj, rate_hz=opts.offboard_rate_hz, max_acc_m_s2=opts.offboard_max_acc_m_s2,
             drag_coeff=opts.drag_coeff))
         v.schedule_s = float(schedules[n].t_s[-1] - schedules[n].t_s[0])
+        v.armed_by_us = True
     for name, res in (await swarm.arm_all(names)).items():
         _fail(vs[name], "arm", res)
     names = [n for n in names if vs[n].ok]
@@ -368,8 +493,6 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
             tr = swarm.tracks.setdefault(name, VehicleTrack(name))
             tr.state, tr.reason = FlightState.CORRIDOR if "corridor" in (res.error or "") \
                 else FlightState.FAILED, res.error or ""
-    if opts.land_at_end:
-        await _land(swarm, [n for n in names if vs[n].ok])
     starts = [vs[n].stream_start_s for n in names if vs[n].stream_start_s is not None]
     return (max(starts) - min(starts)) if len(starts) >= 2 else 0.0
 
@@ -429,11 +552,28 @@ def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
         entry["battery"] = v.battery
         entry["reconnects"] = tr.reconnects if tr else 0
         entry["events"] = list(tr.events) if tr else []
+        entry.update(_health_entry(v, tr))
         out.append(entry)
     return {"mode": opts.mode, "policy": opts.policy.value, "corridor_m": opts.corridor_m,
             "start_spread_s": _r(start_spread_s, 4),
             "total_s": _r(total_s), "vehicles": out,
             "failed": [e["vehicle"] for e in out if not e["ok"]]}
+
+
+def _health_entry(v: _Vehicle, tr: VehicleTrack | None) -> dict:
+    """Upload retries, link quality, battery in flight, parameters and the end action."""
+    q = v.recorder.link_quality() if v.recorder is not None else None
+    return {
+        "upload_retries": getattr(v.link, "transfer_retries", None),
+        "link": {"position_samples": q.position_samples, "rate_hz": _r(q.rate_hz, 2),
+                 "max_gap_s": _r(q.max_gap_s)} if q else None,
+        "battery_last_frac": _r(tr.battery_frac) if tr is not None else None,
+        "params": None if v.params_restored is None else {
+            "tuned": v.stroke_params, "own": v.previous_params, "restored": v.params_restored,
+            "restored_from_interrupted_run": v.params_restored_from_file,
+            "saved_file": str(v.params_file) if v.params_file else None},
+        "end": v.end.as_dict() if v.end is not None else None,
+    }
 
 
 def _painted_window(v: _Vehicle, tr: VehicleTrack | None) -> tuple[float | None, float | None]:

@@ -1,8 +1,13 @@
 """Flight records: telemetry of one vehicle as CSV rows, and deviation of the flown path.
 
-`FlightRecorder(link).run()` consumes the link's position, velocity, status and mission-progress
-streams and keeps one row per position sample (with the latest of the others). `write_csv`
-writes them; columns (units in the names; ENU from the link's ENU origin, i.e. the plan origin):
+`FlightRecorder(link, csv_path=...).run()` consumes the link's position, velocity, status and
+mission-progress streams and keeps one row per position sample (with the latest of the others).
+With `csv_path` every row is appended to the CSV as it happens: the file is line-buffered (each
+row reaches the OS when written) and fsync'ed at least every `fsync_every_s` (1 s) and when the
+recorder stops, so a ground station killed with `kill -9` leaves a valid CSV up to that moment
+(at worst the last second is lost by a power cut, not by a crash). `write_csv` writes the rows
+kept in memory in one go (atomic replace). Columns (units in the names; ENU from the link's ENU
+origin, i.e. the plan origin):
 
     t_unix_s, lat_deg, lon_deg, alt_amsl_m, alt_rel_home_m, east_m, north_m, up_m,
     vel_east_m_s, vel_north_m_s, vel_up_m_s, flight_mode, armed, in_air, light_on,
@@ -17,6 +22,9 @@ from __future__ import annotations
 import asyncio
 import csv
 import math
+import os
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,22 +76,79 @@ def deviation_stats(flown_m: np.ndarray, path_m: np.ndarray) -> DeviationStats:
     return DeviationStats(len(d), float(d.mean()), float(d.max()), float(np.sqrt((d ** 2).mean())))
 
 
-class FlightRecorder:
-    """Records one link's telemetry until cancelled (run it as a task)."""
+@dataclass(frozen=True)
+class LinkQuality:
+    """Telemetry as the ground station received it: position samples, their mean rate and the
+    longest silence between two of them (MAVSDK exposes no lost-packet counter: gaps are what
+    the ground station can measure)."""
 
-    def __init__(self, link: VehicleLink) -> None:
+    position_samples: int
+    rate_hz: float | None
+    max_gap_s: float | None
+
+
+def _fmt(v):
+    return f"{v:.10g}" if isinstance(v, float) else v
+
+
+class FlightRecorder:
+    """Records one link's telemetry until cancelled (run it as a task); streams it to
+    `csv_path` when given (see the module docstring)."""
+
+    def __init__(self, link: VehicleLink, csv_path: Path | None = None, *,
+                 fsync_every_s: float = 1.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.link = link
         self.rows: list[dict] = []
+        self.csv_path = Path(csv_path) if csv_path is not None else None
+        self._fsync_every_s = fsync_every_s
+        self._clock = clock
+        self._fh = None
+        self._writer = None
+        self._last_sync = -math.inf
+        self._max_gap_s: float | None = None
         self._vel = (math.nan, math.nan, math.nan)
         self._status = None
         self._progress = None
 
+    def _open(self) -> None:
+        if self.csv_path is None or self._fh is not None:
+            return
+        self.csv_path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = self.csv_path.open("w", newline="", buffering=1)
+        self._writer = csv.DictWriter(self._fh, fieldnames=COLUMNS, lineterminator="\n")
+        self._writer.writeheader()
+        self._sync(force=True)
+
+    def _sync(self, force: bool = False) -> None:
+        now = self._clock()
+        if self._fh is not None and (force or now - self._last_sync >= self._fsync_every_s):
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+            self._last_sync = now
+
+    def close(self) -> None:
+        """Flush, fsync and close the streamed CSV (idempotent)."""
+        if self._fh is not None:
+            self._sync(force=True)
+            self._fh.close()
+            self._fh = None
+
+    def link_quality(self) -> LinkQuality:
+        n = len(self.rows)
+        span = (self.rows[-1]["t_unix_s"] - self.rows[0]["t_unix_s"]) if n >= 2 else 0.0
+        return LinkQuality(n, (n - 1) / span if span > 0 else None, self._max_gap_s)
+
     async def run(self) -> None:
-        async with asyncio.TaskGroup() as tg:
-            tg.create_task(self._velocities())
-            tg.create_task(self._statuses())
-            tg.create_task(self._progresses())
-            tg.create_task(self._positions())
+        self._open()
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._velocities())
+                tg.create_task(self._statuses())
+                tg.create_task(self._progresses())
+                tg.create_task(self._positions())
+        finally:
+            self.close()
 
     async def _velocities(self) -> None:
         async for v in self.link.velocities():
@@ -101,6 +166,9 @@ class FlightRecorder:
         async for p in self.link.positions():
             enu = p.pos_enu_m or (math.nan, math.nan, math.nan)
             st, pr = self._status, self._progress
+            if self.rows:
+                gap = p.t_s - self.rows[-1]["t_unix_s"]
+                self._max_gap_s = max(self._max_gap_s or 0.0, gap)
             self.rows.append({
                 "t_unix_s": p.t_s, "lat_deg": p.lat_deg, "lon_deg": p.lon_deg,
                 "alt_amsl_m": p.alt_amsl_m, "alt_rel_home_m": p.alt_rel_home_m,
@@ -112,6 +180,9 @@ class FlightRecorder:
                 "mission_current": pr.current if pr else "",
                 "mission_total": pr.total if pr else "",
             })
+            if self._writer is not None:
+                self._writer.writerow({k: _fmt(v) for k, v in self.rows[-1].items()})
+                self._sync()
 
     def enu_between(self, t0_s: float | None = None, t1_s: float | None = None) -> np.ndarray:
         """Flown ENU positions (M, 3) with t0_s <= t <= t1_s (Unix seconds)."""
@@ -128,5 +199,5 @@ class FlightRecorder:
             w = csv.DictWriter(fh, fieldnames=COLUMNS)
             w.writeheader()
             for r in self.rows:
-                w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items()})
+                w.writerow({k: _fmt(v) for k, v in r.items()})
         tmp.replace(path)

@@ -15,6 +15,11 @@ The dropped vehicle itself runs PX4's data-link-loss failsafe (NAV_DLL_ACT). Whe
 comes back (MAVSDK reconnects by itself once heartbeats resume), it is marked reconnected; under
 `continue` it is monitored to the end of its mission as before, under the other policies it is
 held like the rest (its own failsafe may already have changed its mode).
+
+Mid-flight battery (`monitor(battery_floor_frac=...)`): a vehicle whose reported charge falls
+below the floor (`dronepaint fly`: the battery reserve) while flying is sent home
+(`low_battery_verb="return"`) or down (`"land"`) — state `LOW_BATTERY`, recorded in its events —
+and the others follow the policy as for a drop-out. A charge reported as unknown is not acted on.
 """
 
 from __future__ import annotations
@@ -88,6 +93,7 @@ class FlightState(enum.Enum):
     CORRIDOR = "corridor"        # left its corridor: held
     FAILED = "failed"            # a command to it failed
     TIMEOUT = "timeout"          # mission not finished in time
+    LOW_BATTERY = "low_battery"  # charge below the reserve: sent home / down
 
 
 @dataclass
@@ -107,6 +113,7 @@ class VehicleTrack:
     dropped_at_s: float | None = None
     reason: str = ""
     was_in_air: bool = False
+    battery_frac: float | None = None   # latest reported charge 0..1 (None: unknown)
     events: list[str] = field(default_factory=list)
     progress_times: dict[int, float] = field(default_factory=dict)  # first time `current` == k
 
@@ -236,6 +243,8 @@ class SwarmController:
         disarm_grace_s: float = 3.0,
         on_update: Callable[[VehicleTrack], None] | None = None,
         poll_s: float = 0.1,
+        battery_floor_frac: float | None = None,
+        low_battery_verb: str = "return",
     ) -> dict[str, VehicleTrack]:
         """Watch the missions until every vehicle is finished, held, dropped or failed.
 
@@ -244,8 +253,13 @@ class SwarmController:
         corridor check reports a breach is put into hold (`CORRIDOR`). Drop-outs apply the
         policy once per drop-out to all vehicles still flying. A dropped vehicle is given
         `reconnect_grace_s` to come back before the monitor stops waiting for it. A vehicle
-        still disarmed on the ground `disarm_grace_s` after its start has failed.
+        still disarmed on the ground `disarm_grace_s` after its start has failed. With
+        `battery_floor_frac`, a flying vehicle whose charge falls below it is sent home / down
+        (`low_battery_verb` "return" or "land") and the policy applied to the others.
         """
+        if low_battery_verb not in ("return", "land"):
+            raise UsageError(f"low_battery_verb must be 'return' or 'land', "
+                             f"not {low_battery_verb!r}")
         selected = list(names) if names is not None else list(self.links)
         corridors = corridors or {}
         now = self._clock()
@@ -311,6 +325,24 @@ class SwarmController:
                     tr.events.append(tr.reason)
                 changed(tr)
 
+        async def on_battery(name: str) -> None:
+            tr = self.tracks[name]
+            async for b in self.links[name].batteries():
+                tr.battery_frac = b.remaining_frac
+                if (battery_floor_frac is None or b.remaining_frac is None
+                        or b.remaining_frac >= battery_floor_frac
+                        or tr.state is not FlightState.FLYING):
+                    continue
+                tr.state = FlightState.LOW_BATTERY
+                tr.reason = (f"battery {b.remaining_frac:.0%} below the reserve "
+                             f"{battery_floor_frac:.0%} at {self._clock():.1f}: "
+                             f"{low_battery_verb}")
+                tr.events.append(tr.reason)
+                actions.append(asyncio.create_task(self._command(name, low_battery_verb)))
+                actions.append(asyncio.create_task(
+                    self._apply_policy(name, selected, why="low battery")))
+                changed(tr)
+
         async def supervise() -> None:
             t_end = self._clock() + timeout_s
             while True:
@@ -346,6 +378,8 @@ class SwarmController:
                     tasks += [tg.create_task(on_positions(name)),
                               tg.create_task(on_progress(name)),
                               tg.create_task(on_status(name))]
+                    if battery_floor_frac is not None:
+                        tasks.append(tg.create_task(on_battery(name)))
                 tasks.append(tg.create_task(supervise()))
                 await done.wait()
                 for t in tasks:
@@ -371,7 +405,8 @@ class SwarmController:
             return now - (tr.dropped_at_s or now) > grace_s
         return True
 
-    async def _apply_policy(self, dropped: str, selected: Sequence[str]) -> None:
+    async def _apply_policy(self, dropped: str, selected: Sequence[str],
+                            why: str = "dropped out") -> None:
         if self.policy is DropoutPolicy.CONTINUE:
             return
         others = [n for n in selected if n != dropped
@@ -381,7 +416,7 @@ class SwarmController:
         for n in others:
             tr = self.tracks[n]
             tr.state = state
-            tr.reason = f"{self.policy.value}: {dropped} dropped out"
+            tr.reason = f"{self.policy.value}: {dropped} {why}"
             tr.events.append(tr.reason)
         await asyncio.gather(*(self._command(n, verb) for n in others))
 
@@ -392,6 +427,8 @@ class SwarmController:
                 await link.hold()
             elif verb == "return":
                 await link.return_to_launch()
+            elif verb == "land":
+                await link.land()
             else:  # pragma: no cover - internal misuse
                 raise ValueError(verb)
         except LinkError as exc:
