@@ -9,7 +9,15 @@ error naming the file and line (the journal is append-only, so that means tamper
 problem, not a crash).
 
 `replay` feeds the journaled commands and live-loop feedback through a fresh `Session` and so
-rebuilds the same drawing; `confirmed_drawings` reads the drawings the operator confirmed.
+rebuilds the same drawing; `confirmed_drawings` reads the drawings the operator confirmed. An
+event that is well-formed JSON but not a valid event of its type (a missing field, a value of the
+wrong type or not finite, a command the session would never have journaled, feedback that does not
+fit the session's state) is a `MalformedJournal` naming the file and line: bad input, exit 2 for
+`dronepaint eval` and `replay` (it is a `UsageError`). `read_journal` returns the events as a
+`JournalEvents` list, which remembers the file and each event's line for these messages.
+
+The live loop's supervisor appends `task_restart` / `task_gave_up` events (a task that died and
+was restarted, `gcs_plugin.supervisor`); replay skips them, like any event type it does not use.
 """
 
 from __future__ import annotations
@@ -23,8 +31,16 @@ from typing import IO, Any
 
 import numpy as np
 
-from gcs_plugin.errors import SessionError
-from gcs_plugin.session import OperatorCommand, Session, apply_feedback, drawing_from_json
+from gcs_plugin.errors import SessionError, UsageError
+from gcs_plugin.session import (
+    ADOPT_ERRORS,
+    OperatorCommand,
+    Session,
+    apply_feedback,
+    command_problem,
+    drawing_from_json,
+)
+from mission.errors import PlanError
 from mission.model import Drawing
 
 JOURNAL_VERSION = 1
@@ -32,6 +48,42 @@ JOURNAL_VERSION = 1
 
 class JournalError(SessionError):
     """A journal file cannot be read or written; names the file and line."""
+
+
+class MalformedJournal(JournalError, UsageError):
+    """A journal given as input is not a valid journal (bad input: exit 2); names file and line."""
+
+
+#: what a malformed event raises while it is interpreted (PlanError: a stroke that is no stroke)
+EVENT_ERRORS = (*ADOPT_ERRORS, SessionError, PlanError)
+
+
+class JournalEvents(list):
+    """The events of one journal file (a plain list of dicts) that remember where they came from:
+    `path` and `lines[i]`, the file line of event i."""
+
+    def __init__(self, events=(), path: Path | None = None, lines: list[int] | None = None):
+        super().__init__(events)
+        self.path = path
+        self.lines = lines if lines is not None else list(range(1, len(self) + 1))
+
+    def where(self, i: int) -> str:
+        """"journal FILE: line N" for event i (as far as it is known)."""
+        line = self.lines[i] if i < len(self.lines) else i + 1
+        return f"journal {self.path or '(events)'}: line {line}"
+
+
+def _where(events: Iterable[dict], i: int) -> str:
+    if isinstance(events, JournalEvents):
+        return events.where(i)
+    return f"journal event {i + 1}"
+
+
+def _malformed(events: Iterable[dict], i: int, ev: dict, exc: BaseException) -> MalformedJournal:
+    detail = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+    what = f"missing field {detail!r}" if isinstance(exc, KeyError) else str(exc)
+    return MalformedJournal(f"{_where(events, i)}: malformed {str(ev.get('type'))[:40]!r} "
+                            f"event: {what}")
 
 
 def _jsonable(o: Any) -> Any:
@@ -107,42 +159,66 @@ def read_journal(path: str | os.PathLike) -> JournalRead:
     lines = data.split(b"\n")
     # After a clean write the file ends with "\n", so the last split element is empty.
     tail = lines.pop()
-    events: list[dict] = []
+    events = JournalEvents(path=p, lines=[])
     truncated = bool(tail.strip())
     for i, raw in enumerate(lines, start=1):
         if not raw.strip():
             continue
         try:
             ev = json.loads(raw)
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise JournalError(f"journal {p}: line {i} is not valid JSON: {exc}") from exc
-        if not isinstance(ev, dict) or "type" not in ev:
-            raise JournalError(f"journal {p}: line {i} is not an event object with a 'type'")
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            raise MalformedJournal(f"journal {p}: line {i} is not valid JSON: "
+                                   f"{type(exc).__name__}: {str(exc)[:200]}") from exc
+        if not isinstance(ev, dict) or not isinstance(ev.get("type"), str):
+            raise MalformedJournal(f"journal {p}: line {i} is not an event object with a "
+                                   "'type'")
         events.append(ev)
+        events.lines.append(i)
     if truncated:
         # An unterminated last line may still hold a complete event (killed between the JSON
         # and its newline); keep it if it parses.
         try:
             ev = json.loads(tail)
-            if isinstance(ev, dict) and "type" in ev:
+            if isinstance(ev, dict) and isinstance(ev.get("type"), str):
                 events.append(ev)
+                events.lines.append(len(lines) + 1)
                 truncated = False
-        except (json.JSONDecodeError, UnicodeDecodeError):
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
             pass
     return JournalRead(events=events, truncated_tail=truncated)
 
 
 def session_from_start(events: Iterable[dict], journal: Any = None) -> Session:
     """A fresh Session configured like the journal's `session_start` event."""
-    for ev in events:
+    for i, ev in enumerate(events):
         if ev.get("type") == "session_start":
-            return Session(tuple(ev["image_size_px"]), journal=journal,  # type: ignore[arg-type]
-                           erase_radius_px=float(ev["erase_radius_px"]),
-                           min_stroke_points=int(ev["min_stroke_points"]),
-                           formations=tuple(ev["formations"]),
-                           color_rgb=tuple(ev.get("color_rgb", (255, 255, 255))),  # type: ignore[arg-type]
-                           meta=ev.get("meta"))
-    raise JournalError("journal has no session_start event")
+            try:
+                return _session_of(ev, journal)
+            except EVENT_ERRORS as exc:
+                raise _malformed(events, i, ev, exc) from exc
+    where = events.path if isinstance(events, JournalEvents) else "(events)"
+    raise MalformedJournal(f"journal {where}: no session_start event")
+
+
+def _session_of(ev: dict, journal: Any) -> Session:
+    size = [int(v) for v in ev["image_size_px"]]
+    if len(size) != 2:
+        raise ValueError(f"image_size_px must be [width, height], got {size}")
+    formations = ev["formations"]
+    if not isinstance(formations, list) or not all(isinstance(f, str) for f in formations):
+        raise ValueError("formations must be a list of names")
+    color = [int(c) for c in ev.get("color_rgb", (255, 255, 255))]
+    if len(color) != 3 or not all(0 <= c <= 255 for c in color):
+        raise ValueError(f"color_rgb must be three values 0..255, got {color}")
+    meta = ev.get("meta")
+    if meta is not None and not isinstance(meta, dict):
+        raise ValueError("meta must be an object")
+    radius = float(ev["erase_radius_px"])
+    if not np.isfinite(radius):
+        raise ValueError(f"erase_radius_px {radius} is not finite")
+    return Session((size[0], size[1]), journal=journal, erase_radius_px=radius,
+                   min_stroke_points=int(ev["min_stroke_points"]), formations=tuple(formations),
+                   color_rgb=(color[0], color[1], color[2]), meta=meta)
 
 
 def replay(events: list[dict]) -> Session:
@@ -153,26 +229,46 @@ def replay(events: list[dict]) -> Session:
     """
     session = session_from_start(events)
     started = False
-    for ev in events:
+    for i, ev in enumerate(events):
         t = ev.get("type")
         if t == "session_start":
             if started:
                 break  # a second session appended to the same file: replay the first only
             started = True
-        elif t == "command":
-            session.handle(OperatorCommand.from_json(ev))
-        elif t == "feedback":
-            apply_feedback(session, ev)
+            continue
+        try:
+            if t == "command":
+                cmd = OperatorCommand.from_json(ev)
+                problem = command_problem(cmd)
+                if problem is not None:  # the session journals only valid commands
+                    raise ValueError(problem)
+                session.handle(cmd)
+            elif t == "feedback":
+                apply_feedback(session, ev)
+        except EVENT_ERRORS as exc:
+            raise _malformed(events, i, ev, exc) from exc
     return session
 
 
 def confirmed_drawings(events: Iterable[dict]) -> list[Drawing]:
     """The drawings the operator confirmed, in order, as journaled."""
-    return [drawing_from_json(ev["drawing"]) for ev in events if ev.get("type") == "confirm"]
+    out = []
+    for i, ev in enumerate(events):
+        if ev.get("type") == "confirm":
+            try:
+                if not isinstance(ev["drawing"], dict):
+                    raise ValueError("drawing must be an object")
+                out.append(drawing_from_json(ev["drawing"]))
+            except EVENT_ERRORS as exc:
+                raise _malformed(events, i, ev, exc) from exc
+    return out
 
 
 def session_meta(events: Iterable[dict]) -> dict:
-    for ev in events:
+    for i, ev in enumerate(events):
         if ev.get("type") == "session_start":
-            return dict(ev.get("meta") or {})
+            meta = ev.get("meta") or {}
+            if not isinstance(meta, dict):
+                raise _malformed(events, i, ev, ValueError("meta must be an object"))
+            return dict(meta)
     return {}

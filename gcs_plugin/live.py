@@ -65,6 +65,7 @@ from gcs_plugin.session import (
     StopFollow,
     TakeOff,
 )
+from gcs_plugin.supervisor import RestartPolicy, Supervisor
 from gesture.classifier import GestureClassifier, GestureReading
 from gesture.commands import Command, CommandRecognizer
 from gesture.hand import HandLandmarks
@@ -684,31 +685,48 @@ URGENT = (Hold, Land, ReturnHome)
 class LiveLoop:
     """Commands into the session, effects to the executor (one at a time), state to the console.
 
-    Urgent effects (hold, land, return) cancel a painting in progress before they run.
+    Urgent effects (hold, land, return) cancel a painting in progress before they run, and the
+    effects still waiting that they supersede (take-off, painting, following, formation) are
+    dropped, so nothing queued earlier runs before them. The loop's long-running tasks (the
+    effect worker, the console pump) run under a `Supervisor`: one that dies is journaled
+    (`task_restart`) and restarted with back-off (`restart_policy`).
+
+    journal: where the supervisor records restarts (default: the session's journal).
     """
 
     def __init__(self, session: Session, executor: SwarmExecutor,
-                 perception: Perception | None = None, model: ConsoleModel | None = None) -> None:
+                 perception: Perception | None = None, model: ConsoleModel | None = None, *,
+                 journal=None, restart_policy: RestartPolicy | None = None) -> None:
         self.session = session
         self.executor = executor
         self.perception = perception
         self.model = model
         self._queue: asyncio.Queue[Effect] = asyncio.Queue()
         self._current: asyncio.Task | None = None
-        self._worker: asyncio.Task | None = None
         self.busy = asyncio.Event()
         self.idle = asyncio.Event()
         self.idle.set()
         self.errors: list[str] = []
+        #: effects dropped because an urgent one superseded them (type names)
+        self.superseded: list[str] = []
+        self.supervisor = Supervisor(
+            session.journal if journal is None else journal, policy=restart_policy,
+            clock=getattr(executor, "now", time.monotonic), log=self._log)
+
+    def _log(self, msg: str) -> None:
+        log = getattr(self.executor, "log", None)
+        if log is not None:
+            log(msg)
 
     def start(self) -> None:
-        self._worker = asyncio.create_task(self._work())
+        self.supervisor.spawn("effects", self._work)
+
+    def serve_console(self, inbox) -> None:
+        """Pump the console's commands (`inbox`: a `CommandInbox` or asyncio.Queue), supervised."""
+        self.supervisor.spawn("console", lambda: self.pump_console(inbox))
 
     async def stop(self) -> None:
-        if self._worker is not None:
-            self._worker.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._worker
+        await self.supervisor.stop()
         if self._current is not None and not self._current.done():
             self._current.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -732,37 +750,62 @@ class LiveLoop:
             if isinstance(eff, FollowTarget):
                 self.executor.follow_target(eff)  # live, not queued behind anything
                 continue
-            if isinstance(eff, URGENT) and self._current is not None and \
-                    not self._current.done():
-                self._current.cancel()
+            if isinstance(eff, URGENT):
+                self._supersede()
             self._queue.put_nowait(eff)
             self.idle.clear()
 
+    def _supersede(self) -> None:
+        """An urgent effect arrived: cancel the running one, drop waiting non-urgent ones."""
+        if self._current is not None and not self._current.done():
+            self._current.cancel()
+        kept: list[Effect] = []
+        while not self._queue.empty():
+            eff = self._queue.get_nowait()
+            if isinstance(eff, URGENT):
+                kept.append(eff)
+            else:
+                self.superseded.append(type(eff).__name__)
+        for eff in kept:
+            self._queue.put_nowait(eff)
+
     async def _work(self) -> None:
-        while True:
-            eff = await self._queue.get()
-            self._current = asyncio.create_task(self.executor.execute(eff))
-            try:
-                await self._current
-            except asyncio.CancelledError:
-                if self._worker is not None and self._worker.cancelling():
-                    raise
-            except DRONEPAINT_ERRORS as exc:
-                self.errors.append(f"{type(eff).__name__}: {exc}")
-                self.executor.log(f"{type(eff).__name__} failed: {exc}")
-            finally:
-                self._current = None
+        me = asyncio.current_task()
+        try:
+            while True:
+                eff = await self._queue.get()
+                self._current = asyncio.create_task(self.executor.execute(eff))
+                try:
+                    await self._current
+                except asyncio.CancelledError:
+                    if me is not None and me.cancelling():
+                        raise
+                except DRONEPAINT_ERRORS as exc:
+                    self.errors.append(f"{type(eff).__name__}: {exc}")
+                    self.executor.log(f"{type(eff).__name__} failed: {exc}")
+                finally:
+                    self._current = None
+                if self._queue.empty():
+                    self.idle.set()
+        finally:  # died (the supervisor restarts it) or stopped: nothing runs now
             if self._queue.empty():
                 self.idle.set()
 
     async def wait_idle(self, timeout_s: float) -> None:
         await asyncio.wait_for(self.idle.wait(), timeout_s)
 
-    async def pump_console(self, queue: asyncio.Queue) -> None:
-        """Consume the console's commands (buttons, mouse) forever."""
+    async def pump_console(self, queue) -> None:
+        """Consume the console's commands (buttons, mouse) forever. A command the session
+        refuses is journaled by the session; a project error while carrying one out is logged
+        and the next command is taken; anything else ends the pump (its supervisor restarts
+        it, see `serve_console`)."""
         while True:
             cmd = await queue.get()
-            self.command(cmd, cmd.source)
+            try:
+                self.command(cmd, cmd.source)
+            except DRONEPAINT_ERRORS as exc:
+                self.errors.append(f"console {cmd.kind}: {exc}")
+                self._log(f"console command {cmd.kind} failed: {exc}")
 
 
 def finite_or_none(x: float | None) -> float | None:

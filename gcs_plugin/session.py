@@ -26,12 +26,19 @@ A command that is not valid in the current state is *refused*: nothing changes, 
 a reason for the operator is recorded (`last_refusal`) and journaled. Pen samples refused for the
 same reason in a row are journaled once (a held pen sends 30 of them per second).
 
+A command that is not a valid command at all (an unknown kind, a time or pen position that is not
+a finite number, a pen command without a pen, fields of the wrong type) is refused the same way,
+with kind "invalid" when its kind cannot be shown: `handle` never raises for what it is given, so
+one bad message from the console or a recognizer cannot stop the loop that feeds the session
+(`command_problem` says what is wrong with a command; replay uses it to reject a bad journal).
+
 Frames: pen positions are image pixels (u right, v down), depth is the hand's distance from the
 camera in metres (None when unknown, e.g. mouse input).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -66,6 +73,26 @@ COMMAND_KINDS = frozenset({
     "takeoff", "draw", "pen", "pen_up", "erase", "confirm", "land", "next_formation",
     "toggle_follow", "hand_lost", "hold_all", "land_all", "return_all",
 })
+#: what adopting a duck-typed command can raise (attributes missing or of the wrong type)
+ADOPT_ERRORS = (AttributeError, TypeError, ValueError, IndexError, KeyError, OverflowError)
+
+
+def _is_real(x: Any) -> bool:
+    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
+
+
+def _number(x: Any, name: str) -> float:
+    """A JSON number as float; TypeError for anything else (strings, booleans, null)."""
+    if not _is_real(x):
+        raise TypeError(f"{name} must be a number, got {type(x).__name__} {str(x)[:40]!r}")
+    return float(x)
+
+
+def _finite(x: Any) -> bool:
+    try:
+        return _is_real(x) and math.isfinite(x)
+    except OverflowError:  # an int too large for a float
+        return False
 
 
 @dataclass(frozen=True)
@@ -111,11 +138,40 @@ class OperatorCommand:
 
     @classmethod
     def from_json(cls, d: dict) -> OperatorCommand:
+        """A journaled command; numbers must be JSON numbers (KeyError/TypeError/ValueError
+        otherwise). Whether it is a valid command is `command_problem`'s question."""
         pen = d.get("pen_px")
-        return cls(kind=d["kind"], t_s=float(d["t_s"]),
-                   pen_px=None if pen is None else (float(pen[0]), float(pen[1])),
+        if pen is not None and (not isinstance(pen, list) or len(pen) != 2):
+            raise ValueError(f"pen_px must be [u, v], got {str(pen)[:60]}")
+        return cls(kind=d["kind"], t_s=_number(d["t_s"], "t_s"),
+                   pen_px=None if pen is None else (_number(pen[0], "u"), _number(pen[1], "v")),
                    depth_m=d.get("depth_m"), gesture=d.get("gesture"),
                    confidence=d.get("confidence"), source=d.get("source", "gesture"))
+
+
+def command_problem(c: OperatorCommand) -> str | None:
+    """What makes `c` not a valid command (None: valid). Checks types, finiteness and kinds;
+    whether the command suits the session's state is `Session.handle`'s business."""
+    if not isinstance(c.kind, str) or c.kind not in COMMAND_KINDS:
+        return f"unknown command kind {str(c.kind)[:40]!r}"
+    if not _finite(c.t_s):
+        return f"command {c.kind!r}: t_s {str(c.t_s)[:40]} is not a finite number"
+    if c.pen_px is None:
+        if c.kind in PEN_KINDS | {"erase"}:
+            return f"command {c.kind!r} at t={c.t_s:.3f}s has no pen position"
+    elif not (isinstance(c.pen_px, tuple) and len(c.pen_px) == 2
+              and all(_finite(x) for x in c.pen_px)):
+        return f"command {c.kind!r} at t={c.t_s:.3f}s: pen {str(c.pen_px)[:60]} is not two " \
+               "finite numbers"
+    for name in ("depth_m", "confidence"):
+        x = getattr(c, name)
+        if x is not None and not _finite(x):
+            return f"command {c.kind!r} at t={c.t_s:.3f}s: {name} {str(x)[:40]} is not finite"
+    if c.gesture is not None and not isinstance(c.gesture, str):
+        return f"command {c.kind!r}: gesture must be a name, got {type(c.gesture).__name__}"
+    if not isinstance(c.source, str):
+        return f"command {c.kind!r}: source must be a name, got {type(c.source).__name__}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -290,6 +346,11 @@ class Session:
     # ---- queries ---------------------------------------------------------------------------
 
     @property
+    def journal(self) -> EventSink | None:
+        """Where this session journals (the live loop records its own events there too)."""
+        return self._journal
+
+    @property
     def formation(self) -> str:
         return self.formations[self.formation_index]
 
@@ -320,20 +381,31 @@ class Session:
     # ---- commands --------------------------------------------------------------------------
 
     def handle(self, cmd: Any, source: str = "gesture") -> list[Effect]:
-        """Apply one operator command; returns the effects to carry out (empty when refused)."""
-        c = OperatorCommand.from_any(cmd, source)
-        if c.kind not in COMMAND_KINDS:
-            raise SessionError(f"unknown command kind {c.kind!r} at t={c.t_s:.3f}s")
-        if c.kind in PEN_KINDS | {"erase"} and c.pen_px is None:
-            raise SessionError(f"command {c.kind!r} at t={c.t_s:.3f}s has no pen position")
-        if c.pen_px is not None and not all(np.isfinite(c.pen_px)):
-            raise SessionError(f"command {c.kind!r} at t={c.t_s:.3f}s: pen {c.pen_px} not finite")
+        """Apply one operator command; returns the effects to carry out (empty when refused).
+
+        Never raises for a malformed command: it is refused (`last_refusal`, journaled) with the
+        reason (`command_problem`)."""
+        try:
+            c = OperatorCommand.from_any(cmd, source)
+        except ADOPT_ERRORS as exc:
+            return self._refuse_invalid(cmd, f"not a command: {type(exc).__name__}: {exc}")
+        problem = command_problem(c)
+        if problem is not None:
+            return self._refuse_invalid(c, problem)
         self.last_command = c
         # Pen samples are the bulk of the stream: journal them compactly but completely, since
         # replay rebuilds the drawing from them.
         self._log("command", **c.to_json())
         handler = getattr(self, f"_on_{c.kind}")
         return handler(c)
+
+    def _refuse_invalid(self, cmd: Any, reason: str) -> list[Effect]:
+        """Refuse what is not a valid command; the refusal carries only JSON-safe values."""
+        kind = getattr(cmd, "kind", None)
+        shown = kind if isinstance(kind, str) and kind in COMMAND_KINDS else "invalid"
+        t = getattr(cmd, "t_s", None)
+        t_s = float(t) if _is_real(t) and math.isfinite(t) else 0.0
+        return self._refuse(OperatorCommand(shown, t_s), f"invalid command: {reason[:200]}")
 
     def _refuse(self, c: OperatorCommand, reason: str) -> list[Effect]:
         self.last_refusal = Refusal(c.t_s, c.kind, self.state, reason)
@@ -586,9 +658,14 @@ FEEDBACK = ("planning_started", "plan_ready", "plan_failed", "vehicle_result", "
 
 
 def apply_feedback(session: Session, event: dict) -> None:
-    """Re-apply a journaled feedback event (used by replay)."""
+    """Re-apply a journaled feedback event (used by replay). A malformed one raises KeyError,
+    TypeError, ValueError or SessionError."""
     what = event["what"]
-    t = float(event["t_s"])
+    t = _number(event["t_s"], "t_s")
+    if not math.isfinite(t):
+        raise ValueError(f"t_s {t} is not finite")
+    if what == "flight_finished" and not isinstance(event["ok"], bool):
+        raise TypeError("flight_finished 'ok' must be true or false")
     if what == "planning_started":
         session.planning_started(t)
     elif what == "plan_ready":

@@ -33,7 +33,8 @@ def register(subparsers) -> None:
     p.add_argument("--no-slip", action="store_true", help="do not draw and erase a slip")
     p.add_argument("--seed", type=int, default=7, help="seed of the virtual operator")
     p.add_argument("--console-port", type=int, metavar="P",
-                   help="watch it in the web console at http://127.0.0.1:P/")
+                   help="watch it in the web console on 127.0.0.1:P (0: any free port); open "
+                        "the URL printed on stderr, with its token, once")
     p.set_defaults(func=run)
 
 
@@ -47,6 +48,8 @@ def run(args) -> int:
         raise UsageError(f"--vehicles must be 1..50, got {args.vehicles}")
     if not args.speed > 0:
         raise UsageError(f"--speed must be > 0, got {args.speed}")
+    if args.console_port is not None and not 0 <= args.console_port < 65536:
+        raise UsageError(f"--console-port must be 0..65535, got {args.console_port}")
     shapes = tuple(s.strip() for s in args.shapes.split(",") if s.strip())
     cfg = DemoConfig(vehicles=args.vehicles, shapes=shapes, speed_m_s=args.speed,
                      slip=not args.no_slip, seed=args.seed, console_port=args.console_port)

@@ -6,8 +6,10 @@ gesture classifier → command recognizer → operator session → mission pipel
 → vehicles (simulated with --sim N, or PX4 over MAVLink with --connect). Before take-off and before
 each painting the vehicles' batteries are checked (--endurance-s, --battery-reserve, as in
 `dronepaint fly`; `gcs_plugin.live`). The web console is
-served on http://127.0.0.1:P/ (default P 8765; 0 turns it off); bound elsewhere with
---console-host it needs the printed token. Every event goes to the session journal (default
+served on 127.0.0.1:P (default P 8765; 0 turns it off; --console-host 0.0.0.0 for every
+interface, --console-name for each further name it is reached by): open the URL printed once on
+stderr, with its token, which the console trades for a cookie (README, "Console security").
+Every event goes to the session journal (default
 `sessions/<UTC time>.jsonl`); `dronepaint replay` rebuilds it.
 
 With --crazyflie the drones are Crazyflies indoors (`gcs_plugin.live_crazyflie`): the canvas
@@ -25,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import sys
 import time
 from datetime import UTC, datetime
@@ -56,7 +57,10 @@ def register(subparsers) -> None:
     p.add_argument("--console-port", type=int, default=8765, metavar="P",
                    help="web console port (default 8765; 0: no console)")
     p.add_argument("--console-host", default="127.0.0.1", metavar="HOST",
-                   help="console address (default 127.0.0.1; elsewhere a token is required)")
+                   help="console address to bind (default 127.0.0.1; 0.0.0.0: every interface)")
+    p.add_argument("--console-name", action="append", default=[], metavar="NAME",
+                   help="a further host name or address the console is reached by (its Host "
+                        "header is accepted), e.g. this machine's LAN address; repeatable")
     p.add_argument("--journal", type=Path, metavar="FILE", help="session journal (JSON lines)")
     p.add_argument("--origin", metavar="LAT,LON,ALT",
                    help="plan origin (default: the first vehicle's home)")
@@ -232,15 +236,15 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
                                 CommandRecognizer(CommandConfig.from_toml()))
         loop = LiveLoop(session, executor, perception, model)
         server = None
-        pump = None
         try:
             await executor.connect(30.0)
             loop.start()
             if args.console_port:
                 server = ConsoleServer(model, host=args.console_host, port=args.console_port,
-                                       clock=lambda: clock[0])
-                log(f"console: {await server.start()}")
-                pump = asyncio.create_task(loop.pump_console(server.commands))
+                                       names=args.console_name, clock=lambda: clock[0])
+                # the only place the token is shown (never journaled): stderr, once
+                log(f"console: {await server.start()} (open once; the token becomes a cookie)")
+                loop.serve_console(server.commands)
             last_jpeg = -1.0
             frame = first
             pace = args.camera is None and not args.fast
@@ -276,10 +280,6 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
                 loop.command(OperatorCommand(kind, clock[0] + 0.01, source="button"), "button")
                 await loop.wait_idle(300.0)
         finally:
-            if pump is not None:
-                pump.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await pump
             if server is not None:
                 await server.stop()
             await loop.stop()

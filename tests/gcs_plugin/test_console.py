@@ -1,4 +1,7 @@
-"""The web console in a real browser (Debian's headless Chromium via Playwright), plus its token."""
+"""The web console in a real browser (Debian's headless Chromium via Playwright): the token
+flow (printed URL -> cookie -> page without the token), what the page shows and sends, and a
+page of another origin on the same machine that cannot drive it (the rest of the access checks:
+test_console_security.py)."""
 
 from __future__ import annotations
 
@@ -6,7 +9,6 @@ import asyncio
 import contextlib
 from pathlib import Path
 
-import aiohttp
 import cv2
 import numpy as np
 import pytest
@@ -66,8 +68,18 @@ async def _browser_session():
     try:
         async with async_playwright() as pw:
             browser = await pw.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
-            page = await browser.new_page(viewport={"width": 1200, "height": 1100})
-            await page.goto(url)
+            stranger = await browser.new_page()  # no cookie: the page is refused
+            assert (await stranger.goto(server.base_url)).status == 401
+            context = await browser.new_context(viewport={"width": 1200, "height": 1100})
+            page = await context.new_page()
+            first = await page.goto(url)
+            # the token was traded for a cookie and dropped from the address bar
+            assert first.status == 200 and page.url == server.base_url
+            assert first.request.redirected_from.url == url
+            assert await page.evaluate("document.cookie") == ""  # HttpOnly
+            [cookie] = await page.context.cookies()
+            assert cookie["httpOnly"] and cookie["sameSite"] == "Strict"
+            assert cookie["value"] == server.token
             await page.wait_for_function(
                 "document.getElementById('state').textContent === 'airborne'", timeout=10000)
             assert await page.text_content("#gesture") == reading.gesture == "one"
@@ -122,6 +134,12 @@ async def _browser_session():
             assert rate >= 10.0, rate
             ARTIFACTS.mkdir(parents=True, exist_ok=True)
             await page.screenshot(path=str(ARTIFACTS / "console.png"), full_page=True)
+            # another page on this machine (same site, so the browser sends the cookie along)
+            # cannot open the WebSocket nor post a command: its Origin is not the console's
+            attempts = await _cross_origin_attempts(page.context, server)
+            assert attempts == {"ws": "refused", "post": "refused"}, attempts
+            assert server.refused.get((403, "/ws")) and server.refused.get((403, "/api/command"))
+            assert session.state is SessionState.DRAWING
             # a button reaches the session
             await page.click("#land_all")
             await page.wait_for_function(
@@ -135,42 +153,48 @@ async def _browser_session():
         await server.stop()
 
 
-def test_token_required_off_loopback_and_bad_messages():
-    asyncio.run(asyncio.wait_for(_token_and_messages(), timeout=60))
+EVIL_PAGE = """<!doctype html><title>another site</title><script>
+window.result = {};
+const target = "127.0.0.1:%d";
+const ws = new WebSocket("ws://" + target + "/ws");
+ws.onopen = () => { window.result.ws = "open"; ws.send(JSON.stringify(
+  {type: "button", action: "hold_all"})); };
+ws.onerror = () => { window.result.ws = window.result.ws || "refused"; };
+fetch("http://" + target + "/api/command", {method: "POST", credentials: "include",
+  mode: "no-cors", body: JSON.stringify({type: "button", action: "hold_all"})})
+  .then(() => { window.result.post = "sent"; }, () => { window.result.post = "failed"; });
+</script>"""
 
 
-async def _token_and_messages():
-    _, model, _ = make_model()
-    server = ConsoleServer(model, host="0.0.0.0", rate_hz=20.0)
-    url = await server.start()
+async def _cross_origin_attempts(context, server: ConsoleServer) -> dict:
+    """Load a page from another port of 127.0.0.1 that tries the console's WebSocket and API."""
+    from aiohttp import web
+
+    async def evil(_request: web.Request) -> web.Response:
+        return web.Response(text=EVIL_PAGE % server.port, content_type="text/html")
+
+    app = web.Application()
+    app.router.add_get("/", evil)
+    runner = web.AppRunner(app)
+    await runner.setup()
+    site = web.TCPSite(runner, "127.0.0.1", 0)
+    await site.start()
     try:
-        assert server.token and f"?token={server.token}" in url
-        base = f"http://127.0.0.1:{server.port}"
-        async with aiohttp.ClientSession() as http:
-            async with http.get(base + "/") as r:
-                assert r.status == 403
-            async with http.get(base + "/?token=wrong") as r:
-                assert r.status == 403
-            async with http.get(url) as r:
-                assert r.status == 200 and "DronePaint" in await r.text()
-            async with http.get(base + "/static/..%2fserver.py") as r:
-                assert r.status == 404
-            async with http.ws_connect(f"{base}/ws?token={server.token}") as ws:
-                first = await ws.receive_json(timeout=5)
-                assert first["type"] == "state" and first["frame_jpeg_b64"]
-                second = await ws.receive_json(timeout=5)
-                assert second["frame_jpeg_b64"] is None  # no new frame since
-                await ws.send_str("not json")
-                await ws.send_json({"type": "button", "action": "explode"})
-                await ws.send_json({"type": "mouse", "kind": "draw", "u": "x"})
-                errors = []
-                while len(errors) < 3:
-                    m = await ws.receive_json(timeout=5)
-                    if m["type"] == "error":
-                        errors.append(m["detail"])
-                assert "JSON object" in errors[0] and "explode" in errors[1]
-                assert "numeric u, v" in errors[2]
+        port = site._server.sockets[0].getsockname()[1]  # type: ignore[union-attr]
+        page = await context.new_page()
+        await page.goto(f"http://127.0.0.1:{port}/")
+        await page.wait_for_function("window.result.ws && window.result.post", timeout=10000)
+        out = await page.evaluate("window.result")
+        await page.close()
     finally:
-        await server.stop()
+        await runner.cleanup()
+    # the POST left the browser (no-cors hides the answer from the page); the server refused it
+    if out.get("post") == "sent" and server.refused.get((403, "/api/command")):
+        out["post"] = "refused"
+    return out
+
+
+def test_rate_below_ten_hz_is_refused():
+    _, model, _ = make_model()
     with pytest.raises(UsageError, match=">= 10 Hz"):
         ConsoleServer(model, rate_hz=5.0)

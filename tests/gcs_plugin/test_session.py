@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
 from gcs_plugin.errors import SessionError
+from gcs_plugin.journal import Journal, read_journal
 from gcs_plugin.session import (
     FollowTarget,
     Hold,
@@ -224,12 +227,28 @@ def test_feedback_in_wrong_state_is_an_error():
     [
         (OperatorCommand("wave", 0.0), "unknown command kind 'wave'"),
         (OperatorCommand("draw", 0.0), "has no pen position"),
-        (OperatorCommand("draw", 0.0, (float("nan"), 1.0)), "not finite"),
+        (OperatorCommand("draw", 0.0, (float("nan"), 1.0)), "not two finite numbers"),
+        (OperatorCommand("draw", float("inf"), (1.0, 1.0)), "t_s inf is not a finite number"),
+        (OperatorCommand("draw", 0.0, ("12", 1.0)), "not two finite numbers"),
+        (OperatorCommand("draw", 0.0, (1.0, 2.0), depth_m=float("nan")), "depth_m nan"),
+        (OperatorCommand(["draw"], 0.0, (1.0, 2.0)), "unknown command kind"),  # type: ignore
+        (OperatorCommand("land", 0.0, gesture=object()), "gesture must be a name"),  # type: ignore
+        (object(), "not a command: AttributeError"),
     ],
 )
-def test_bad_commands_are_typed_errors(bad, match):
-    with pytest.raises(SessionError, match=match):
-        airborne().handle(bad)
+def test_bad_commands_are_refused_never_raised(bad, match, tmp_path):
+    """A malformed command changes nothing, is refused with the reason, and is journaled as a
+    refusal that is itself valid JSON (a NaN in the journal would raise instead)."""
+    with Journal(tmp_path / "j.jsonl") as journal:
+        s = Session((640, 480), journal=journal)
+        s.handle(cmd("takeoff", 0.0))
+        before = (s.state, len(s.strokes), s.pen_down, s.last_command)
+        assert s.handle(bad) == []
+        assert (s.state, len(s.strokes), s.pen_down, s.last_command) == before
+        assert s.last_refusal is not None and "invalid command" in s.last_refusal.reason
+        assert re.search(match, s.last_refusal.reason), s.last_refusal.reason
+    refusals = [e for e in read_journal(tmp_path / "j.jsonl").events if e["type"] == "refusal"]
+    assert refusals[-1]["reason"] == s.last_refusal.reason
 
 
 def test_adopts_recognizer_commands_by_duck_typing():

@@ -2,9 +2,9 @@
 // buttons and mouse strokes back. Plain JS + canvas, no build step.
 "use strict";
 const $ = (id) => document.getElementById(id);
-const token = new URLSearchParams(location.search).get("token");
-const wsUrl = (location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws" +
-  (token ? "?token=" + encodeURIComponent(token) : "");
+// The session cookie (set when the printed URL with its token was first opened) authenticates
+// the WebSocket; the page never sees the token.
+const wsUrl = (location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws";
 const HAND_EDGES = [[0,1],[1,2],[2,3],[3,4],[0,5],[5,6],[6,7],[7,8],[5,9],[9,10],[10,11],[11,12],
   [9,13],[13,14],[14,15],[15,16],[13,17],[17,18],[18,19],[19,20],[0,17]];
 const COLORS = ["#f5a", "#5cf", "#fd4", "#7e7", "#c8f", "#f84", "#4fd", "#ccc"];
@@ -126,15 +126,20 @@ function drawView(id, s, ax) {  // ax: [0, 1] = E/N (top), [0, 2] = E/U (side)
 
 function drawSwarm(s) { drawView("top", s, [0, 1]); drawView("side", s, [0, 2]); }
 
-function drawTable(s) {
-  const rows = s.swarm.vehicles.map((v) => {
+function drawTable(s) {  // text only (vehicle names and modes are not trusted as HTML)
+  const body = $("drones").querySelector("tbody");
+  body.replaceChildren(...s.swarm.vehicles.map((v) => {
     const p = v.pos_enu_m ? v.pos_enu_m.map((x) => x.toFixed(1)).join(", ") : "—";
     const bat = v.battery_frac == null ? "—" : (100 * v.battery_frac).toFixed(0) + " %";
     const prog = v.progress ? v.progress[0] + "/" + v.progress[1] : "—";
-    return `<tr data-name="${v.name}"><td>${v.name}</td><td>${v.mode}${v.armed ? " (armed)" : ""}</td>` +
-      `<td>${p}</td><td>${bat}</td><td>${v.light_on ? "on" : "off"}</td><td>${prog}</td></tr>`;
-  });
-  $("drones").querySelector("tbody").innerHTML = rows.join("");
+    const tr = document.createElement("tr");
+    tr.dataset.name = v.name;
+    for (const text of [v.name, v.mode + (v.armed ? " (armed)" : ""), p, bat,
+      v.light_on ? "on" : "off", prog]) {
+      const td = document.createElement("td"); td.textContent = text; tr.appendChild(td);
+    }
+    return tr;
+  }));
 }
 
 function send(obj) { if (ws && ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify(obj)); }
