@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from gcs_plugin.cli.indoor_args import add_indoor_arguments
-from gcs_plugin.errors import DRONEPAINT_ERRORS, UsageError
+from gcs_plugin.errors import DRONEPAINT_ERRORS, GcsError, UsageError
 from gcs_plugin.swarm import DropoutPolicy
 
 PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
@@ -230,7 +230,7 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
                           tune=not args.no_tune, start_lead_s=args.start_lead,
                           drag_coeff=args.drag,
                           endurance_s=battery_check_options(args)[0],
-                          battery_reserve_frac=args.battery_reserve)
+                          battery_reserve_frac=args.battery_reserve, **_safety_options(args))
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[state]}"), console=console) as progress:
             bars = {link.name: progress.add_task(f"vehicle {plan.vehicle_id} ({link.name})",
@@ -295,6 +295,52 @@ def check_numeric_options(args: argparse.Namespace) -> None:
     battery_check_options(args)
 
 
+def _safety_options(args) -> dict:
+    """FlyOptions for the end of the flight, mid-flight battery and saved parameters."""
+    from gcs_plugin.end_action import EndAction
+
+    return {"on_abort": EndAction(args.on_abort), "abort_hold_s": args.abort_hold,
+            "low_battery": {"rtl": "return", "land": "land"}[args.low_battery],
+            "params_dir": args.params_dir or args.plan_dir}
+
+
+class FlightInterrupted(GcsError):
+    """SIGINT/SIGTERM stopped `fly`; the vehicles in the air got the end action (exit 1)."""
+
+
+async def _interruptible(coro):
+    """Run `coro` with SIGTERM and SIGINT cancelling it once: fly_swarm's wrap-up then brings the
+    vehicles down (gcs_plugin.end_action) before the process exits. A second signal is left to
+    its default (SIGINT: KeyboardInterrupt, SIGTERM: termination)."""
+    import signal
+
+    loop = asyncio.get_running_loop()
+    task = asyncio.current_task()
+    caught: list[str] = []
+
+    def on_signal(sig: signal.Signals) -> None:
+        caught.append(sig.name)
+        for s in (signal.SIGTERM, signal.SIGINT):
+            loop.remove_signal_handler(s)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        print(f"dronepaint fly: {sig.name}: ending the flight (--on-abort)…", file=sys.stderr)
+        task.cancel()
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, on_signal, sig)
+    try:
+        return await coro
+    except asyncio.CancelledError:
+        if not caught:
+            raise
+        task.uncancel()
+        raise FlightInterrupted(f"interrupted by {caught[0]}; the vehicles still in the air "
+                                f"were given the end action (see fly_summary.json)") from None
+    finally:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.remove_signal_handler(sig)
+
+
 def run(args) -> int:
     if getattr(args, "crazyflie", None):
         from gcs_plugin.crazyflie_fly import run_fly
@@ -309,7 +355,7 @@ def run(args) -> int:
     route_mavsdk_log("WARN")  # MAVSDK's own lines go to Python logging, not stdout
     args.connect_timeout = getattr(args, "connect_timeout", 30.0)
     log_dir = args.log or args.plan_dir
-    summary = asyncio.run(_fly(args, urls, plans, log_dir))
+    summary = asyncio.run(_interruptible(_fly(args, urls, plans, log_dir)))
     for v in summary["vehicles"]:
         dev = v["deviation_mean_m"]
         line = f"vehicle {v['id']}: {v['state']}"
@@ -317,6 +363,8 @@ def run(args) -> int:
             line += f", items {v['items_reached']}/{v['items_total']}"
         if dev is not None:
             line += f", deviation mean {dev:.3f} m max {v['deviation_max_m']:.3f} m"
+        if v.get("end") and v["end"]["steps"]:
+            line += f", end: {' → '.join(v['end']['steps'])} ({v['end']['result']})"
         if not v["ok"]:
             line += f" — FAILED: {v['reason']}"
         print(line, file=sys.stderr if not v["ok"] else sys.stdout)
