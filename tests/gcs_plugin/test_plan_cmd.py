@@ -35,7 +35,7 @@ def test_plan_writes_plan_waypoints_and_summary(tmp_path, capsys):
 @pytest.mark.parametrize("args, match", [
     (["--origin", "47.3,8.5"], "--origin must be LAT,LON,ALT_AMSL"),
     (["--origin", "97.3,8.5,400"], "out of range"),
-    (["--origin", ORIGIN, "--speed", "-1"], "speed_m_s"),
+    (["--origin", ORIGIN, "--speed", "-1"], "argument --speed: '-1' is not"),
     (["--origin", ORIGIN, "--base-alt", "-4.5", "--canvas-width", "2"], "below the minimum 1 m"),
 ])
 def test_bad_input_exits_2_and_leaves_dir_untouched(tmp_path, capsys, args, match):
