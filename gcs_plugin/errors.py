@@ -94,3 +94,9 @@ class SessionError(GcsError):
 
 class UsageError(GcsError):
     """Bad command-line input."""
+
+
+class WorldMismatch(UsageError):
+    """The world differs from the plan (a vehicle not standing at its plan home, more or fewer
+    vehicles than slots, a verified trajectory missing): refused before anything is uploaded or
+    armed. Exit 2."""

@@ -11,14 +11,16 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import re
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from mission.config import LightConfig
 from mission.errors import MissionFileError
-from mission.model import Trajectory
+from mission.model import GeoPoint, Trajectory
 
 TRAJ_RE = re.compile(r"^vehicle_(\d+)\.trajectory\.csv$")
 COLUMNS = ["t_s", "x_m", "y_m", "z_m", "light_on", "r", "g", "b"]
@@ -61,6 +63,35 @@ def read_trajectory_csv(path: str | Path) -> Trajectory:
         raise MissionFileError(f"{path}: t_s must increase strictly")
     return Trajectory(t_s=a[:, 0], pos_enu_m=a[:, 1:4], light_on=a[:, 4] > 0.5,
                       color_rgb=a[:, 5:8])
+
+
+def _plan_summary(plan_dir: str | Path) -> dict:
+    """summary.json of a plan directory ({} when missing or unreadable: older plans)."""
+    try:
+        d = json.loads((Path(plan_dir) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return d if isinstance(d, dict) else {}
+
+
+def plan_light(plan_dir: str | Path) -> LightConfig:
+    """The light settings the plan was made with (summary.json config.light), else the
+    default (DO_SET_ACTUATOR set 1 on output 9). PlanError when they are malformed."""
+    cfg = _plan_summary(plan_dir).get("config")
+    light = cfg.get("light") if isinstance(cfg, dict) else None
+    return LightConfig.from_json(light) if isinstance(light, dict) else LightConfig()
+
+
+def plan_origin(plan_dir: str | Path) -> GeoPoint | None:
+    """The plan's ENU origin (`--origin`, summary.json config.origin): the frame of its
+    trajectory files. None when the summary does not say."""
+    cfg = _plan_summary(plan_dir).get("config")
+    o = cfg.get("origin") if isinstance(cfg, dict) else None
+    try:
+        lat, lon, alt = (float(v) for v in o)
+    except (TypeError, ValueError):
+        return None
+    return GeoPoint(lat, lon, alt) if all(map(math.isfinite, (lat, lon, alt))) else None
 
 
 def plan_separation_limit_m(plan_dir: str | Path, default_m: float) -> float:

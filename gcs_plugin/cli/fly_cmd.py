@@ -22,6 +22,7 @@ from pathlib import Path
 
 from gcs_plugin.cli.indoor_args import add_indoor_arguments
 from gcs_plugin.errors import DRONEPAINT_ERRORS, GcsError, UsageError
+from gcs_plugin.home_check import DEFAULT_HOME_TOLERANCE_M
 from gcs_plugin.swarm import DropoutPolicy
 
 PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
@@ -61,6 +62,12 @@ def register(subparsers) -> None:
     p.add_argument("--params-dir", metavar="DIR", type=Path,
                    help="where each vehicle's own PX4 parameters are saved before tuning, "
                         "params_saved_sys<ID>.json (default PLAN_DIR)")
+    p.add_argument("--home-tolerance", type=float, default=DEFAULT_HOME_TOLERANCE_M, metavar="M",
+                   help="refuse (exit 2, nothing armed) when a vehicle stands farther than M "
+                        "metres from its plan slot's home (default 1, for RTK); vehicles are "
+                        "matched to slots by where they stand")
+    p.add_argument("--skip-slots", metavar="ID[,ID...]",
+                   help="plan vehicle ids to leave out when fewer vehicles fly than the plan has")
     p.add_argument("--log", metavar="DIR", type=Path, help="where to write logs (default PLAN_DIR)")
     p.add_argument("--policy", default="hold_all",
                    help="when a vehicle drops out: hold_all (default), return_all or continue")
@@ -179,6 +186,16 @@ def check_loaded_plan(vehicle_id: int, pf, cruise_speed_m_s: float) -> dict:
                             fence)
 
 
+def _skip_slots(text: str | None) -> list[int]:
+    """--skip-slots 2,5 → [2, 5]."""
+    if not text:
+        return []
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UsageError(f"--skip-slots must be plan vehicle ids like 2,5, got {text!r}") from None
+
+
 def match_plans(plans: dict, system_ids: list[int]) -> list[int]:
     """Plan id for each connected vehicle: by system id if all match, else in order."""
     if len(system_ids) > len(plans):
@@ -193,36 +210,29 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     from gcs_plugin.flight import FlyOptions, fly_swarm
+    from gcs_plugin.home_check import pair_by_position
     from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
+    from gcs_plugin.trajectory_files import plan_light
 
     console = Console(stderr=True)
     pooled = args.mavsdk == "pooled" or (args.mavsdk == "auto" and len(urls) > PER_VEHICLE_LIMIT)
     pool = None
     try:
+        light = plan_light(args.plan_dir)
+        light_kw = {"light_output": light.output, "light_on_above_us": light.on_above_us,
+                    "light_set": light.actuator_set}
         if pooled:
             # Shared instances tell vehicles apart by system id: the plans' ids, in order.
-            ids = list(plans)[: len(urls)]
-            links, pool = px4_links(urls, ids, mavsdk="pooled")
-            pairs = [(plans[i], link) for i, link in zip(ids, links, strict=False)]
+            links, pool = px4_links(urls, list(plans)[: len(urls)], mavsdk="pooled", **light_kw)
         else:
-            links, _ = px4_links(urls, mavsdk="per_vehicle")
-            console.print(f"connecting to {len(links)} vehicle(s)…")
-            results = await asyncio.gather(*(link.connect(args.connect_timeout)
-                                             for link in links), return_exceptions=True)
-            for r in results:
-                if isinstance(r, BaseException) and not isinstance(r, Exception):
-                    raise r
-            bad = [(link, r) for link, r in zip(links, results, strict=True)
-                   if isinstance(r, Exception)]
-            for link, r in bad:
-                console.print(f"[red]{link.url}: {r}[/red]")
-            up = [link for link in links if link not in {b for b, _ in bad}]
-            ids = match_plans(plans, [link.system_id for link in up])
-            pairs = [(plans[i], link) for i, link in zip(ids, up, strict=True)]
-            # Vehicles that did not answer get the remaining plans (in order) and one more try
-            # inside fly_swarm, which reports them as failed if they stay silent.
-            spare = [i for i in plans if i not in ids]
-            pairs += [(plans[i], link) for i, (link, _) in zip(spare, bad, strict=False)]
+            links, _ = px4_links(urls, mavsdk="per_vehicle", **light_kw)
+        console.print(f"connecting to {len(links)} vehicle(s)…")
+        pairs, slots = await pair_by_position(
+            links, plans, tolerance_m=args.home_tolerance, skip=_skip_slots(args.skip_slots),
+            connect_timeout_s=args.connect_timeout)
+        for plan, link in pairs:
+            console.print(f"{link.name} stands {slots.distance_m[link.name]:.2f} m from the home "
+                          f"of vehicle_{plan.vehicle_id}: it flies vehicle_{plan.vehicle_id}")
         await _recheck_separation(args, pairs, console)
         opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
                           policy=DropoutPolicy.parse(args.policy), corridor_m=args.corridor,
@@ -244,6 +254,7 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
                                     state=f"{tr.state.value} {mode}")
 
             summary = await fly_swarm(pairs, opts, log_dir=log_dir, on_update=on_update)
+        summary["slots"] = slots.to_json()
         return summary
     finally:
         if pool is not None:
@@ -279,6 +290,7 @@ NUMERIC_RANGES = (
     ("--start-lead", "start_lead", 0.0, 10.0, True, "s (PX4 disarms after ~10 s)"),
     ("--drag", "drag", 0.0, 5.0, True, "per second"),
     ("--abort-hold", "abort_hold", 0.0, 600.0, True, "s"),
+    ("--home-tolerance", "home_tolerance", 0.0, 100.0, False, "m"),
 )
 
 
