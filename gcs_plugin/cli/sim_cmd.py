@@ -19,6 +19,7 @@ import math
 import signal
 import sys
 
+from gcs_plugin.cli.arg_types import PORT, SEED, float_in, int_in
 from gcs_plugin.errors import UsageError
 from sim_harness.errors import SimConfigError
 from sim_harness.faults import parse_fault_spec
@@ -50,40 +51,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "times vehicle s; battery_unknown[=T]: charge reported as unknown, MAVLink "
         "battery_remaining -1, voltage kept; see sim_harness.faults).",
     )
-    p.add_argument("--vehicles", type=int, default=1, help="number of vehicles (default 1)")
+    p.add_argument("--vehicles", type=int_in(1, 250), default=1,
+                   help="number of vehicles (default 1)")
     p.add_argument("--origin", type=_origin, default=(47.397742, 8.545594, 488.0),
                    help="grid origin LAT,LON,ALT_AMSL (default 47.397742,8.545594,488)")
-    p.add_argument("--spacing", type=float, default=5.0, help="home grid spacing, m (default 5)")
-    p.add_argument("--base-port", type=int, default=14540, help="vehicle i sends to P+i")
-    p.add_argument("--gcs-port", type=int, default=None, help="also send to this port (e.g. 14550)")
-    p.add_argument("--speedup", type=float, default=1.0,
+    p.add_argument("--spacing", type=float_in(0, 10000, unit="m", lo_open=True),
+                   default=5.0, help="home grid spacing, m (default 5)")
+    p.add_argument("--base-port", type=PORT, default=14540, help="vehicle i sends to P+i")
+    p.add_argument("--gcs-port", type=PORT, default=None,
+                   help="also send to this port (e.g. 14550)")
+    p.add_argument("--speedup", type=float_in(0, 1000, lo_open=True, allow_inf=True), default=1.0,
                    help="virtual clock rate vs wall time; 'inf' = as fast as possible")
     p.add_argument("--dynamics", choices=DYNAMICS, default="pointmass")
     p.add_argument("--faults", default="", metavar="SPEC", help="fault injection spec")
     p.add_argument("--log", default=None, metavar="DIR", help="write DIR/vehicle_<id>.csv")
-    p.add_argument("--seed", type=int, default=0, help="seed of all randomness (default 0)")
-    p.add_argument("--telemetry-hz", type=float, default=10.0,
+    p.add_argument("--seed", type=SEED, default=0, help="seed of all randomness (default 0)")
+    p.add_argument("--telemetry-hz", type=float_in(0, 500, unit="Hz", lo_open=True), default=10.0,
                    help="position/attitude stream rate, Hz of vehicle time (default 10)")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=float_in(0, 1e6, unit="s", lo_open=True), default=None,
                    help="stop after this many wall seconds (default: run until SIGINT/SIGTERM)")
-    p.add_argument("--crazyflies", type=int, default=0, metavar="N",
+    p.add_argument("--crazyflies", type=int_in(0, 100), default=0, metavar="N",
                    help="run N simulated Crazyflies (CRTP over UDP, udp://127.0.0.1:P+i, "
                         "P default 19850) instead of PX4 vehicles")
     p.set_defaults(func=run)
 
 
 def _validate(args: argparse.Namespace) -> None:
-    if args.vehicles < 1:
-        raise UsageError(f"--vehicles must be >= 1, got {args.vehicles}")
-    if not args.spacing > 0:
-        raise UsageError(f"--spacing must be > 0 m, got {args.spacing}")
-    if not (args.speedup > 0):
-        raise UsageError(f"--speedup must be > 0, got {args.speedup}")
+    """Checks across options (each numeric option is range-checked by its argparse type)."""
     last = args.base_port + args.vehicles - 1
     if args.base_port < 1 or last > 65535:
         raise UsageError(f"--base-port {args.base_port} + {args.vehicles} vehicles leaves 1..65535")
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError(f"--duration must be > 0 s, got {args.duration}")
     try:
         parse_fault_spec(args.faults)
     except SimConfigError as exc:
