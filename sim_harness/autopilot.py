@@ -35,6 +35,7 @@ from types import MappingProxyType
 import numpy as np
 
 from sim_harness import mission_items as mi
+from sim_harness.actuators import ActuatorOutputs
 from sim_harness.dynamics import make_dynamics
 from sim_harness.errors import SimConfigError
 from sim_harness.flight_task import FlightTaskAuto
@@ -113,7 +114,8 @@ class AutopilotEvent:
 
     kind: "item_reached" (seq), "current_changed" (seq), "statustext" (text, severity),
     "mode_changed" (text = mode name), "landed", "disarmed", "armed", "failsafe" (text),
-    "light_changed" (seq = servo number, text = "on"/"off").
+    "light_changed" (seq = first light output or None, text = "on"/"off"; also on any change of
+    a light output's value).
     t_s: virtual time of the event (s since construction). severity: MAV_SEVERITY.
     """
 
@@ -151,6 +153,9 @@ class Autopilot:
             than this (PX4's position loop runs at 50-100 Hz).
         battery_endurance_s: flight time from full to empty (hover drain; 10 % of it on the
             ground while armed).
+        accept_servo: accept MAV_CMD_DO_SET_SERVO (183) in missions and as a command, driving
+            the output's raw PWM, like autopilots that support it. False (default): PX4, which
+            rejects it (mission upload MAV_MISSION_UNSUPPORTED, command UNSUPPORTED).
         home_alt_reestimation_m: bound of the home-altitude re-estimation error during the
             first 120 s after take-off; items in a relative-altitude frame are flown relative to
             the drifting estimate (PX4 on stock-noise GPS: up to +-1.5 m; on RTK none). None:
@@ -172,6 +177,7 @@ class Autopilot:
         max_substep_s: float = 0.02,
         battery_endurance_s: float = 1200.0,
         home_alt_reestimation_m: float | None = None,
+        accept_servo: bool = False,
     ) -> None:
         overrides = {"MAV_SYS_ID": float(system_id)}
         overrides.update(params or {})
@@ -210,7 +216,12 @@ class Autopilot:
         self._noise = [0.0, 0.0, 0.0]
         self._noise_buf = np.empty(0)
         self._noise_i = 0
-        self._light_pwm: dict[int, int] = {}
+        self.accept_servo = bool(accept_servo)
+        self._outputs = ActuatorOutputs(self._params)
+        self._light_dirty = True
+        self._light_params_version = -1
+        self._light_state: tuple[bool, dict[int, int]] = (False, {})
+        self._mission_valid = True
         self._items: dict[int, list[SimMissionItem]] = {0: [], 1: [], 2: []}
         self._fence: list[tuple[str, object]] = []
         self._of_sp: tuple | None = None
@@ -224,6 +235,7 @@ class Autopilot:
         self._yaw_sp = 0.0
         self._est = (0.0, 0.0, 0.0)
         self._active_key: object = None
+        self._light_state = (self.light_on, self.light_pwm)
 
     # ================================================================== read-only state
     @property
@@ -374,13 +386,29 @@ class Autopilot:
 
     @property
     def light_pwm(self) -> dict[int, int]:
-        """Servo number -> last PWM (µs) set by DO_SET_SERVO (a copy)."""
-        return dict(self._light_pwm)
+        """Light output number -> the µs it puts out now: outputs whose PWM_MAIN_FUNCn is
+        301..306 (actuator sets), and outputs driven by an accepted DO_SET_SERVO (a copy)."""
+        return self._outputs.light_us(self._armed)
 
     @property
     def light_on(self) -> bool:
-        """The light is on when any servo output is at or above 1500 µs."""
-        return any(v >= 1500 for v in self._light_pwm.values())
+        """The light is on when a light output reads above 1500 µs (what the vehicle outputs)."""
+        return self._outputs.light_on(self._armed)
+
+    @property
+    def outputs_us(self) -> list[int]:
+        """The 16 MAIN outputs, µs (0 = disabled), as SERVO_OUTPUT_RAW reports them."""
+        return self._outputs.outputs_us(self._armed)
+
+    @property
+    def actuator_sets(self) -> tuple[float, ...]:
+        """Actuator sets 1..6 as last commanded by DO_SET_ACTUATOR (NaN: never)."""
+        return self._outputs.actuator_sets
+
+    @property
+    def mission_valid(self) -> bool:
+        """False when the stored mission failed PX4's feasibility check (it cannot start)."""
+        return self._mission_valid
 
     @property
     def params(self) -> ParamTable:
@@ -433,6 +461,7 @@ class Autopilot:
 
     def _do_arm(self) -> None:
         self._armed = True
+        self._light_dirty = True
         self._armed_at = self._t
         self._took_off = False
         self._ctrl.reset()
@@ -448,6 +477,7 @@ class Autopilot:
 
     def _do_disarm(self, why: str) -> None:
         self._armed = False
+        self._light_dirty = True
         self._emit("disarmed")
         self._text(why)
         self._nav.idle()
@@ -536,6 +566,9 @@ class Autopilot:
         if mode == PX4Mode.AUTO_RTL:
             return self.return_to_launch()
         if mode == PX4Mode.AUTO_MISSION:
+            if not self._mission_valid:  # PX4: the mode's requirements are not met
+                self._text("Switching to Mission is currently not possible", SEV_CRITICAL)
+                return TEMPORARILY_REJECTED
             return self.start_mission(self._nav.current_seq if not self._nav.finished else 0)
         if mode == PX4Mode.OFFBOARD:
             if not self._offboard_signal_ok():
@@ -546,7 +579,11 @@ class Autopilot:
         return UNSUPPORTED
 
     def start_mission(self, first_seq: int = 0) -> int:
-        """MISSION_START: AUTO.MISSION from `first_seq` (on the ground: climb first)."""
+        """MISSION_START: AUTO.MISSION from `first_seq` (on the ground: climb first). A mission
+        that failed the feasibility check is DENIED, as PX4's commander does."""
+        if not self._mission_valid:
+            self._text("Mission start denied! No valid mission", SEV_CRITICAL)
+            return DENIED
         if not self._nav.items:
             self._text("Mission start denied: no valid mission", SEV_CRITICAL)
             return DENIED
@@ -598,34 +635,54 @@ class Autopilot:
         return ACCEPTED
 
     def set_servo(self, servo: int, pwm: int) -> int:
-        """DO_SET_SERVO: the light controller output (servo 1..16, pwm µs)."""
+        """DO_SET_SERVO (servo 1..16, pwm µs): UNSUPPORTED, as on PX4, unless the vehicle was
+        built with `accept_servo=True`; then the output puts out that PWM."""
+        if not self.accept_servo:
+            return UNSUPPORTED
         if not (1 <= int(servo) <= 16) or not (0 <= int(pwm) <= 3000):
             return DENIED
-        self._set_output(int(servo), int(pwm))
+        self._outputs.set_servo(int(servo), int(pwm))
+        self._light_dirty = True
         return ACCEPTED
 
-    def _set_output(self, servo: int, pwm: int) -> None:
-        before = self.light_on
-        old = self._light_pwm.get(servo)
-        self._light_pwm[servo] = pwm
-        if old != pwm or before != self.light_on:
-            self._emit("light_changed", seq=servo, text="on" if self.light_on else "off")
+    def set_actuator(self, values: list[float], index: float = 0.0) -> int:
+        """DO_SET_ACTUATOR: param1..6 = actuator sets 1..6 (−1..+1, NaN unchanged), `index`
+        (param7) 0. Accepted as PX4 does, also when no output has an actuator-set function
+        (then no output changes)."""
+        if self._outputs.set_actuator(values, index):
+            self._light_dirty = True
+        return ACCEPTED
+
+    def _check_light(self) -> None:
+        """Emit "light_changed" when a light output's value or the light state changed."""
+        self._light_dirty = False
+        now = (self.light_on, self.light_pwm)
+        if now != self._light_state:
+            self._light_state = now
+            first = min(now[1]) if now[1] else None
+            self._emit("light_changed", seq=first, text="on" if now[0] else "off")
 
     def _mission_do(self, it: SimMissionItem) -> None:
-        if it.command == mi.DO_SET_SERVO:
+        if it.command == mi.DO_SET_SERVO and self.accept_servo:
             if 1 <= int(it.param1) <= 16:
-                self._set_output(int(it.param1), int(it.param2))
+                self.set_servo(int(it.param1), int(it.param2))
         elif it.command == mi.DO_SET_ACTUATOR:
-            # actuator i (param1..param6, -1..1) -> output 100 + i, as a pwm 1000..2000
-            for i, v in enumerate((it.param1, it.param2, it.param3, it.param4), start=1):
-                if math.isfinite(v):
-                    self._set_output(100 + i, round(1500 + 500 * max(-1.0, min(1.0, v))))
+            # PX4 stores a MISSION_ITEM_INT's x / y as param5 / param6 (so sets 5 and 6 get the
+            # integers 0 unless given) and z as param7 (the index)
+            self.set_actuator(
+                [it.param1, it.param2, it.param3, it.param4, float(it.x), float(it.y)], it.z
+            )
 
     # ================================================================== mission storage
+    def check_item(self, mission_type: int, item: SimMissionItem) -> int:
+        """PX4's check of one item as it arrives (MAV_MISSION_RESULT): 3 UNSUPPORTED for a
+        command PX4's mission protocol does not take (DO_SET_SERVO unless `accept_servo`)."""
+        return mi.check_item(mission_type, item, accept_servo=self.accept_servo)
+
     def validate_items(self, mission_type: int, items: list[SimMissionItem]) -> int:
         """MAV_MISSION_RESULT for an upload: 0 accepted, 4 NO_SPACE above 10000 items,
         3 UNSUPPORTED for commands PX4 does not run, 2 UNSUPPORTED_FRAME, 13 bad sequence."""
-        return mi.validate(mission_type, items)
+        return mi.validate(mission_type, items, accept_servo=self.accept_servo)
 
     def set_items(self, mission_type: int, items: list[SimMissionItem]) -> int:
         """Store an uploaded list (after validation). A new mission resets the current item."""
@@ -634,12 +691,24 @@ class Autopilot:
             return res
         self._items[mission_type] = list(items)
         if mission_type == mi.MISSION_TYPE_MISSION:
-            self._nav.set_mission(items)
+            self._check_feasibility(items)
+            self._nav.set_mission(items if self._mission_valid else [])
             if self._mode == PX4Mode.AUTO_MISSION and self._armed and not self._landed:
                 self._nav.start_mission(0, self._est, False, self._t)
         elif mission_type == mi.MISSION_TYPE_FENCE:
             self._fence = self._build_fence(items)
         return mi.MISSION_ACCEPTED
+
+    def _check_feasibility(self, items: list[SimMissionItem]) -> None:
+        """PX4's multicopter feasibility check of a stored mission (navigator): an item it
+        cannot fly makes the whole mission invalid; it uploads, but cannot start."""
+        self._mission_valid = True
+        for i, it in enumerate(items):
+            if it.command in mi.FEASIBILITY_REJECTED:
+                self._mission_valid = False
+                self._text(f"Mission rejected: item {i + 1}: unsupported cmd: {it.command}",
+                           SEV_CRITICAL)
+                return
 
     def get_items(self, mission_type: int) -> list[SimMissionItem]:
         return list(self._items.get(mission_type, []))
@@ -652,6 +721,7 @@ class Autopilot:
             self._items[mt] = []
             if mt == mi.MISSION_TYPE_MISSION:
                 self._nav.set_mission([])
+                self._mission_valid = True
             elif mt == mi.MISSION_TYPE_FENCE:
                 self._fence = []
         return mi.MISSION_ACCEPTED
@@ -906,6 +976,9 @@ class Autopilot:
         d.step(h, thrust, self._yaw_sp, motors)
         self._land_detector()
         self._drain_battery(h)
+        if self._light_dirty or self._params.version != self._light_params_version:
+            self._light_params_version = self._params.version
+            self._check_light()
 
     def _handle_nav_requests(self) -> None:
         req = self._nav.requested

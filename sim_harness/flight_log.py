@@ -3,13 +3,16 @@
 Columns (header line first)::
 
     t_s, lat_deg, lon_deg, alt_amsl_m, alt_rel_home_m, east_m, north_m, up_m,
-    vel_east_m_s, vel_north_m_s, vel_up_m_s, mode, armed, light_on, light_pwm
+    vel_east_m_s, vel_north_m_s, vel_up_m_s, mode, armed, light_on, light_pwm, outputs_us
 
 `t_s` is vehicle time since the fleet started; ENU is metres from the vehicle's own home
 (PX4 reports NED: the log uses the project's ENU convention); `mode` is the PX4Mode name
-(e.g. AUTO_MISSION); `armed` and `light_on` are 0/1; `light_pwm` is "servo:pwm" pairs joined by
-"|". Rows are buffered and written in blocks; `close()` flushes the rest (the fleet calls it on
-shutdown, also after SIGINT/SIGTERM).
+(e.g. AUTO_MISSION); `armed` and `light_on` are 0/1. The light is what the vehicle puts out, as
+PX4 would: `light_pwm` is "output:µs" pairs joined by "|" of the light outputs (PWM_MAIN_FUNCn
+301..306, "Peripheral via Actuator Set", or a servo an accepting vehicle drives), `light_on` 1
+when one of them reads above 1500 µs; `outputs_us` the 16 MAIN outputs (SERVO_OUTPUT_RAW
+servo1..16, 0 = disabled) joined by "|". Rows are buffered and written in blocks; `close()`
+flushes the rest (the fleet calls it on shutdown, also after SIGINT/SIGTERM).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ __all__ = ["COLUMNS", "FlightLog", "read_flight_log"]
 COLUMNS = (
     "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "alt_rel_home_m", "east_m", "north_m", "up_m",
     "vel_east_m_s", "vel_north_m_s", "vel_up_m_s", "mode", "armed", "light_on", "light_pwm",
+    "outputs_us",
 )
 
 
@@ -54,12 +58,14 @@ class FlightLog:
         self._next_t_s = t + self.period_s
         n, e, d = (float(v) for v in ap.pos_ned_m)
         vn, ve, vd = (float(v) for v in ap.vel_ned_m_s)
-        pwm = "|".join(f"{k}:{v}" for k, v in sorted(ap.light_pwm.items()))
+        lights = ap.light_pwm
+        pwm = "|".join(f"{k}:{v}" for k, v in sorted(lights.items()))
+        on = any(v > 1500 for v in lights.values())
         self._rows.append([
             f"{t:.4f}", f"{ap.lat_deg:.8f}", f"{ap.lon_deg:.8f}", f"{ap.alt_amsl_m:.3f}",
             f"{ap.alt_rel_home_m:.3f}", f"{e:.3f}", f"{n:.3f}", f"{-d:.3f}", f"{ve:.3f}",
-            f"{vn:.3f}", f"{-vd:.3f}", ap.mode.name, int(bool(ap.armed)), int(bool(ap.light_on)),
-            pwm,
+            f"{vn:.3f}", f"{-vd:.3f}", ap.mode.name, int(bool(ap.armed)), int(on), pwm,
+            "|".join(str(v) for v in ap.outputs_us),
         ])
         if len(self._rows) >= self._flush_rows:
             self.flush()

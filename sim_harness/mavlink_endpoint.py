@@ -16,7 +16,13 @@ Streams and default rates (Hz, vehicle time): HEARTBEAT 1, SYS_STATUS 1, EXTENDE
 GLOBAL_POSITION_INT / LOCAL_POSITION_NED / ATTITUDE `telemetry_hz` (default 10), VFR_HUD 4,
 ALTITUDE 2, GPS_RAW_INT 2, BATTERY_STATUS 1 (battery_remaining -1 while the charge is unknown,
 as in SYS_STATUS), HOME_POSITION 0.5, SYSTEM_TIME 1,
-MISSION_CURRENT 1 (and on change), SERVO_OUTPUT_RAW 1 (and on every light change).
+MISSION_CURRENT 1 (and on change), SERVO_OUTPUT_RAW 10 (PX4 SITL's onboard link; and on every
+light change). ACTUATOR_OUTPUT_STATUS (the same 16 outputs, µs) is not streamed by default,
+as PX4's stream tables have none: a client asks for it (SET_MESSAGE_INTERVAL, e.g. MAVSDK
+`telemetry.set_rate_actuator_output_status`), then it also goes out on every light change.
+Commands as PX4 answers them: DO_SET_ACTUATOR (187) and DO_CHANGE_SPEED (178) accepted;
+DO_SET_SERVO (183, unless the vehicle accepts it), DO_SET_RELAY (181), DO_REPEAT_SERVO (184),
+DO_SET_MISSION_CURRENT (224) UNSUPPORTED (the mission protocol's MISSION_SET_CURRENT works).
 MAV_CMD_SET_MESSAGE_INTERVAL changes any of them (and starts others that have a builder:
 also ATTITUDE_QUATERNION, GPS_GLOBAL_ORIGIN = home, AUTOPILOT_VERSION); MAV_CMD_REQUEST_MESSAGE
 sends one at once.
@@ -146,6 +152,7 @@ class VehicleEndpoint:
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
             M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output_raw,
+            M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self._actuator_output_status,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
             M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: self._gps_global_origin,
             M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self._attitude_quaternion,
@@ -164,7 +171,7 @@ class VehicleEndpoint:
             M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
             M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
-            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 1.0,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
         }
         self._interval_s: dict[int, float] = {
             k: 1.0 / hz for k, hz in self.default_rates_hz.items() if hz > 0
@@ -230,6 +237,8 @@ class VehicleEndpoint:
             self.send_now(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
         elif kind == "light_changed":
             self.send_now(M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)
+            if M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS in self._interval_s:
+                self.send_now(M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS)
 
     # --- input -------------------------------------------------------------------------------
     def receive(self, data: bytes) -> None:
@@ -279,6 +288,10 @@ class VehicleEndpoint:
     def _on_command(self, msg: Any) -> None:
         cmd = msg.command
         p = [msg.param1, msg.param2, msg.param3, msg.param4]
+        if msg.get_type() == "COMMAND_INT":  # x, y: int32; PX4 takes them as param5 / param6
+            p += [float(msg.x), float(msg.y), msg.z]
+        else:
+            p += [msg.param5, msg.param6, msg.param7]
         if msg.get_type() == "COMMAND_INT":
             frame = msg.frame
             # x/y unset: INT32_MAX (MAVLink's "unused") or both 0 (older senders)
@@ -326,8 +339,6 @@ class VehicleEndpoint:
             return ap.set_mode(_int(p[1]), _int(p[2]))
         if cmd == M.MAV_CMD_MISSION_START:
             return ap.start_mission(_int(p[0]))
-        if cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
-            return ap.set_mission_current(_int(p[0], -1))
         if cmd == M.MAV_CMD_DO_REPOSITION:
             cur = (ap.lat_deg, ap.lon_deg, ap.alt_amsl_m)
             tgt_lat = lat if _finite(lat) else cur[0]
@@ -342,6 +353,8 @@ class VehicleEndpoint:
             return _ACCEPTED if p[1] in (-1.0, 0.0) else M.MAV_RESULT_DENIED
         if cmd == M.MAV_CMD_DO_SET_SERVO:
             return ap.set_servo(_int(p[0]), _int(p[1]))
+        if cmd == M.MAV_CMD_DO_SET_ACTUATOR:
+            return ap.set_actuator(p[:6], p[6] if _finite(p[6]) else 0.0)
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self._set_interval(_int(p[0], -1), p[1] if _finite(p[1]) else 0.0)
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
@@ -571,12 +584,15 @@ class VehicleEndpoint:
 
     def _servo_output_raw(self) -> Any:
         ap = self.ap
-        motor = 1500 if ap.armed else 900
-        servos = [motor] * 4 + [0] * 12
-        for servo, pwm in ap.light_pwm.items():
-            if 1 <= servo <= 16:
-                servos[servo - 1] = int(pwm)
+        servos = [max(0, min(int(v), 65535)) for v in ap.outputs_us]
         return self.mav.servo_output_raw_encode(int(ap.t_s * 1e6) & 0xFFFFFFFF, 0, *servos)
+
+    def _actuator_output_status(self) -> Any:
+        """PX4's ACTUATOR_OUTPUT_STATUS: the MAIN outputs' values (µs), `active` = 16."""
+        outs = [float(v) for v in self.ap.outputs_us]
+        return self.mav.actuator_output_status_encode(
+            int(self.ap.t_s * 1e6), len(outs), outs + [0.0] * (32 - len(outs))
+        )
 
     def _autopilot_version(self) -> Any:
         uid = 0x5349_4D00_0000_0000 | self.system_id  # "SIM" + system id

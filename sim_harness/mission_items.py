@@ -1,4 +1,11 @@
-"""MAVLink mission item constants and the PX4 checks on an uploaded mission (plain data)."""
+"""MAVLink mission item constants and the PX4 checks on an uploaded mission (plain data).
+
+As PX4 (`mavlink_mission.cpp` `parse_mavlink_mission_item`, measured on PX4 SITL): an item whose
+command the mission protocol does not take — DO_SET_SERVO (183), DO_SET_RELAY (181),
+DO_REPEAT_SERVO (184), anything not in MISSION_COMMANDS — ends the upload at that item with
+MAV_MISSION_UNSUPPORTED (`check_item`). CONDITION_DELAY (112) uploads, but PX4's multicopter
+feasibility check then rejects the mission (FEASIBILITY_REJECTED: it cannot start).
+"""
 
 from __future__ import annotations
 
@@ -17,7 +24,9 @@ NAV_DELAY = 93
 DO_JUMP = 177
 DO_CHANGE_SPEED = 178
 DO_SET_HOME = 179
+DO_SET_RELAY = 181
 DO_SET_SERVO = 183
+DO_REPEAT_SERVO = 184
 DO_SET_ACTUATOR = 187
 DO_LAND_START = 189
 DO_REPOSITION = 192
@@ -55,7 +64,6 @@ MISSION_COMMANDS = POSITION_COMMANDS | frozenset(
         DO_JUMP,
         DO_CHANGE_SPEED,
         DO_SET_HOME,
-        DO_SET_SERVO,
         DO_SET_ACTUATOR,
         DO_LAND_START,
         CONDITION_DELAY,
@@ -70,6 +78,8 @@ MISSION_COMMANDS = POSITION_COMMANDS | frozenset(
         IMAGE_STOP_CAPTURE,
     }
 )
+# uploads, but PX4's multicopter feasibility check rejects the mission ("unsupported cmd")
+FEASIBILITY_REJECTED = frozenset({CONDITION_DELAY})
 FENCE_COMMANDS = frozenset(
     {
         NAV_FENCE_POLYGON_VERTEX_INCLUSION,
@@ -140,17 +150,32 @@ class SimMissionItem:
         return self.y * 1e-7
 
 
-def validate(mission_type: int, items: list[SimMissionItem]) -> int:
+def _allowed(mission_type: int, accept_servo: bool) -> frozenset[int]:
+    allowed = {
+        MISSION_TYPE_MISSION: MISSION_COMMANDS,
+        MISSION_TYPE_FENCE: FENCE_COMMANDS,
+        MISSION_TYPE_RALLY: RALLY_COMMANDS,
+    }.get(mission_type, frozenset())
+    if accept_servo and mission_type == MISSION_TYPE_MISSION:
+        allowed = allowed | {DO_SET_SERVO}
+    return allowed
+
+
+def check_item(mission_type: int, item: SimMissionItem, *, accept_servo: bool = False) -> int:
+    """PX4's check of one item as it arrives: MAV_MISSION_UNSUPPORTED for a command the
+    mission protocol does not take (the upload ends there), else MAV_MISSION_ACCEPTED."""
+    if item.command not in _allowed(mission_type, accept_servo):
+        return MISSION_UNSUPPORTED
+    return MISSION_ACCEPTED
+
+
+def validate(mission_type: int, items: list[SimMissionItem], *, accept_servo: bool = False) -> int:
     """PX4's acceptance of an uploaded list; returns a MAV_MISSION_RESULT."""
     if mission_type not in (MISSION_TYPE_MISSION, MISSION_TYPE_FENCE, MISSION_TYPE_RALLY):
         return MISSION_UNSUPPORTED
     if len(items) > MAX_MISSION_ITEMS:
         return MISSION_NO_SPACE
-    allowed = {
-        MISSION_TYPE_MISSION: MISSION_COMMANDS,
-        MISSION_TYPE_FENCE: FENCE_COMMANDS,
-        MISSION_TYPE_RALLY: RALLY_COMMANDS,
-    }[mission_type]
+    allowed = _allowed(mission_type, accept_servo)
     for i, it in enumerate(items):
         if it.seq != i:
             return MISSION_INVALID_SEQUENCE

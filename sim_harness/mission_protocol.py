@@ -9,7 +9,11 @@ Also MISSION_CLEAR_ALL (per type or MAV_MISSION_TYPE_ALL) and MISSION_SET_CURREN
 Like PX4 (`mavlink_mission.cpp`), the vehicle drives an upload: it re-requests an item that did
 not arrive after `retry_s` (PX4: 250 ms) and gives up after `timeout_s` without progress (PX4:
 5 s). A count above the storage of a type is refused at once with MAV_MISSION_NO_SPACE (missions:
-10000 items, as PX4's dataman). A completed upload goes to `store.validate_items`; its
+10000 items, as PX4's dataman). Each arriving item goes to `store.check_item`: a refused one
+(PX4: a command its mission protocol does not take, e.g. DO_SET_SERVO) ends the upload at once
+with that result and
+STATUSTEXT severity 2 "IGN MISSION_ITEM: Invalid item", as PX4 does. A completed upload goes to
+`store.validate_items`; its
 MAV_MISSION_RESULT is the final ACK, and only an accepted list reaches `store.set_items`. When
 the final ACK is lost, the GCS re-sends the last item: the vehicle answers with the same ACK.
 The protocol clock (`clock_s`) is wall time: these are network timeouts, not vehicle behaviour.
@@ -35,6 +39,7 @@ _GLOBAL_FRAMES = {0, 3, 5, 6, 10, 11}  # MAV_FRAME_GLOBAL*, x/y are lat/lon
 class MissionStore(Protocol):
     """What the protocol needs of the vehicle (the Autopilot provides it)."""
 
+    def check_item(self, mission_type: int, item: SimMissionItem) -> int: ...
     def validate_items(self, mission_type: int, items: list[SimMissionItem]) -> int: ...
     def set_items(self, mission_type: int, items: list[SimMissionItem]) -> int: ...
     def get_items(self, mission_type: int) -> list[SimMissionItem]: ...
@@ -56,7 +61,8 @@ def _item_from_msg(msg: Any) -> SimMissionItem:
     x, y = msg.x, msg.y
     if msg.get_type() == "MISSION_ITEM":  # float lat/lon in degrees
         scale = 1e7 if msg.frame in _GLOBAL_FRAMES else 1.0
-        x, y = math.floor(x * scale + 0.5), math.floor(y * scale + 0.5)
+        x = math.floor(x * scale + 0.5) if math.isfinite(x) else 0
+        y = math.floor(y * scale + 0.5) if math.isfinite(y) else 0
     return SimMissionItem(
         seq=msg.seq, frame=msg.frame, command=msg.command, current=msg.current,
         autocontinue=msg.autocontinue, param1=msg.param1, param2=msg.param2,
@@ -190,7 +196,14 @@ class MissionServer:
         if msg.seq != expected:
             self._request(up)  # duplicate or out of order: ask again for the one we need
             return
-        up.items.append(_item_from_msg(msg))
+        item = _item_from_msg(msg)
+        refused = self._store.check_item(mtype, item)
+        if refused != ACCEPTED:
+            self._upload = None
+            self._send(self._mav.statustext_encode(2, b"IGN MISSION_ITEM: Invalid item"))
+            self._ack(partner, mtype, refused)
+            return
+        up.items.append(item)
         up.last_progress_s = self._clock_s()
         if len(up.items) < up.count:
             self._request(up)

@@ -97,6 +97,15 @@ PX4_PARAMS: dict[str, ParamSpec] = {
     "MAV_TYPE": ParamSpec(2, _I, 0, 30),
     "SYS_AUTOSTART": ParamSpec(10040, _I, 0, 9999999),
 }
+# Actuator outputs (PX4 mixer module, INT32 as PX4 reports them): output function (0 disabled,
+# 101.. motors, 301..306 "Peripheral via Actuator Set 1..6"), PWM min / max / disarmed value.
+# Outputs 1..4 are the motors, as PX4's SIH quadrotor airframe (10040_sihsim_quadx) sets them.
+for _n in range(1, 17):
+    PX4_PARAMS[f"PWM_MAIN_FUNC{_n}"] = ParamSpec(100 + _n if _n <= 4 else 0, _I, 0, 2000)
+    PX4_PARAMS[f"PWM_MAIN_MIN{_n}"] = ParamSpec(1000, _I, 800, 1400)
+    PX4_PARAMS[f"PWM_MAIN_MAX{_n}"] = ParamSpec(2000, _I, 1600, 2200)
+    PX4_PARAMS[f"PWM_MAIN_DIS{_n}"] = ParamSpec(900, _I, 0, 2200)
+del _n
 
 
 class ParamTable:

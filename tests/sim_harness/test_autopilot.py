@@ -174,7 +174,8 @@ def test_rtl_climbs_returns_and_lands():
 
 
 def test_servo_sets_light_state_and_events():
-    ap = make_ap()
+    assert make_ap().set_servo(9, 1900) == 3  # PX4: DO_SET_SERVO unsupported
+    ap = make_ap(accept_servo=True)
     assert ap.set_servo(9, 1900) == 0
     assert ap.light_on and ap.light_pwm == {9: 1900}
     ev = ap.step(0.02)

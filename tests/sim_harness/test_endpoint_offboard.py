@@ -1,6 +1,7 @@
 """Offboard over MAVLink (pymavlink client): PX4's rules — setpoints must stream before the
 switch, local NED and global-int setpoints with type_mask, a stream that stops → failsafe;
-also DO_SET_SERVO → light in SERVO_OUTPUT_RAW and in the flight log."""
+also DO_SET_ACTUATOR → light on output 9 (PWM_MAIN_FUNC9 = 301) in SERVO_OUTPUT_RAW and in the
+flight log, DO_SET_SERVO refused as PX4 refuses it."""
 
 from __future__ import annotations
 
@@ -58,7 +59,8 @@ def test_offboard_rules_setpoints_and_loss_failsafe(tmp_path: Path) -> None:
     async def body() -> None:
         nonlocal stream
         async with Fleet(1, ports=[port], speedup=4.0, log_dir=tmp_path,
-                         params={"MIS_TAKEOFF_ALT": 4.0, "COM_OBL_RC_ACT": 5}) as fleet:
+                         params={"MIS_TAKEOFF_ALT": 4.0, "COM_OBL_RC_ACT": 5,
+                                 "PWM_MAIN_FUNC9": 301}) as fleet:
             ap = fleet.vehicles[0].autopilot
             await asyncio.to_thread(g.wait_heartbeat)
             g.start_heartbeats(0.2)
@@ -71,11 +73,16 @@ def test_offboard_rules_setpoints_and_loss_failsafe(tmp_path: Path) -> None:
             assert await asyncio.to_thread(g.command, M.MAV_CMD_NAV_TAKEOFF) == 0
             assert await fleet.run_until(lambda: ap.alt_rel_home_m > 3.5, 30)
 
-            # Light on (servo 9 at 1900 us): the vehicle state, SERVO_OUTPUT_RAW, the log.
+            # DO_SET_SERVO: PX4 answers UNSUPPORTED. Light on (actuator set 1 = +1 drives
+            # output 9 to 2000 us): the vehicle state, SERVO_OUTPUT_RAW, the log.
             res = await asyncio.to_thread(g.command, M.MAV_CMD_DO_SET_SERVO, 9, 1900)
+            assert res == M.MAV_RESULT_UNSUPPORTED and not ap.light_on
+            nan = math.nan
+            res = await asyncio.to_thread(g.command, M.MAV_CMD_DO_SET_ACTUATOR, 1.0, nan, nan,
+                                          nan, nan, nan, 0)
             assert res == M.MAV_RESULT_ACCEPTED and ap.light_on
             so = await asyncio.to_thread(g.recv, "SERVO_OUTPUT_RAW", 5.0,
-                                         lambda m: m.servo9_raw == 1900)
+                                         lambda m: m.servo9_raw == 2000)
             assert so is not None
 
             stream = SetpointStream(g)
@@ -112,5 +119,5 @@ def test_offboard_rules_setpoints_and_loss_failsafe(tmp_path: Path) -> None:
     rows = read_flight_log(tmp_path / "vehicle_1.csv")
     assert {r["mode"] for r in rows} >= {"OFFBOARD", "AUTO_LOITER"}
     lit = [r for r in rows if r["light_on"] == "1"]
-    assert lit and "9:1900" in lit[-1]["light_pwm"]
+    assert lit and "9:2000" in lit[-1]["light_pwm"]
     assert not math.isnan(float(rows[-1]["lat_deg"]))

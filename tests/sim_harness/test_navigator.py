@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from sim_harness.autopilot import PX4Mode
-from sim_harness.mission_items import DO_SET_SERVO, NAV_LAND, NAV_RETURN_TO_LAUNCH
+from sim_harness.mission_items import (
+    DO_SET_ACTUATOR,
+    DO_SET_SERVO,
+    NAV_LAND,
+    NAV_RETURN_TO_LAUNCH,
+)
 from tests.sim_harness.autopilot_helpers import Run, cmd_item, make_ap, mission, wp
 
 
@@ -113,20 +118,26 @@ def test_too_small_acceptance_radius_misses_waypoints_and_backtracks():
     assert run.times[-1] > run_wide.times[-1]  # and took longer
 
 
-def test_mission_servo_item_switches_light_between_waypoints():
+@pytest.mark.parametrize("command, on, off, accept_servo, pwm_off", [
+    (DO_SET_ACTUATOR, 1.0, -1.0, False, 1000),  # PX4: actuator set 1 -> output 5 (FUNC5 301)
+    (DO_SET_SERVO, 1900, 1100, True, 1100),     # an autopilot that accepts DO_SET_SERVO
+])
+def test_mission_light_item_switches_light_between_waypoints(command, on, off, accept_servo,
+                                                             pwm_off):
+    arg = (lambda v: (v,)) if command == DO_SET_ACTUATOR else (lambda v: (5, v))
     items = [
         wp(0, 0, 0, 4, accept_m=0.5),
-        cmd_item(1, DO_SET_SERVO, 5, 1900),
+        cmd_item(1, command, *arg(on)),
         wp(2, 0, 6, 4, accept_m=0.5),
-        cmd_item(3, DO_SET_SERVO, 5, 1100),
+        cmd_item(3, command, *arg(off)),
         wp(4, 0, 8, 4, accept_m=0.5),
     ]
-    ap, run = _fly(items)
+    ap, run = _fly(items, {"PWM_MAIN_FUNC5": 301}, accept_servo=accept_servo)
     lights = run.kinds("light_changed")
     assert [e.text for e in lights] == ["on", "off"]
     i_on, i_off = run.times.searchsorted([lights[0].t_s, lights[1].t_s])
     assert run.positions[i_on, 1] < 0.6 and run.positions[i_off, 1] > 5.4
-    assert ap.light_pwm == {5: 1100} and not ap.light_on
+    assert ap.light_pwm == {5: pwm_off} and not ap.light_on
 
 
 def test_set_mission_current_jumps():
