@@ -55,7 +55,8 @@ from gcs_plugin.flight_record import FlightRecorder, deviation_stats
 from gcs_plugin.fly_summary import write_json_atomic
 from gcs_plugin.links.base import VehicleLink
 from gcs_plugin.swarm import DropoutPolicy, FlightState, SwarmController, VehicleTrack
-from mission.model import GeoPoint, MissionItem
+from mission.config import LightConfig
+from mission.model import GeoPoint, MissionItem, Trajectory
 
 NAV_WAYPOINT = 16
 
@@ -69,6 +70,12 @@ class VehiclePlan:
     home: GeoPoint | None
     cruise_speed_m_s: float
     fence_items: tuple[MissionItem, ...] = ()
+    # how the plan switches the light (summary.json config.light; PX4's actuator set default)
+    light: LightConfig = field(default_factory=LightConfig)
+    # the verified timed trajectory (vehicle_<id>.trajectory.csv), ENU metres from
+    # `plan_origin` (the plan's --origin, the same frame for every vehicle); None: not written
+    trajectory: Trajectory | None = None
+    plan_origin: GeoPoint | None = None
 
 
 @dataclass(frozen=True)
@@ -107,6 +114,9 @@ class FlyOptions:
     # None: not saved to a file (kept in memory only).
     params_dir: Path | None = None
     summary_every_s: float = 2.0          # fly_summary.json rewritten this often during flight
+    # offboard: the streamed schedules are verified against this before arming (the plan's
+    # summary.json min_separation_limit_m; 1.5 m outdoors)
+    min_separation_m: float = 1.5
 
 
 class VehicleAirborne(UsageError):
@@ -135,6 +145,9 @@ class _Vehicle:
     params_restored_from_file: dict[str, float] = field(default_factory=dict)
     params_restored: bool | None = None   # None: not tuned
     end: EndReport | None = None
+    light_output: dict | None = None      # gcs_plugin.lights.ensure_light_output's record
+    streamed_path_enu_m: np.ndarray | None = None  # offboard: the positions streamed
+    light_commands: list | None = None    # offboard: every light command sent (t, on, error)
 
     @property
     def ok(self) -> bool:
@@ -233,6 +246,10 @@ async def _connect_and_fly(run: _Run, on_update) -> None:
         v.recorder = FlightRecorder(v.link, csv_path)
         run.rec_tasks.append(asyncio.create_task(v.recorder.run()))
     await _refuse_airborne(vs)
+    names = [n for n, v in vs.items() if v.ok]
+    for name, res in (await swarm.each(lambda link: _light_output(vs[link.name]),
+                                       names)).items():
+        _fail(vs[name], "light output", res)
     if opts.endurance_s is not None:
         names = [n for n, v in vs.items() if v.ok]
         for name, res in (await swarm.each(lambda link: _check_battery(vs[link.name], opts),
@@ -242,6 +259,13 @@ async def _connect_and_fly(run: _Run, on_update) -> None:
         run.start_spread_s = await _fly_mission(swarm, vs, opts, on_update)
     else:
         run.start_spread_s = await _fly_offboard(swarm, vs, opts, run.clock)
+
+
+async def _light_output(v: _Vehicle) -> None:
+    """Before arming: the light output drives "Peripheral via Actuator Set" (gcs_plugin.lights)."""
+    from gcs_plugin.lights import ensure_light_output
+
+    v.light_output = await ensure_light_output(v.link, v.plan.light)
 
 
 async def _refuse_airborne(vs: dict[str, _Vehicle]) -> None:
@@ -430,14 +454,22 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
 
     names = [n for n, v in vs.items() if v.ok and v.path_enu_m is not None and len(v.path_enu_m)]
     schedules: dict[str, Schedule] = {}
+    offsets: dict[str, float] = {}
     for n in names:
         v = vs[n]
-        traj = trajectory_from_path(v.path_enu_m, v.plan.cruise_speed_m_s)
+        traj, offsets[n] = offboard_trajectory(v.plan, v.origin)
         schedules[n] = Schedule.of(offboard_setpoints(
             traj, rate_hz=opts.offboard_rate_hz, max_acc_m_s2=opts.offboard_max_acc_m_s2,
             drag_coeff=opts.drag_coeff))
         v.schedule_s = float(schedules[n].t_s[-1] - schedules[n].t_s[0])
-        v.armed_by_us = True
+        v.streamed_path_enu_m = schedules[n].pos_enu_m
+    base = min(offsets.values(), default=0.0)
+    offsets = {n: o - base for n, o in offsets.items()}
+    # What will be streamed is what is verified: the re-timed schedules, each from its offset.
+    verify_streamed_separation({n: (vs[n].origin, schedules[n], offsets[n]) for n in names},
+                               {n: vs[n].plan.vehicle_id for n in names}, opts.min_separation_m)
+    for n in names:
+        vs[n].armed_by_us = True
     for name, res in (await swarm.arm_all(names)).items():
         _fail(vs[name], "arm", res)
     names = [n for n in names if vs[n].ok]
@@ -479,10 +511,13 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
     async def stream(link: VehicleLink) -> None:
         v = vs[link.name]
         streamer = OffboardStreamer(link, rate_hz=opts.offboard_rate_hz,
-                                    corridor=Corridor(v.path_enu_m, opts.corridor_m), clock=clock)
+                                    corridor=Corridor(v.streamed_path_enu_m, opts.corridor_m),
+                                    clock=clock)
         swarm.tracks.setdefault(link.name, VehicleTrack(link.name))
-        rep = await streamer.fly(schedules[link.name], start_at_unix_s=at)
+        rep = await streamer.fly(schedules[link.name], start_at_unix_s=at + offsets[link.name])
         v.stream_start_s, v.stream_end_s = rep.started_unix_s, rep.finished_unix_s
+        v.light_commands = [{"t_unix_s": round(t, 3), "on": on, "error": err or None}
+                            for t, on, err in rep.light_commands]
         tr = swarm.tracks[link.name]
         tr.state, tr.started_s, tr.finished_s = FlightState.FINISHED, rep.started_unix_s, \
             rep.finished_unix_s
@@ -507,7 +542,49 @@ def transit_schedule(start_enu_m, first_enu_m, opts: FlyOptions) -> Schedule:
                                 opts.transit_speed_m_s)
     return Schedule.of(offboard_setpoints(traj, rate_hz=opts.offboard_rate_hz,
                                           max_acc_m_s2=opts.offboard_max_acc_m_s2,
-                                          drag_coeff=opts.drag_coeff))
+                                          drag_coeff=opts.drag_coeff), with_light=False)
+
+
+def offboard_trajectory(plan: VehiclePlan, origin: GeoPoint) -> tuple[Trajectory, float]:
+    """What offboard flies for `plan`, ENU from `origin` (the vehicle's home), and its start
+    on the plan's common clock (s): the plan's verified trajectory (vehicle_<id>.trajectory.csv,
+    moved from the plan origin's frame through WGS84) with its pen-up legs and light, else the
+    mission's waypoints with the light of their items (`mission.items.light_of_item`)."""
+    from mission.geo import enu_to_geodetic, geodetic_to_enu
+
+    tr = plan.trajectory
+    if tr is not None and plan.plan_origin is not None:
+        lat, lon, alt = enu_to_geodetic(tr.pos_enu_m, plan.plan_origin)
+        return Trajectory(t_s=tr.t_s - tr.t_s[0], pos_enu_m=geodetic_to_enu(lat, lon, alt, origin),
+                          light_on=tr.light_on, color_rgb=tr.color_rgb), float(tr.t_s[0])
+    wp = waypoint_plan_from_items(plan.items, origin, origin, plan.cruise_speed_m_s, plan.light)
+    traj = trajectory_from_path(wp.pos_enu_m, plan.cruise_speed_m_s)
+    legs = np.asarray(wp.leg_light_on, dtype=bool)
+    if len(traj) == len(legs) + 1:   # sample k ends leg k-1; the first takes the first leg's
+        traj = Trajectory(t_s=traj.t_s, pos_enu_m=traj.pos_enu_m,
+                          light_on=np.concatenate([legs[:1], legs]))
+    return traj, 0.0
+
+
+def verify_streamed_separation(streams: dict[str, tuple[GeoPoint, Schedule, float]],
+                               vehicle_ids: dict[str, int], min_separation_m: float) -> None:
+    """The minimum separation on the schedules offboard will stream (name → (the vehicle's ENU
+    origin, its schedule, its start offset s)), in one frame; SeparationError (exit 2, nothing
+    armed) names the pair and the time. Before and after its schedule a vehicle holds at its
+    first / last setpoint, as the streamer does."""
+    from mission.geo import enu_to_geodetic, geodetic_to_enu
+    from mission.separation import check_separation
+
+    if len(streams) < 2:
+        return
+    ref = next(iter(streams.values()))[0]
+    trajs = []
+    for origin, sched, offset in streams.values():
+        lat, lon, alt = enu_to_geodetic(sched.pos_enu_m, origin)
+        trajs.append(Trajectory(t_s=sched.t_s - sched.t_s[0] + offset,
+                                pos_enu_m=geodetic_to_enu(lat, lon, alt, ref),
+                                light_on=np.zeros(len(sched.t_s), dtype=bool)))
+    check_separation(trajs, min_separation_m, vehicle_ids=[vehicle_ids[n] for n in streams])
 
 
 def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
@@ -550,6 +627,8 @@ def _summary(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
         entry["deviation_rmse_m"] = _r(dev.rmse_m) if dev else None
         entry["deviation_samples"] = dev.n_samples if dev else 0
         entry["battery"] = v.battery
+        entry["light_output"] = v.light_output
+        entry["light_commands"] = v.light_commands
         entry["reconnects"] = tr.reconnects if tr else 0
         entry["events"] = list(tr.events) if tr else []
         entry.update(_health_entry(v, tr))

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs_plugin.errors import WorldMismatch
 from mission.config import LightConfig
 from mission.errors import MissionFileError
 from mission.model import GeoPoint, Trajectory
@@ -109,8 +110,9 @@ def recheck_separation(plan_dir: str | Path, vehicle_ids: Sequence[int],
                        min_separation_m: float | None = None) -> dict | None:
     """Re-verify the separation between the vehicles about to fly, on their trajectory files.
 
-    Runs when 2+ of `vehicle_ids` have a `vehicle_<id>.trajectory.csv`; raises
-    `mission.errors.SeparationError` (vehicles, time, distance) on a violation. The limit is
+    Runs when 2+ vehicles fly; a missing `vehicle_<id>.trajectory.csv` is `WorldMismatch`
+    (exit 2: never a silent pass); raises `mission.errors.SeparationError` (vehicles, time,
+    distance) on a violation. The limit is
     `min_separation_m`, else the plan's own (summary.json), else the outdoor 1.5 m. Returns
     {"vehicles": ids checked, "missing": ids without a file, "min_separation_m",
     "limit_m"}, or None when fewer than two files are there.
@@ -119,8 +121,13 @@ def recheck_separation(plan_dir: str | Path, vehicle_ids: Sequence[int],
 
     ids = [int(i) for i in vehicle_ids]
     have = [i for i in ids if trajectory_path(plan_dir, i).is_file()]
-    if len(ids) < 2 or len(have) < 2:
+    if len(ids) < 2:
         return None
+    if len(have) < len(ids):
+        raise WorldMismatch(
+            f"{plan_dir}: no verified trajectory (vehicle_<id>.trajectory.csv) for vehicles "
+            f"{[i for i in ids if i not in have]}: the separation of what will be flown cannot "
+            f"be checked; re-plan with dronepaint plan. Nothing was uploaded or armed.")
     limit = (plan_separation_limit_m(plan_dir, OUTDOOR_MIN_SEPARATION_M)
              if min_separation_m is None else float(min_separation_m))
     trajs = [read_trajectory_csv(trajectory_path(plan_dir, i)) for i in have]

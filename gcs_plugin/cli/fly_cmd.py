@@ -139,11 +139,13 @@ def parse_urls(connect: str | None, ports: str | None) -> list[str]:
 def load_plans(plan_dir: Path):
     """{vehicle id: VehiclePlan} from PLAN_DIR/vehicle_<id>.plan."""
     from gcs_plugin.flight import VehiclePlan
+    from gcs_plugin.trajectory_files import plan_light, plan_origin
     from mission.files import read_plan
     from mission.items import fence_items
 
     if not plan_dir.is_dir():
         raise UsageError(f"{plan_dir}: not a directory (expected the output of dronepaint plan)")
+    light, origin = plan_light(plan_dir), plan_origin(plan_dir)
     plans = {}
     for f in sorted(plan_dir.iterdir()):
         m = PLAN_RE.match(f.name)
@@ -159,7 +161,9 @@ def load_plans(plan_dir: Path):
         fence = ()
         if pf.fence_polygons:
             fence = fence_items(pf.fence_polygons[0])
-        plans[vid] = VehiclePlan(vid, tuple(pf.items), pf.home, cruise, tuple(fence))
+        plans[vid] = VehiclePlan(vid, tuple(pf.items), pf.home, cruise, tuple(fence),
+                                 light=light, trajectory=_trajectory_file(plan_dir, vid),
+                                 plan_origin=origin)
     if not plans:
         raise UsageError(f"{plan_dir}: no vehicle_<id>.plan files")
     if len(plans) > MAX_VEHICLES:
@@ -169,6 +173,14 @@ def load_plans(plan_dir: Path):
 
 
 MAX_VEHICLES = 256
+
+
+def _trajectory_file(plan_dir: Path, vehicle_id: int):
+    """The plan's verified trajectory for the vehicle, or None when the file is not there."""
+    from gcs_plugin.trajectory_files import read_trajectory_csv, trajectory_path
+
+    f = trajectory_path(plan_dir, vehicle_id)
+    return read_trajectory_csv(f) if f.is_file() else None
 
 
 def check_loaded_plan(vehicle_id: int, pf, cruise_speed_m_s: float) -> dict:
@@ -212,7 +224,7 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
     from gcs_plugin.flight import FlyOptions, fly_swarm
     from gcs_plugin.home_check import pair_by_position
     from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
-    from gcs_plugin.trajectory_files import plan_light
+    from gcs_plugin.trajectory_files import plan_light, plan_separation_limit_m
 
     console = Console(stderr=True)
     pooled = args.mavsdk == "pooled" or (args.mavsdk == "auto" and len(urls) > PER_VEHICLE_LIMIT)
@@ -240,7 +252,9 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
                           tune=not args.no_tune, start_lead_s=args.start_lead,
                           drag_coeff=args.drag,
                           endurance_s=battery_check_options(args)[0],
-                          battery_reserve_frac=args.battery_reserve, **_safety_options(args))
+                          battery_reserve_frac=args.battery_reserve,
+                          min_separation_m=plan_separation_limit_m(args.plan_dir, 1.5),
+                          **_safety_options(args))
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[state]}"), console=console) as progress:
             bars = {link.name: progress.add_task(f"vehicle {plan.vehicle_id} ({link.name})",

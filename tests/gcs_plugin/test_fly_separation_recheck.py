@@ -62,16 +62,21 @@ def test_plan_writes_verified_trajectories_in_the_origin_frame(tmp_path):
     assert rep["min_separation_m"] == pytest.approx(summary["min_separation_m"], abs=0.05)
 
 
-def test_recheck_needs_two_files_and_names_the_pair(tmp_path):
+def test_recheck_refuses_a_missing_file_and_names_the_pair(tmp_path):
+    from gcs_plugin.errors import WorldMismatch
+
     write_trajectory_csv(trajectory_path(tmp_path, 1), _line(0.0))
-    assert recheck_separation(tmp_path, [1]) is None
-    assert recheck_separation(tmp_path, [1, 2]) is None  # one file only: nothing to compare
+    assert recheck_separation(tmp_path, [1]) is None       # one vehicle: nobody to meet
+    with pytest.raises(WorldMismatch, match=r"vehicles \[2\]"):
+        recheck_separation(tmp_path, [1, 2])    # never a silent pass on a missing file
     write_trajectory_csv(trajectory_path(tmp_path, 2), _line(1.0))
     write_trajectory_csv(trajectory_path(tmp_path, 3), _line(3.0))
     with pytest.raises(SeparationError, match=r"1.*2|2.*1"):
         recheck_separation(tmp_path, [1, 2, 3])  # 1.0 m < the outdoor 1.5 m
-    rep = recheck_separation(tmp_path, [1, 3, 4])
-    assert rep["vehicles"] == [1, 3] and rep["missing"] == [4] and rep["limit_m"] == 1.5
+    with pytest.raises(WorldMismatch, match=r"vehicles \[4\]"):
+        recheck_separation(tmp_path, [1, 3, 4])
+    rep = recheck_separation(tmp_path, [1, 3])
+    assert rep["vehicles"] == [1, 3] and rep["missing"] == [] and rep["limit_m"] == 1.5
     assert rep["min_separation_m"] == pytest.approx(3.0, abs=0.05)  # a conservative bound
     (tmp_path / "summary.json").write_text(json.dumps({"min_separation_limit_m": 0.8}))
     assert recheck_separation(tmp_path, [1, 2, 3])["limit_m"] == 0.8
