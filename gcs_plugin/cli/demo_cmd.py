@@ -15,23 +15,36 @@ import sys
 import time
 from pathlib import Path
 
+from gcs_plugin.cli.arg_types import SEED, float_in, int_in
 from gcs_plugin.errors import UsageError
+from mission.evaluation import SHAPES
+
+
+def shape_list(text: str) -> tuple[str, ...]:
+    """argparse type of --shapes: 1..3 distinct names of `mission.evaluation.SHAPES`."""
+    names = tuple(s.strip() for s in text.split(","))
+    bad = [s for s in names if s not in SHAPES]
+    if bad or not names or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a comma-separated list of distinct shapes from {','.join(SHAPES)}")
+    return names
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("demo", help="run the end-to-end demo on simulated drones",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--vehicles", type=int, default=3, metavar="N",
+    p.add_argument("--vehicles", type=int_in(1, 50), default=3, metavar="N",
                    help="simulated vehicles (default 3)")
     p.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR",
                    help="output folder (default out/demo)")
-    p.add_argument("--shapes", default="square,circle,triangle",
+    p.add_argument("--shapes", type=shape_list, default=SHAPES,
                    help="comma-separated targets to trace (default square,circle,triangle)")
-    p.add_argument("--speed", type=float, default=1.0, metavar="M_S",
+    p.add_argument("--speed", type=float_in(0, 5, unit="m/s", lo_open=True),
+                   default=1.0, metavar="M_S",
                    help="painting speed (default 1 m/s)")
     p.add_argument("--no-slip", action="store_true", help="do not draw and erase a slip")
-    p.add_argument("--seed", type=int, default=7, help="seed of the virtual operator")
+    p.add_argument("--seed", type=SEED, default=7, help="seed of the virtual operator")
     p.add_argument("--console-port", type=int, metavar="P",
                    help="watch it in the web console on 127.0.0.1:P (0: any free port); open "
                         "the URL printed on stderr, with its token, once")
@@ -44,14 +57,9 @@ def run(args) -> int:
 
     from gcs_plugin.demo import DemoConfig, run_demo, table_rows
 
-    if args.vehicles < 1 or args.vehicles > 50:
-        raise UsageError(f"--vehicles must be 1..50, got {args.vehicles}")
-    if not args.speed > 0:
-        raise UsageError(f"--speed must be > 0, got {args.speed}")
     if args.console_port is not None and not 0 <= args.console_port < 65536:
         raise UsageError(f"--console-port must be 0..65535, got {args.console_port}")
-    shapes = tuple(s.strip() for s in args.shapes.split(",") if s.strip())
-    cfg = DemoConfig(vehicles=args.vehicles, shapes=shapes, speed_m_s=args.speed,
+    cfg = DemoConfig(vehicles=args.vehicles, shapes=tuple(args.shapes), speed_m_s=args.speed,
                      slip=not args.no_slip, seed=args.seed, console_port=args.console_port)
     err = Console(stderr=True)
     t0 = time.monotonic()
