@@ -10,7 +10,9 @@ Vehicle i (0-based) has system id i + 1 and sends to 127.0.0.1:ports[i] (default
 127.0.0.1:gcs_port. It sends from an ephemeral local port, or from `vehicle_ports[i]` if given
 (PX4 SITL binds 14580 + i), so that a client may also talk first (`udpout://`).
 Homes lie on a square grid, `spacing_m` apart, east then north of `origin`
-(lat, lon, alt AMSL; default PX4's 47.397742, 8.545594, 488 m).
+(lat, lon, alt AMSL; default PX4's 47.397742, 8.545594, 488 m), unless `homes` gives each
+vehicle its own (e.g. the plannedHomePosition of each plan, `dronepaint sim --plan`);
+`system_ids` replaces the default ids 1..N (e.g. the plans' vehicle ids).
 
 Time. One task steps every vehicle with a fixed physics step `dt_s` (default 1/100 s: PX4's
 position loop runs at 50-100 Hz, and the autopilot sub-steps itself) on a shared virtual clock
@@ -169,6 +171,9 @@ class Fleet:
         telemetry_hz: float = 10.0,
         params: dict[str, float] | None = None,
         seed: int = 0,
+        homes: Sequence[tuple[float, float, float]] | None = None,
+        system_ids: Sequence[int] | None = None,
+        accept_servo: bool = False,
         wall_clock_s: Callable[[], float] = time.monotonic,
         unix_time_s: Callable[[], float] = time.time,
     ) -> None:
@@ -184,7 +189,17 @@ class Fleet:
             raise SimConfigError(f"ports must be a list of ints or 'free', got {ports!r}")
         if ports is not None and len(ports) != n_vehicles:
             raise SimConfigError(f"{len(ports)} ports given for {n_vehicles} vehicles")
-        self.homes = grid_homes(n_vehicles, origin, spacing_m)
+        if homes is not None:
+            if len(homes) != n_vehicles:
+                raise SimConfigError(f"{len(homes)} homes given for {n_vehicles} vehicles")
+            self.homes = [tuple(float(c) for c in h) for h in homes]
+        else:
+            self.homes = grid_homes(n_vehicles, origin, spacing_m)
+        ids = list(system_ids) if system_ids is not None else list(range(1, n_vehicles + 1))
+        if len(ids) != n_vehicles or len(set(ids)) != n_vehicles or \
+                any(not 1 <= int(i) <= 250 for i in ids):
+            raise SimConfigError(f"system ids {ids}: need {n_vehicles} distinct ids in 1..250")
+        self.system_ids = [int(i) for i in ids]
         if ports is None:
             ports = [base_port + i for i in range(n_vehicles)]
         self.ports = list(ports)
@@ -200,9 +215,10 @@ class Fleet:
         self.log_dir = Path(log_dir) if log_dir is not None else None
         self._wall = wall_clock_s
         spec = parse_fault_spec(faults) if isinstance(faults, str) else dict(faults or {})
-        unknown = [k for k in spec if k != "*" and not 1 <= int(k) <= n_vehicles]
+        unknown = [k for k in spec if k != "*" and int(k) not in self.system_ids]
         if unknown:
-            raise SimConfigError(f"fault spec names vehicles {unknown}, fleet has 1..{n_vehicles}")
+            raise SimConfigError(f"fault spec names vehicles {unknown}, fleet has system ids "
+                                 f"{self.system_ids}")
         base_params = dict(params or {})
         if "COM_DL_LOSS_T" not in base_params and math.isfinite(self.speedup):
             base_params["COM_DL_LOSS_T"] = float(min(300, max(10, math.ceil(3 * self.speedup))))
@@ -213,11 +229,11 @@ class Fleet:
         self._unix0 = unix_time_s()
         self.vehicles: list[SimVehicle] = []
         for i, (home, port) in enumerate(zip(self.homes, self.ports, strict=True)):
-            sysid = i + 1
+            sysid = self.system_ids[i]
             ap = Autopilot(
                 system_id=sysid, home_lat_deg=home[0], home_lon_deg=home[1],
                 home_alt_amsl_m=home[2], dynamics=dyn_names[i], params=dict(base_params),
-                rng=np.random.default_rng(seeds[2 * i]),
+                rng=np.random.default_rng(seeds[2 * i]), accept_servo=accept_servo,
             )
             vf = faults_for(spec, sysid)
             vehicle = SimVehicle(i, sysid, port, ap, None, vf)  # type: ignore[arg-type]

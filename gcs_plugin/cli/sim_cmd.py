@@ -1,11 +1,17 @@
 """`dronepaint sim`: run a fleet of simulated PX4 vehicles on PX4 SITL's ports until stopped.
 
-    dronepaint sim --vehicles N [--origin LAT,LON,ALT] [--spacing M] [--base-port P]
-                   [--gcs-port G] [--speedup K] [--dynamics pointmass|jsbsim]
+    dronepaint sim (--vehicles N [--origin LAT,LON,ALT] [--spacing M] | --plan PLAN_DIR)
+                   [--base-port P] [--gcs-port G] [--speedup K] [--dynamics pointmass|jsbsim]
                    [--faults SPEC] [--log DIR] [--seed S] [--telemetry-hz HZ] [--duration S]
+                   [--light-output N] [--param NAME=VALUE ...] [--accept-servo]
 
 Vehicle i (0-based) has system id i+1 and sends to 127.0.0.1:P+i (P default 14540: connect with
-`udpin://0.0.0.0:1454i`) and to 127.0.0.1:G if --gcs-port is given. SIGINT / SIGTERM (or
+`udpin://0.0.0.0:1454i`) and to 127.0.0.1:G if --gcs-port is given. With --plan, one vehicle per
+PLAN_DIR/vehicle_<id>.plan (in id order) stands at that plan's plannedHomePosition with system
+id <id>. Parameters start at PX4's defaults (PWM_MAIN_FUNCn 0 beyond the motors: no light
+output, as a fresh PX4); --light-output N sets PWM_MAIN_FUNC<N> = 301 ("Peripheral via Actuator
+Set 1"), --param sets any parameter, like PX4 SITL's PX4_PARAM_<NAME>; --accept-servo makes the
+vehicles take DO_SET_SERVO, which PX4 rejects. SIGINT / SIGTERM (or
 --duration seconds of wall time) stop it cleanly; flight logs are flushed then. Prints one
 status line on start and one summary line on stop to stderr (the CLI talks, the library not).
 """
@@ -18,6 +24,7 @@ import contextlib
 import math
 import signal
 import sys
+from pathlib import Path
 
 from gcs_plugin.cli.arg_types import PORT, SEED, float_in, int_in
 from gcs_plugin.errors import UsageError
@@ -51,8 +58,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "times vehicle s; battery_unknown[=T]: charge reported as unknown, MAVLink "
         "battery_remaining -1, voltage kept; see sim_harness.faults).",
     )
-    p.add_argument("--vehicles", type=int_in(1, 250), default=1,
-                   help="number of vehicles (default 1)")
+    p.add_argument("--vehicles", type=int_in(1, 250), default=None,
+                   help="number of vehicles (default 1, or one per plan with --plan)")
+    p.add_argument("--plan", default=None, metavar="PLAN_DIR",
+                   help="one vehicle at the plannedHomePosition of each "
+                        "PLAN_DIR/vehicle_<id>.plan, system id <id>")
+    p.add_argument("--light-output", type=int_in(1, 16), default=None, metavar="N",
+                   help="give output N the function 'Peripheral via Actuator Set 1' "
+                        "(PWM_MAIN_FUNC<N> = 301; default: PX4's 0, no light output)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a PX4 parameter at start (repeatable), like PX4_PARAM_<NAME>")
+    p.add_argument("--accept-servo", action="store_true",
+                   help="accept DO_SET_SERVO (183) like autopilots that support it (PX4 does not)")
     p.add_argument("--origin", type=_origin, default=(47.397742, 8.545594, 488.0),
                    help="grid origin LAT,LON,ALT_AMSL (default 47.397742,8.545594,488)")
     p.add_argument("--spacing", type=float_in(0, 10000, unit="m", lo_open=True),
@@ -76,15 +93,71 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _plan_homes(plan_dir: str) -> tuple[list[int], list[tuple[float, float, float]]]:
+    """(vehicle ids, homes) of PLAN_DIR/vehicle_<id>.plan in id order; UsageError when none."""
+    from mission.errors import PlanError
+    from mission.files import read_plan
+
+    folder = Path(plan_dir)
+    found = []
+    for f in folder.glob("vehicle_*.plan"):
+        stem = f.stem.removeprefix("vehicle_")
+        if stem.isdigit():
+            found.append((int(stem), f))
+    if not found:
+        raise UsageError(f"--plan {plan_dir}: no vehicle_<id>.plan files")
+    ids, homes = [], []
+    for vid, f in sorted(found):
+        try:
+            home = read_plan(f).home
+        except (PlanError, OSError) as exc:
+            raise UsageError(f"--plan: {f}: {exc}") from exc
+        ids.append(vid)
+        homes.append((home.lat_deg, home.lon_deg, home.alt_amsl_m))
+    return ids, homes
+
+
+def _params(args: argparse.Namespace) -> dict[str, float]:
+    """The --param NAME=VALUE list and --light-output as a parameter dict."""
+    from sim_harness.params import PX4_PARAMS
+
+    out: dict[str, float] = {}
+    for text in args.param:
+        name, sep, value = text.partition("=")
+        try:
+            v = float(value)
+        except ValueError:
+            v = math.nan
+        if not sep or name not in PX4_PARAMS or not math.isfinite(v):
+            raise UsageError(f"--param {text!r}: need NAME=VALUE with a known PX4 parameter "
+                             "and a finite number")
+        out[name] = v
+    if args.light_output is not None:
+        out[f"PWM_MAIN_FUNC{args.light_output}"] = 301.0
+    return out
+
+
 def _validate(args: argparse.Namespace) -> None:
     """Checks across options (each numeric option is range-checked by its argparse type)."""
+    args.system_ids, args.homes = None, None
+    if args.plan is not None:
+        args.system_ids, args.homes = _plan_homes(args.plan)
+        if args.vehicles is not None and args.vehicles != len(args.homes):
+            raise UsageError(f"--vehicles {args.vehicles} but --plan has {len(args.homes)} plans")
+        args.vehicles = len(args.homes)
+    args.vehicles = args.vehicles or 1
+    args.params = _params(args)
     last = args.base_port + args.vehicles - 1
     if args.base_port < 1 or last > 65535:
         raise UsageError(f"--base-port {args.base_port} + {args.vehicles} vehicles leaves 1..65535")
     try:
-        parse_fault_spec(args.faults)
+        spec = parse_fault_spec(args.faults)
     except SimConfigError as exc:
         raise UsageError(f"--faults: {exc}") from exc
+    ids = args.system_ids or list(range(1, args.vehicles + 1))
+    unknown = [k for k in spec if k != "*" and int(k) not in ids]
+    if unknown:
+        raise UsageError(f"--faults names vehicles {unknown}, the fleet has system ids {ids}")
 
 
 async def _serve(args: argparse.Namespace) -> int:
@@ -94,7 +167,8 @@ async def _serve(args: argparse.Namespace) -> int:
         args.vehicles, origin=args.origin, spacing_m=args.spacing, base_port=args.base_port,
         gcs_port=args.gcs_port, speedup=args.speedup, dynamics=args.dynamics,
         faults=args.faults or None, log_dir=args.log, seed=args.seed,
-        telemetry_hz=args.telemetry_hz,
+        telemetry_hz=args.telemetry_hz, homes=args.homes, system_ids=args.system_ids,
+        params=args.params, accept_servo=args.accept_servo,
     )
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
@@ -103,7 +177,10 @@ async def _serve(args: argparse.Namespace) -> int:
     try:
         async with fleet:
             ports = f"{fleet.ports[0]}..{fleet.ports[-1]}" if args.vehicles > 1 else fleet.ports[0]
-            print(f"dronepaint sim: {args.vehicles} vehicle(s), system ids 1..{args.vehicles}, "
+            ids = fleet.system_ids
+            id_text = f"{ids[0]}..{ids[-1]}" if ids == list(range(ids[0], ids[-1] + 1)) \
+                else ",".join(map(str, ids))
+            print(f"dronepaint sim: {args.vehicles} vehicle(s), system ids {id_text}, "
                   f"sending to udp ports {ports}"
                   + (f" and {args.gcs_port}" if args.gcs_port else "")
                   + f", speedup {args.speedup:g}", file=sys.stderr, flush=True)

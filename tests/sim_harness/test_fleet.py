@@ -34,7 +34,7 @@ def test_grid_homes_are_spacing_apart_east_then_north() -> None:
         ({"n_vehicles": 2, "ports": [1]}, "2 vehicles"),
         ({"n_vehicles": 1, "speedup": 0}, "speedup"),
         ({"n_vehicles": 1, "spacing_m": -1}, "spacing"),
-        ({"n_vehicles": 2, "faults": "3:loss=5"}, "fleet has 1..2"),
+        ({"n_vehicles": 2, "faults": "3:loss=5"}, "fleet has system ids \\[1, 2\\]"),
         ({"n_vehicles": 1, "faults": "1:nonsense=1"}, "unknown fault"),
         ({"n_vehicles": 1, "dt_s": 0.5}, "dt_s"),
     ],
