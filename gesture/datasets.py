@@ -83,50 +83,50 @@ def sha256_file(path: Path) -> str:
 
 
 def read_landmark_csv(path: str | Path) -> LandmarkSet:
-    """Read one CSV in any of the shared layouts (see module docstring)."""
+    """Read one CSV in any of the shared layouts (see module docstring).
+
+    LandmarkError names the file and line for anything malformed: not UTF-8 text (a binary
+    file), a broken CSV record (NUL byte, unterminated quote, oversized field), a missing
+    column, a non-numeric or non-finite landmark (x, y and, where the file has them, z), a
+    non-positive image size, an unknown label.
+    """
     path = Path(path)
     try:
-        f = open(path, newline="")  # noqa: SIM115 - closed by the `with` below
+        f = open(path, newline="", encoding="utf-8")  # noqa: SIM115 - closed by the `with` below
     except OSError as exc:
         raise SourceError(f"cannot open landmark CSV {path}: {exc.strerror}") from exc
     with f:
         reader = csv.DictReader(f)
-        header = reader.fieldnames or []
-        cols = set(header)
-        need = ["label8"] + [f"{a}{i}" for i in range(21) for a in "xy"]
-        missing = [c for c in need if c not in cols]
-        if missing:
-            raise LandmarkError(f"{path}: missing column(s) {missing[:6]}"
-                                f"{' ...' if len(missing) > 6 else ''}; "
-                                "need label8, x0,y0[,z0] .. x20,y20[,z20]")
-        has_z = all(f"z{i}" in cols for i in range(21))
-        has_size = "img_w" in cols and "img_h" in cols
-        xcols = [f"x{i}" for i in range(21)]
-        ycols = [f"y{i}" for i in range(21)]
-        zcols = [f"z{i}" for i in range(21)]
-        pts, labels, groups, splits, origs = [], [], [], [], []
-        for rown, row in enumerate(reader, start=2):
-            where = f"{path.name} line {rown}"
-            try:
-                x = np.array([float(row[c]) for c in xcols])
-                y = np.array([float(row[c]) for c in ycols])
-                z = np.array([float(row[c]) for c in zcols]) if has_z else np.full(21, np.nan)
-                if has_size:
-                    w_px, h_px = float(row["img_w"]), float(row["img_h"])
-                elif has_z:
-                    w_px, h_px = ASSUMED_HAGRID_SIZE_PX
-                else:
-                    w_px = h_px = 1.0
-            except (TypeError, ValueError) as exc:
-                raise LandmarkError(f"{where}: non-numeric landmark value ({exc})") from exc
-            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
-                raise LandmarkError(f"{where}: NaN/inf landmark value")
-            pts.append(np.stack([x * w_px, y * h_px, z * w_px], axis=1))
-            labels.append(normalize_label(row.get("label8") or "", where))
-            groups.append(row.get("user_id") or row.get("author") or "")
-            splits.append(row.get("hagrid_split") or "")
-            origs.append(row.get("hagrid_class") or row.get("hagrid_label")
-                         or row.get("orig_label") or "")
+        try:
+            return _read_rows(reader, path)
+        except UnicodeDecodeError as exc:
+            raise LandmarkError(f"{path}: not a UTF-8 text CSV (byte {exc.start}: "
+                                f"{exc.reason})") from None
+        except csv.Error as exc:
+            raise LandmarkError(f"{path.name} line {reader.line_num}: malformed CSV "
+                                f"({exc})") from None
+
+
+def _read_rows(reader: csv.DictReader, path: Path) -> LandmarkSet:
+    header = reader.fieldnames or []
+    cols = set(header)
+    need = ["label8"] + [f"{a}{i}" for i in range(21) for a in "xy"]
+    missing = [c for c in need if c not in cols]
+    if missing:
+        raise LandmarkError(f"{path}: missing column(s) {missing[:6]}"
+                            f"{' ...' if len(missing) > 6 else ''}; "
+                            "need label8, x0,y0[,z0] .. x20,y20[,z20]")
+    has_z = all(f"z{i}" in cols for i in range(21))
+    has_size = "img_w" in cols and "img_h" in cols
+    pts, labels, groups, splits, origs = [], [], [], [], []
+    for rown, row in enumerate(reader, start=2):
+        where = f"{path.name} line {rown}"
+        pts.append(_row_points(row, has_z, has_size, where))
+        labels.append(normalize_label(row.get("label8") or "", where))
+        groups.append(row.get("user_id") or row.get("author") or "")
+        splits.append(row.get("hagrid_split") or "")
+        origs.append(row.get("hagrid_class") or row.get("hagrid_label")
+                     or row.get("orig_label") or "")
     n = len(labels)
     if n == 0:
         raise LandmarkError(f"{path}: no data rows")
@@ -135,6 +135,33 @@ def read_landmark_csv(path: str | Path) -> LandmarkSet:
         labels=np.array(labels), source=np.array([path.name] * n),
         group=np.array(groups), split=np.array(splits),
         aspect_known=np.full(n, has_size or not has_z), orig_label=np.array(origs))
+
+
+_XCOLS = tuple(f"x{i}" for i in range(21))
+_YCOLS = tuple(f"y{i}" for i in range(21))
+_ZCOLS = tuple(f"z{i}" for i in range(21))
+
+
+def _row_points(row: dict, has_z: bool, has_size: bool, where: str) -> np.ndarray:
+    """(21, 3) isotropic image units of one CSV row (see the module docstring)."""
+    try:
+        x = np.array([float(row[c]) for c in _XCOLS])
+        y = np.array([float(row[c]) for c in _YCOLS])
+        z = np.array([float(row[c]) for c in _ZCOLS]) if has_z else np.full(21, np.nan)
+        if has_size:
+            w_px, h_px = float(row["img_w"]), float(row["img_h"])
+        elif has_z:
+            w_px, h_px = ASSUMED_HAGRID_SIZE_PX
+        else:
+            w_px = h_px = 1.0
+    except (TypeError, ValueError) as exc:
+        raise LandmarkError(f"{where}: non-numeric landmark value ({exc})") from exc
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))
+            and (not has_z or np.all(np.isfinite(z)))):
+        raise LandmarkError(f"{where}: NaN/inf landmark value")
+    if not (0 < w_px < np.inf and 0 < h_px < np.inf):
+        raise LandmarkError(f"{where}: img_w, img_h must be positive, got {w_px:g}, {h_px:g}")
+    return np.stack([x * w_px, y * h_px, z * w_px], axis=1)
 
 
 def read_shared_data(folder: str | Path) -> tuple[LandmarkSet, dict[str, str]]:

@@ -196,23 +196,71 @@ class RecordingWriter:
 
 
 def read_recording(path: str | Path) -> Iterator[tuple[float, list[HandLandmarks]]]:
-    """Replays a recording: (t_s, hands) per recorded frame, in file order."""
+    """Replays a recording: (t_s, hands) per recorded frame, in file order.
+
+    The whole file is read and checked before the first frame is returned (a recording is a few
+    MB), so a bad record anywhere fails before a live loop starts on it: LandmarkError naming
+    the file and line for invalid JSON, NaN/Infinity literals (the writer stores an unknown z
+    as null), a t_s that is not a finite number or goes backwards, a hand's score outside
+    [0, 1] or malformed landmarks.
+    """
     path = Path(path)
     try:
-        f = open(path)  # noqa: SIM115 - closed by the `with` below
+        f = open(path, encoding="utf-8")  # noqa: SIM115 - closed by the `with` below
     except OSError as exc:
         raise SourceError(f"cannot open recording {path}: {exc.strerror}") from exc
+    frames: list[tuple[float, list[HandLandmarks]]] = []
     with f:
-        for n, line in enumerate(f, start=1):
-            if not line.strip():
-                continue
-            try:
-                rec = json.loads(line)
-                hands = [HandLandmarks.from_json(h) for h in rec["hands"]]
-                t_s = float(rec["t_s"])
-            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-                raise LandmarkError(f"{path} line {n}: bad recording record ({exc})") from exc
-            yield t_s, hands
+        try:
+            for n, line in enumerate(f, start=1):
+                if line.strip():
+                    frames.append(_record(line, f"{path} line {n}",
+                                          frames[-1][0] if frames else -np.inf))
+        except UnicodeDecodeError as exc:
+            raise LandmarkError(f"{path}: not a UTF-8 text recording (byte {exc.start})") from None
+    return iter(frames)
+
+
+def _no_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a number")
+
+
+def _number(v: object, what: str) -> float:
+    if not (type(v) is int or type(v) is float) or not np.isfinite(v):
+        raise LandmarkError(f"{what} must be a finite number, got {v!r:.40}")
+    return float(v)
+
+
+def _numbers_only(v: object) -> bool:
+    """True for None, a number, or (nested) lists of those: no strings or bools posing as
+    numbers (numpy would convert "0.5")."""
+    if v is None or type(v) is int or type(v) is float:
+        return True
+    return isinstance(v, list) and all(_numbers_only(x) for x in v)
+
+
+def _record(line: str, where: str, t_prev_s: float) -> tuple[float, list[HandLandmarks]]:
+    """One recorded frame (see the module docstring); LandmarkError prefixed with `where`."""
+    try:
+        rec = json.loads(line, parse_constant=_no_constant)
+        if not isinstance(rec, dict) or not isinstance(rec.get("hands"), list):
+            raise LandmarkError("expected an object with a 'hands' list")
+        t_s = _number(rec.get("t_s"), "t_s")
+        if t_s < t_prev_s:
+            raise LandmarkError(f"t_s goes backwards ({t_prev_s:g} s -> {t_s:g} s)")
+        for h in rec["hands"]:
+            if not isinstance(h, dict):
+                raise LandmarkError("a hand must be an object")
+            _number(h.get("t_s"), "hand t_s")
+            if not 0.0 <= _number(h.get("score", 1.0), "hand score") <= 1.0:
+                raise LandmarkError(f"hand score must be in [0, 1], got {h['score']!r}")
+            for key in ("landmarks_norm", "world_landmarks_m", "image_size_px"):
+                if not _numbers_only(h.get(key)):
+                    raise LandmarkError(f"hand {key} must hold numbers (z may be null)")
+        hands = [HandLandmarks.from_json(h) for h in rec["hands"]]
+    except (LandmarkError, ValueError, TypeError, RecursionError) as exc:
+        raise LandmarkError(f"{where}: bad recording record ({exc})") from None
+    return t_s, hands
 
 
 def record(frames: Iterable[Frame], tracker, writer: RecordingWriter,

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs_plugin.cli.arg_types import float_in
 from gcs_plugin.errors import UsageError
 
 
@@ -35,7 +36,8 @@ def register(subparsers) -> None:
     p.add_argument("--strokes", nargs="+", type=Path, metavar="FILE", default=[],
                    help="drawing JSON files instead of journals")
     p.add_argument("--target", required=True, help="square, circle, triangle, or a JSON FILE")
-    p.add_argument("--canvas-width", type=float, default=6.0, metavar="M",
+    p.add_argument("--canvas-width", type=float_in(0, 1000, unit="m", lo_open=True),
+                   default=6.0, metavar="M",
                    help="flight-zone width the image width maps to (default 6 m)")
     p.add_argument("--fit", action="store_true",
                    help="fit the target's centre and size to each stroke")
@@ -107,8 +109,6 @@ def run(args) -> int:
     from mission.canvas import pixels_to_canvas
     from mission.evaluation import SHAPES, fit_target, path_errors, summarize, target_polyline
 
-    if not args.canvas_width > 0:
-        raise UsageError(f"--canvas-width must be > 0, got {args.canvas_width}")
     rows, trials, plots = [], [], []
     for label, stroke, size, meta in _strokes(args):
         near = _nearest_target(stroke, meta)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs_plugin.cli.arg_types import SEED, int_in
 from gcs_plugin.errors import UsageError
 from gesture.errors import ConfigError, GestureError, LandmarkError, SourceError
 
@@ -20,8 +21,8 @@ def register(subparsers) -> None:
     t = sub.add_parser("train", help="train on the shared landmark CSVs, write model + metadata")
     t.add_argument("--data", required=True, help="folder with the three shared gesture CSVs")
     t.add_argument("--out", required=True, help="model path (.pt); metadata next to it (.json)")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--epochs", type=int, default=80)
+    t.add_argument("--seed", type=SEED, default=0)
+    t.add_argument("--epochs", type=int_in(1, 10000), default=80)
     t.add_argument("--threads", type=int, default=1, choices=(1, 2))
     t.add_argument("--report-loso", action="store_true",
                    help="also train once per webcam author / HaGRID source left out and record "
@@ -51,11 +52,11 @@ def register(subparsers) -> None:
     r = sub.add_parser("record", help="track hands from a camera/video/images into a JSON-lines "
                                       "recording (replay with `dronepaint run --recording`)")
     src = r.add_mutually_exclusive_group(required=True)
-    src.add_argument("--camera", type=int, metavar="N", help="OpenCV camera index")
+    src.add_argument("--camera", type=int_in(0, 63), metavar="N", help="OpenCV camera index")
     src.add_argument("--video", metavar="FILE")
     src.add_argument("--images", nargs="+", metavar="PATH", help="image files or folders")
     r.add_argument("--out", required=True, metavar="FILE.jsonl")
-    r.add_argument("--max-frames", type=int, default=None)
+    r.add_argument("--max-frames", type=int_in(1, 10**9), default=None)
     r.add_argument("--mirrored", action="store_true", help="frames are selfie (mirrored) views")
     r.set_defaults(func=_guarded(run_record))
 

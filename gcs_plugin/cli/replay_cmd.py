@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs_plugin.cli.arg_types import float_in, int_in
 from gcs_plugin.errors import SessionError, UsageError
 
 
@@ -32,8 +33,9 @@ def register(subparsers) -> None:
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("journal", type=Path, metavar="JOURNAL")
     p.add_argument("--out", type=Path, metavar="DIR", help="write the rebuilt drawings here")
-    p.add_argument("--sim", type=int, metavar="N", help="re-fly on N simulated vehicles")
-    p.add_argument("--speed", type=float, default=1.0, metavar="M_S",
+    p.add_argument("--sim", type=int_in(1, 50), metavar="N", help="re-fly on N simulated vehicles")
+    p.add_argument("--speed", type=float_in(0, 5, unit="m/s", lo_open=True),
+                   default=1.0, metavar="M_S",
                    help="painting speed when re-flying (default 1 m/s)")
     p.add_argument("--mode", choices=("offboard", "mission"), default="offboard",
                    help="how to re-fly: offboard (default) or mission")
@@ -85,8 +87,6 @@ def run(args) -> int:
     if args.sim:
         if not confirmed:
             raise UsageError(f"{args.journal}: no confirmed drawing to re-fly")
-        if not 1 <= args.sim <= 50:
-            raise UsageError(f"--sim must be 1..50, got {args.sim}")
         info["refly"] = asyncio.run(_refly(confirmed[-1], args.sim, args.speed, args.mode))
     print(json.dumps(info, default=str))
     return 0 if not info.get("refly") or info["refly"]["ok"] else 1
