@@ -1,0 +1,131 @@
+"""Judging a flown stroke from the vehicle's side: PX4's true path against the plan's stroke.
+
+Independent of the ground station's own code (numpy and pymap3d only): the stroke is the lit part
+of `vehicle_<id>.trajectory.csv` that `dronepaint plan` wrote (the trajectory the plan's checks
+were verified on, ENU metres from the plan's origin); the flown path is SIH's ground truth.
+
+The stroke window is found geometrically, the way the recorded PX4 flights in
+`../shared/data/px4_sitl` were scored ("between leaving the first corner and reaching the last"):
+each true sample is projected onto the stroke polyline, searching only near the previous
+projection (so a closed square's end is not mistaken for its start); the window runs from the
+last sample still at the start (smallest arc position before the vehicle gets a third of the way
+round) to the first sample where the arc position reaches its maximum.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pymap3d
+
+START_RADIUS_M = 0.5   # progress is tracked once the vehicle is this close to the stroke start
+SEARCH_M = 1.0         # a projection moves at most this far along the stroke per sample
+
+
+@dataclass(frozen=True)
+class Stroke:
+    """The plan's lit stroke: vertices in ENU metres from the plan origin, its planned time."""
+
+    pos_enu_m: np.ndarray
+    duration_s: float
+
+    @property
+    def length_m(self) -> float:
+        return float(np.linalg.norm(np.diff(self.pos_enu_m, axis=0), axis=1).sum())
+
+
+@dataclass(frozen=True)
+class StrokeScore:
+    """How the vehicle flew the stroke (truth samples inside the stroke window)."""
+
+    mean_error_m: float
+    max_error_m: float
+    stroke_time_s: float
+    planned_time_s: float
+    samples: int
+    t_start_wall_s: float
+    t_end_wall_s: float
+    reached_end: bool
+
+    @property
+    def time_ratio(self) -> float:
+        return self.stroke_time_s / self.planned_time_s
+
+    def as_dict(self) -> dict:
+        return {"mean_error_cm": round(self.mean_error_m * 100, 2),
+                "max_error_cm": round(self.max_error_m * 100, 2),
+                "stroke_time_s": round(self.stroke_time_s, 2),
+                "planned_time_s": round(self.planned_time_s, 2),
+                "time_ratio": round(self.time_ratio, 3), "samples": self.samples,
+                "reached_end": self.reached_end}
+
+
+def read_stroke(trajectory_csv: Path) -> Stroke:
+    """The first lit run of a plan's trajectory file."""
+    rows = list(csv.DictReader(trajectory_csv.open()))
+    lit = [r for r in rows if r["light_on"] == "1"]
+    if not lit:
+        raise ValueError(f"{trajectory_csv}: no lit sample")
+    pos = np.array([[float(r["x_m"]), float(r["y_m"]), float(r["z_m"])] for r in lit])
+    keep = np.r_[True, np.linalg.norm(np.diff(pos, axis=0), axis=1) > 1e-6]
+    return Stroke(pos[keep], float(lit[-1]["t_s"]) - float(lit[0]["t_s"]))
+
+
+def truth_enu(samples, origin_lat_lon_alt: tuple[float, float, float]) -> tuple:
+    """(t_wall_s array, ENU positions) of ground-truth samples (t, lat, lon, alt_amsl)."""
+    arr = np.asarray(samples, dtype=float).reshape(-1, 4)
+    e, n, u = pymap3d.geodetic2enu(arr[:, 1], arr[:, 2], arr[:, 3], *origin_lat_lon_alt)
+    return arr[:, 0], np.column_stack([e, n, u])
+
+
+def _segment_projection(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    ab = b - a
+    den = float(ab @ ab)
+    f = 0.0 if den == 0 else float(np.clip((p - a) @ ab / den, 0.0, 1.0))
+    return f, float(np.linalg.norm(a + f * ab - p))
+
+
+def _project(p: np.ndarray, verts: np.ndarray, cum: np.ndarray, s_lo: float,
+             s_hi: float) -> tuple[float, float]:
+    """(arc position, distance) of p's nearest point on the stroke within arc [s_lo, s_hi]."""
+    best = (0.0, np.inf)
+    for k in range(len(verts) - 1):
+        if cum[k + 1] < s_lo or cum[k] > s_hi:
+            continue
+        f, d = _segment_projection(p, verts[k], verts[k + 1])
+        if d < best[1]:
+            best = (cum[k] + f * (cum[k + 1] - cum[k]), d)
+    return best
+
+
+def distance_to_polyline(pts: np.ndarray, verts: np.ndarray) -> np.ndarray:
+    """Distance of each point to the whole polyline (3-D)."""
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(verts, axis=0), axis=1))]
+    return np.array([_project(p, verts, cum, -1.0, cum[-1] + 1.0)[1] for p in pts])
+
+
+def score_stroke(t_s: np.ndarray, pos_enu_m: np.ndarray, stroke: Stroke) -> StrokeScore:
+    """Error and time of the flown stroke; a vehicle that never came near the start scores inf."""
+    verts = stroke.pos_enu_m
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(verts, axis=0), axis=1))]
+    near = np.linalg.norm(pos_enu_m - verts[0], axis=1) < START_RADIUS_M
+    if not near.any():
+        return StrokeScore(np.inf, np.inf, np.inf, stroke.duration_s, 0, np.nan, np.nan, False)
+    first = int(np.argmax(near))
+    arc = np.full(len(t_s), np.nan)
+    s_prev = 0.0
+    for k in range(first, len(t_s)):
+        s_prev, _ = _project(pos_enu_m[k], verts, cum, s_prev - SEARCH_M, s_prev + SEARCH_M)
+        arc[k] = s_prev
+    a = arc[first:]
+    third = np.nonzero(a > cum[-1] / 3)[0]
+    head = a[: third[0]] if len(third) else a
+    k0 = first + int(len(head) - 1 - np.argmin(head[::-1]))
+    k1 = k0 + int(np.argmax(arc[k0:] >= np.nanmax(arc[k0:]) - 0.01))
+    d = distance_to_polyline(pos_enu_m[k0:k1 + 1], verts)
+    return StrokeScore(float(d.mean()), float(d.max()), float(t_s[k1] - t_s[k0]),
+                       stroke.duration_s, len(d), float(t_s[k0]), float(t_s[k1]),
+                       bool(arc[k1] >= cum[-1] - 0.3))
