@@ -153,8 +153,8 @@ def run_eval(args: argparse.Namespace) -> int:
         raise UsageError("gesture eval: --commands-config needs --commands")
     commands_cfg = (CommandConfig.from_toml(args.commands_config or DEFAULT_COMMANDS_TOML)
                     if args.commands else None)
+    data = LandmarkSet.concat([read_landmark_csv(p) for p in args.landmarks])  # input first
     clf = _load(args.model)
-    data = LandmarkSet.concat([read_landmark_csv(p) for p in args.landmarks])
     pred = np.argmax(clf.probs_from_points(data.points), axis=1)
     y = data.label_idx()
     rep = confusion_report(y, pred, CLASSES)
@@ -191,11 +191,11 @@ def run_eval(args: argparse.Namespace) -> int:
 def run_classify(args: argparse.Namespace) -> int:
     if bool(args.images) == bool(args.landmarks):
         raise UsageError("gesture classify: give IMAGE files or --landmarks FILE.csv (not both)")
-    clf = _load(args.model)
     if args.landmarks:
         from gesture.datasets import read_landmark_csv
 
-        data = read_landmark_csv(args.landmarks)
+        data = read_landmark_csv(args.landmarks)  # bad input fails before the model loads
+        clf = _load(args.model)
         probs = clf.probs_from_points(data.points)
         for i, p in enumerate(probs):
             k = int(np.argmax(p))
@@ -204,6 +204,8 @@ def run_classify(args: argparse.Namespace) -> int:
         return 0
     from gesture.sources import read_image
     from gesture.tracking import MediaPipeHandTracker
+
+    clf = _load(args.model)
 
     with MediaPipeHandTracker(static_image_mode=True, mirrored=args.mirrored) as tracker:
         for i, path in enumerate(args.images):

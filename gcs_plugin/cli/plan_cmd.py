@@ -85,13 +85,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="actuator (default): MAV_CMD_DO_SET_ACTUATOR, PX4's payload outputs; "
                         "servo: MAV_CMD_DO_SET_SERVO, only for autopilots that accept it (PX4 "
                         "rejects it in missions)")
-    p.add_argument("--light-output", type=int, default=9, metavar="N",
+    p.add_argument("--light-output", type=int_in(1, 16), default=9, metavar="N",
                    help="autopilot output wired to the LED controller (default 9; PX4: fly sets "
                         "PWM_MAIN_FUNC<N> to 300 + --light-set)")
-    p.add_argument("--light-set", type=int, default=1, metavar="N",
-                   help="DO_SET_ACTUATOR parameter 1..4 of the light (default 1)")
-    p.add_argument("--pwm-on", type=int, default=1900, help="servo command: PWM on, µs")
-    p.add_argument("--pwm-off", type=int, default=1100, help="servo command: PWM off, µs")
+    p.add_argument("--light-set", type=int_in(1, 6), default=1, metavar="N",
+                   help="DO_SET_ACTUATOR parameter 1..6 of the light (default 1)")
+    p.add_argument("--pwm-on", type=int_in(800, 2200, unit="µs"), default=1900,
+                   help="servo command: PWM on, µs")
+    p.add_argument("--pwm-off", type=int_in(800, 2200, unit="µs"), default=1100,
+                   help="servo command: PWM off, µs")
     p.add_argument("--rgb-sets", metavar="R,G,B",
                    help="three actuator sets (or servo outputs) driven with the stroke colour")
     p.add_argument("--transition-speed", type=SPEED, metavar="M_S",
