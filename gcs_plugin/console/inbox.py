@@ -43,6 +43,13 @@ class CommandInbox:
             self._normal -= 1
         return cmd
 
+    def get_nowait(self) -> OperatorCommand:
+        """The next command without waiting (asyncio.QueueEmpty when there is none)."""
+        prio, _, cmd = self._q.get_nowait()
+        if prio:
+            self._normal -= 1
+        return cmd
+
     def qsize(self) -> int:
         return self._q.qsize()
 

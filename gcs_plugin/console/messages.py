@@ -95,10 +95,12 @@ def _coordinate(msg: dict, key: str, limit_px: int) -> float:
 
 
 def _choice(msg: dict, key: str, allowed: tuple, what: str) -> object:
+    if key not in msg and None not in allowed:
+        raise BadMessage(f"{msg['type']} message needs {key!r}")
     value = msg.get(key)
     if not isinstance(value, str | None) or value not in allowed:
         names = ", ".join(map(str, allowed))
-        raise BadMessage(f"unknown {what} {str(value)[:40]!r} (one of {names})")
+        raise BadMessage(f"unknown {what} {repr(value)[:40]} (one of {names})")
     return value
 
 
@@ -109,7 +111,7 @@ def parse_message(data: str | bytes, image_size_px: tuple[int, int]) -> ConsoleM
         raise BadMessage("message must be a JSON object with a 'type'")
     kind = msg["type"]
     if not isinstance(kind, str) or kind not in FIELDS:
-        raise BadMessage(f"unknown message type {str(kind)[:40]!r} "
+        raise BadMessage(f"unknown message type {repr(kind)[:40]} "
                          f"(one of {', '.join(FIELDS)})")
     extra = sorted(str(k)[:40] for k in msg.keys() - FIELDS[kind])
     if extra:
