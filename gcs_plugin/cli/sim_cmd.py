@@ -184,6 +184,10 @@ async def _serve(args: argparse.Namespace) -> int:
                   f"sending to udp ports {ports}"
                   + (f" and {args.gcs_port}" if args.gcs_port else "")
                   + f", speedup {args.speedup:g}", file=sys.stderr, flush=True)
+            if args.speedup != 1.0:
+                print("dronepaint sim: note: offboard from a ground station needs --speedup 1 "
+                      "(its setpoints run on wall time; PX4 SITL runs in real time only)",
+                      file=sys.stderr, flush=True)
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), timeout=args.duration)
     finally:
