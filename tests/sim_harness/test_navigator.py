@@ -208,3 +208,17 @@ def test_home_altitude_reestimation_shifts_relative_frame_only(frame):
         assert max(shifts) > 0.3 and max(shifts) <= 1.55
     else:
         assert max(shifts) < 0.02
+
+
+def test_mission_actuator_item_without_a_peripheral_function_changes_no_output():
+    """PX4: DO_SET_ACTUATOR runs, but with every PWM_MAIN_FUNCn at its default (0 beyond the
+    motors) no output changes and there is no light."""
+    items = [
+        wp(0, 0, 0, 4, accept_m=0.5),
+        cmd_item(1, DO_SET_ACTUATOR, 1.0),
+        wp(2, 0, 6, 4, accept_m=0.5),
+    ]
+    ap, run = _fly(items)
+    assert ap.actuator_sets[0] == 1.0  # the item ran
+    assert run.kinds("light_changed") == [] and ap.light_pwm == {} and not ap.light_on
+    assert ap.outputs_us[4:] == [0] * 12 and ap.outputs_us[:4] == [1500] * 4
