@@ -88,7 +88,7 @@ class LinkQuality:
 
 
 def _fmt(v):
-    return f"{v:.10g}" if isinstance(v, float) else v
+    return f"{v:.15g}" if isinstance(v, float) else v  # .15g: Unix time to 10 us
 
 
 class FlightRecorder:
@@ -183,6 +183,34 @@ class FlightRecorder:
             if self._writer is not None:
                 self._writer.writerow({k: _fmt(v) for k, v in self.rows[-1].items()})
                 self._sync()
+
+    def reported_light_runs(self, t0_s: float | None = None, t1_s: float | None = None,
+                            min_samples: int = 3) -> list[tuple[float, float, np.ndarray]]:
+        """The painted runs as the vehicle reported them: (first, last Unix s, ENU (M, 3)) of
+        every stretch of consecutive samples with `light_on` = 1 (the light output the vehicle
+        reports), between t0_s and t1_s; runs shorter than `min_samples` are dropped."""
+        runs: list[tuple[float, float, np.ndarray]] = []
+        cur: list[dict] = []
+
+        def close() -> None:
+            pts = np.array([(r["east_m"], r["north_m"], r["up_m"]) for r in cur], dtype=float)
+            pts = pts.reshape(-1, 3)
+            pts = pts[np.all(np.isfinite(pts), axis=1)]
+            if len(pts) >= min_samples:
+                runs.append((cur[0]["t_unix_s"], cur[-1]["t_unix_s"], pts))
+
+        for r in self.rows:
+            if (t0_s is not None and r["t_unix_s"] < t0_s) or \
+                    (t1_s is not None and r["t_unix_s"] > t1_s):
+                continue
+            if r["light_on"] == 1:
+                cur.append(r)
+            elif cur:
+                close()
+                cur = []
+        if cur:
+            close()
+        return runs
 
     def enu_between(self, t0_s: float | None = None, t1_s: float | None = None) -> np.ndarray:
         """Flown ENU positions (M, 3) with t0_s <= t <= t1_s (Unix seconds)."""
