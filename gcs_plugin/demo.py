@@ -312,17 +312,19 @@ def build_report(cfg: DemoConfig, session: Session, executor: SwarmExecutor,
         drawn = path_errors(drawn_m, target_m, stroke.t_s)
         per_vehicle, flown_plot = {}, None
         for name, vf in painting.vehicles.items():
-            runs = vf.light_runs()
-            if len(runs) != len(shapes) or vf.error:
-                per_vehicle[name] = {"error": vf.error or f"{len(runs)} painted runs"}
+            planned = vf.light_runs()           # what was sent: the reference of each stroke
+            # what the vehicle painted: the runs of its reported light output, never the schedule
+            runs = executor.recorders[name].reported_light_runs(
+                vf.started_unix_s, (vf.finished_unix_s or math.inf) + 2.0) \
+                if vf.started_unix_s is not None else []
+            if len(runs) != len(shapes) or len(planned) != len(shapes) or vf.error:
+                per_vehicle[name] = {"error": vf.error or f"the vehicle reported {len(runs)} lit "
+                                              f"runs for {len(shapes)} strokes"}
                 continue
-            t0, t1, ref = runs[k]
-            flown = executor.recorders[name].enu_between(t0, t1)
-            if len(flown) < 3:
-                per_vehicle[name] = {"error": f"{len(flown)} telemetry samples while painting"}
-                continue
+            t0, t1, flown = runs[k]
+            ref = planned[k][2]
             tt = np.array([r["t_unix_s"] for r in executor.recorders[name].rows
-                           if t0 <= r["t_unix_s"] <= t1])[:len(flown)]
+                           if t0 <= r["t_unix_s"] <= t1 and r["light_on"] == 1])
             e = path_errors(flown, ref, tt if len(tt) == len(flown) else None)
             per_vehicle[name] = {"stats": e}
             if flown_plot is None:
@@ -388,6 +390,7 @@ class DemoResult:
 async def run_demo(cfg: DemoConfig, out_dir: Path,
                    log: Callable[[str], None] = lambda _m: None) -> DemoResult:
     """Run the demo (see the module docstring); writes OUT/report.json, report.png, journal."""
+    from gcs_plugin.lights import px4_light_kwargs
     from gcs_plugin.links.px4 import PX4Link
 
     for s in cfg.shapes:
@@ -418,8 +421,8 @@ async def run_demo(cfg: DemoConfig, out_dir: Path,
                                   for s, c in layout(cfg)], "canvas_width_m": cfg.canvas_width_m})
             model = ConsoleModel(session, canvas_width_m=cfg.canvas_width_m,
                                  spacing_m=plan_cfg.spacing_m)
-            links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=cfg.telemetry_hz)
-                     for p in ports]
+            links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=cfg.telemetry_hz,
+                             **px4_light_kwargs(plan_cfg.light)) for p in ports]
             executor = SwarmExecutor(links, live_cfg, session, model=model,
                                      log=log)
             perception = Perception(GestureClassifier.load_default(),

@@ -46,3 +46,10 @@ async def ensure_light_output(link: VehicleLink, light: LightConfig,
             raise LinkError(link.name, "light output",
                             f"{name} reads {now:g} after setting {want:g}")
     return {"param": name, "was": round(was), "now": round(want), "command": light.command}
+
+
+def px4_light_kwargs(light: LightConfig) -> dict:
+    """PX4Link keyword arguments that make it command `light` and confirm it from the vehicle's
+    reported outputs (ACTUATOR_OUTPUT_STATUS of the light output)."""
+    return {"light_output": light.output, "light_on_above_us": light.on_above_us,
+            "light_set": light.actuator_set}

@@ -50,6 +50,7 @@ from gcs_plugin.console.model import ConsoleModel, VehicleView
 from gcs_plugin.errors import DRONEPAINT_ERRORS, BatteryRefused, LinkError, UsageError
 from gcs_plugin.execution import Corridor, OffboardStreamer, Schedule
 from gcs_plugin.flight_record import FlightRecorder
+from gcs_plugin.lights import ensure_light_output
 from gcs_plugin.links.base import BatterySample, VehicleLink
 from gcs_plugin.session import (
     Effect,
@@ -454,6 +455,11 @@ class SwarmExecutor:
             if reason:  # nothing armed yet: nothing to land
                 self.session.takeoff_failed(self.now(), reason)
                 return
+        errors = await self._all("light output",
+                                 lambda link: ensure_light_output(link, self.cfg.plan.light))
+        if errors:  # nothing armed yet: a light that cannot be driven paints nothing
+            self.session.takeoff_failed(self.now(), "; ".join(errors.values()))
+            return
         errors = await self._all("arm", lambda link: link.arm())
         if not errors:
             errors = await self._all("takeoff", lambda link: link.takeoff(alt))

@@ -223,6 +223,7 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
 
     from gcs_plugin.flight import FlyOptions, fly_swarm
     from gcs_plugin.home_check import pair_by_position
+    from gcs_plugin.lights import px4_light_kwargs
     from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
     from gcs_plugin.trajectory_files import plan_light, plan_separation_limit_m
 
@@ -231,8 +232,7 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
     pool = None
     try:
         light = plan_light(args.plan_dir)
-        light_kw = {"light_output": light.output, "light_on_above_us": light.on_above_us,
-                    "light_set": light.actuator_set}
+        light_kw = px4_light_kwargs(light)
         if pooled:
             # Shared instances tell vehicles apart by system id: the plans' ids, in order.
             links, pool = px4_links(urls, list(plans)[: len(urls)], mavsdk="pooled", **light_kw)

@@ -102,6 +102,7 @@ def _same(a, b) -> bool:
 async def _refly(drawing, n: int, speed_m_s: float, mode: str) -> dict:
     """Take off, paint `drawing`, land on n simulated vehicles; flown-vs-processed errors."""
     from gcs_plugin.demo import ThreadedFleet, free_udp_ports
+    from gcs_plugin.lights import px4_light_kwargs
     from gcs_plugin.links.px4 import PX4Link
     from gcs_plugin.live import LiveConfig, SwarmExecutor
     from gcs_plugin.session import OperatorCommand, PlanAndFly, Session
@@ -118,7 +119,8 @@ async def _refly(drawing, n: int, speed_m_s: float, mode: str) -> dict:
                                            transit_speed_m_s=1.0), drag_coeff=1.0,
                          mode=mode)
         session = Session(drawing.image_size_px)
-        links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=20.0) for p in ports]
+        links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=20.0,
+                         **px4_light_kwargs(cfg.plan.light)) for p in ports]
         ex = SwarmExecutor(links, cfg, session)
         try:
             await ex.connect()
@@ -143,12 +145,15 @@ async def _refly(drawing, n: int, speed_m_s: float, mode: str) -> dict:
     painting = ex.paintings[-1]
     result = {"ok": painting.ok, "vehicles": {}}
     for name, vf in painting.vehicles.items():
-        runs = vf.light_runs()  # offboard: per stroke, timed by the streamed schedule
-        flown = [ex.recorders[name].enu_between(t0, t1) for t0, t1, _ in runs]
-        errs = [path_errors(f, ref).as_cm() for f, (_, _, ref) in zip(flown, runs, strict=True)
-                if len(f) >= 3]
-        entry = {"error": vf.error, "strokes": errs}
-        if not runs and vf.started_unix_s is not None:  # mission: the whole flight vs its path
+        planned = vf.light_runs()  # offboard: the strokes as sent (the reference)
+        # painted: the runs of the light the vehicle reported, never the schedule
+        runs = ex.recorders[name].reported_light_runs(vf.started_unix_s) \
+            if vf.started_unix_s is not None else []
+        errs = [path_errors(flown, ref).as_cm()
+                for (_, _, flown), (_, _, ref) in zip(runs, planned, strict=False)]
+        entry = {"error": vf.error, "strokes": errs, "lit_runs_reported": len(runs),
+                 "lit_runs_planned": len(planned)}
+        if not planned and vf.started_unix_s is not None:  # mission: the whole flight vs path
             whole = ex.recorders[name].enu_between(vf.started_unix_s, vf.finished_unix_s)
             if len(whole) >= 3:
                 entry["whole_flight"] = path_errors(whole, vf.trajectory.pos_enu_m).as_cm()

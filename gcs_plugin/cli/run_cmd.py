@@ -165,7 +165,11 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
 
         links = crazyflie_links(urls)
     else:
-        links = [PX4Link(u, telemetry_rate_hz=20.0) for u in urls]
+        from gcs_plugin.lights import px4_light_kwargs
+        from mission.config import LightConfig
+
+        links = [PX4Link(u, telemetry_rate_hz=20.0, **px4_light_kwargs(LightConfig()))
+                 for u in urls]
     mirror = args.camera is not None or args.mirror
     frames = _frames(args)
     first = next(frames, None)

@@ -391,9 +391,14 @@ class PX4Link:
         self.connected_hub.publish(True)
 
     async def _set_rates(self) -> None:
-        """Ask for position/velocity at the configured rate; a refusal leaves the default."""
+        """Ask for position/velocity (and the outputs, when the light is watched) at the
+        configured rate; a refusal leaves the default."""
         tel, hz = self._telemetry, self._telemetry_rate_hz
-        for setter in (tel.set_rate_position_async, tel.set_rate_velocity_ned_async):
+        setters = [tel.set_rate_position_async, tel.set_rate_velocity_ned_async]
+        if self._light_output is not None:
+            # PX4 does not stream ACTUATOR_OUTPUT_STATUS unless asked: the light's confirmation
+            setters.append(tel.set_rate_actuator_output_status_async)
+        for setter in setters:
             with contextlib.suppress(TimeoutError):
                 await call_native(lambda cb, s=setter: s(hz, cb), 3.0)
 
