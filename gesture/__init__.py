@@ -5,60 +5,56 @@ Pipeline: `sources` (frames) -> `tracking` (MediaPipe -> `HandLandmarks`) -> `fe
 Training and measuring the classifier: `datasets` (the labelled CSVs), `training`, `label_audit`
 (rows whose label contradicts their fingers), `stream_eval` (labelled rows replayed as a stream
 through the recognizer); `synthetic_hands` is the demo's virtual operator.
+
+Exports load lazily (PEP 562), as in `sim_harness`: `gcs_plugin.errors` imports
+`gesture.errors`, and every `dronepaint` run would otherwise pay ~2 s for importing torch.
 """
 
-from gesture.classifier import GestureClassifier, GestureReading
-from gesture.commands import (
-    Command,
-    CommandConfig,
-    CommandRecognizer,
-    hand_depth_m,
-    pen_px,
-)
-from gesture.datasets import CLASSES, LandmarkSet, read_landmark_csv
-from gesture.errors import ConfigError, GestureError, LandmarkError, ModelError, SourceError
-from gesture.features import FEATURE_VERSION, features_from_points, hand_features
-from gesture.hand import HandLandmarks
-from gesture.sources import (
-    CameraSource,
-    Frame,
-    ImageSource,
-    RecordingWriter,
-    VideoSource,
-    open_source,
-    read_recording,
-    record,
-)
-from gesture.tracking import HandTracker, MediaPipeHandTracker
+from __future__ import annotations
 
-__all__ = [
-    "CLASSES",
-    "FEATURE_VERSION",
-    "CameraSource",
-    "Command",
-    "CommandConfig",
-    "CommandRecognizer",
-    "ConfigError",
-    "Frame",
-    "GestureClassifier",
-    "GestureError",
-    "GestureReading",
-    "HandLandmarks",
-    "HandTracker",
-    "ImageSource",
-    "LandmarkError",
-    "LandmarkSet",
-    "MediaPipeHandTracker",
-    "ModelError",
-    "RecordingWriter",
-    "SourceError",
-    "VideoSource",
-    "features_from_points",
-    "hand_depth_m",
-    "hand_features",
-    "open_source",
-    "pen_px",
-    "read_landmark_csv",
-    "read_recording",
-    "record",
-]
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "CLASSES": "gesture.datasets",
+    "FEATURE_VERSION": "gesture.features",
+    "CameraSource": "gesture.sources",
+    "Command": "gesture.commands",
+    "CommandConfig": "gesture.commands",
+    "CommandRecognizer": "gesture.commands",
+    "ConfigError": "gesture.errors",
+    "Frame": "gesture.sources",
+    "GestureClassifier": "gesture.classifier",
+    "GestureError": "gesture.errors",
+    "GestureReading": "gesture.classifier",
+    "HandLandmarks": "gesture.hand",
+    "HandTracker": "gesture.tracking",
+    "ImageSource": "gesture.sources",
+    "LandmarkError": "gesture.errors",
+    "LandmarkSet": "gesture.datasets",
+    "MediaPipeHandTracker": "gesture.tracking",
+    "ModelError": "gesture.errors",
+    "RecordingWriter": "gesture.sources",
+    "SourceError": "gesture.errors",
+    "VideoSource": "gesture.sources",
+    "features_from_points": "gesture.features",
+    "hand_depth_m": "gesture.commands",
+    "hand_features": "gesture.features",
+    "open_source": "gesture.sources",
+    "pen_px": "gesture.commands",
+    "read_landmark_csv": "gesture.datasets",
+    "read_recording": "gesture.sources",
+    "record": "gesture.sources",
+}
+
+__all__ = sorted(_EXPORTS, key=lambda n: (0 if n.isupper() else 1 if n[0].isupper() else 2, n))
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'gesture' has no attribute {name!r}")
+    return getattr(importlib.import_module(_EXPORTS[name]), name)
+
+
+def __dir__() -> list[str]:
+    return __all__

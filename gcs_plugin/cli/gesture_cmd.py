@@ -145,14 +145,16 @@ def confusion_report(y: np.ndarray, pred: np.ndarray, classes: tuple[str, ...]) 
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from gesture.commands import DEFAULT_COMMANDS_TOML, CommandConfig
     from gesture.datasets import CLASSES, LandmarkSet, read_landmark_csv
     from gesture.label_audit import disputed_rows
 
     if args.commands_config and not args.commands:
         raise UsageError("gesture eval: --commands-config needs --commands")
-    commands_cfg = (CommandConfig.from_toml(args.commands_config or DEFAULT_COMMANDS_TOML)
-                    if args.commands else None)
+    commands_cfg = None
+    if args.commands:  # gesture.commands imports torch (~2 s): only when needed
+        from gesture.commands import DEFAULT_COMMANDS_TOML, CommandConfig
+
+        commands_cfg = CommandConfig.from_toml(args.commands_config or DEFAULT_COMMANDS_TOML)
     data = LandmarkSet.concat([read_landmark_csv(p) for p in args.landmarks])  # input first
     clf = _load(args.model)
     pred = np.argmax(clf.probs_from_points(data.points), axis=1)

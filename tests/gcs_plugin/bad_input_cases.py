@@ -1,0 +1,115 @@
+"""The bad-input classes of issue 14 as data: files to create and `dronepaint` argument lists.
+
+`make_files(folder)` writes the malformed inputs; `CASES` pairs each case with the command line
+(`{D}` = that folder, `{EX}` = the example drawing) and a fragment stderr must contain. Used by
+tests/gcs_plugin/test_bad_input.py (subprocesses of the real entry point and in-process).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from tests.conftest import REPO, SHARED_DATA
+
+EXAMPLE = REPO / "mission" / "examples" / "square_circle.json"
+ORIGIN = "47.397742,8.545594,488"
+HAGRID512 = SHARED_DATA / "gestures" / "hagrid512_landmarks_trainval.csv"
+
+
+@dataclass(frozen=True)
+class Case:
+    """One bad input: id, argv template, the fragment stderr must hold, and whether the issue's
+    list names it (`listed`) or it is a neighbour found while fixing them."""
+
+    id: str
+    argv: tuple[str, ...]
+    stderr_has: str
+    listed: bool = True
+
+    def args(self, folder: Path) -> list[str]:
+        return [a.replace("{D}", str(folder)).replace("{EX}", str(EXAMPLE)) for a in self.argv]
+
+
+def _plan(*extra: str, drawing: str = "{EX}") -> tuple[str, ...]:
+    return ("plan", drawing, "--origin", ORIGIN, "--out", "{D}/out", *extra)
+
+
+def make_files(folder: Path) -> None:
+    """The malformed input files the cases read."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "binary.json").write_bytes(bytes(range(256)) * 8)
+    (folder / "nested.json").write_text("[" * 100_000 + "]" * 100_000)
+    (folder / "t_strings.json").write_text(json.dumps({
+        "image_size_px": [640, 480],
+        "strokes": [{"t_s": ["0", "0.1", "0.2"], "points_px": [[10, 10], [50, 50], [90, 10]]}]}))
+    zigzag = [[10.0 + 620.0 * (k % 2), 20.0 + 10.0 * k] for k in range(9)]  # 8 image widths
+    (folder / "zigzag.json").write_text(json.dumps({
+        "image_size_px": [640, 480],
+        "strokes": [{"t_s": [float(k) for k in range(9)], "points_px": zigzag}]}))
+    (folder / "binary.csv").write_bytes(b"label8,x0\n" + bytes(range(128, 256)) * 16)
+    with HAGRID512.open() as f:
+        header, row = f.readline(), f.readline()
+    cols = header.strip().split(",")
+    vals = row.strip().split(",")
+    vals[cols.index("z3")] = "nan"
+    (folder / "nan_z.csv").write_text(header + ",".join(vals) + "\n")
+    hand = {"t_s": 0.0, "image_size_px": [640, 480], "handedness": "Right", "score": 0.9,
+            "landmarks_norm": [[0.5, 0.5, None]] * 21, "world_landmarks_m": None}
+    (folder / "nan.jsonl").write_text(
+        json.dumps({"t_s": 0.0, "frame": 0, "hands": [hand]}) + "\n"
+        + json.dumps({"t_s": float("nan"), "frame": 1, "hands": [hand]}) + "\n")
+
+
+CASES: tuple[Case, ...] = (
+    # tracebacks before the fix
+    Case("plan-binary-drawing", _plan(drawing="{D}/binary.json"), "not a UTF-8 text file"),
+    Case("plan-nested-drawing", _plan(drawing="{D}/nested.json"), "nested too deeply"),
+    Case("plan-nan-to-int-pen-hold-inf", _plan("--pen-hold", "inf"), "argument --pen-hold"),
+    Case("plan-canvas-width-1e9", _plan("--canvas-width", "1e9"), "argument --canvas-width"),
+    Case("plan-spacing-1e-9", _plan("--spacing", "1e-9"), "argument --spacing"),
+    Case("gesture-eval-binary-csv", ("gesture", "eval", "--landmarks", "{D}/binary.csv"),
+         "not a UTF-8 text CSV"),
+    Case("sim-seed-negative", ("sim", "--seed", "-1", "--duration", "2"), "argument --seed"),
+    Case("demo-console-port-negative",
+         ("demo", "--console-port", "-1", "--out", "{D}/demo"), "--console-port"),
+    Case("demo-shapes-empty", ("demo", "--shapes", "", "--out", "{D}/demo"), "argument --shapes"),
+    # garbage accepted with exit 0 before the fix
+    Case("plan-t_s-strings", _plan(drawing="{D}/t_strings.json"),
+         "strokes[0].t_s[0]: expected a number, got '0'"),
+    Case("plan-speed-1e9", _plan("--speed", "1e9"), "argument --speed: '1e9' is not"),
+    Case("plan-heading-1e308", _plan("--heading", "1e308"), "argument --heading"),
+    Case("plan-light-output-negative", _plan("--light-output", "-1"), "argument --light-output"),
+    Case("plan-pwm-on-99999", _plan("--pwm-on", "99999"), "argument --pwm-on"),
+    Case("plan-home-spacing-0", _plan("--vehicles", "2", "--home-spacing", "0"),
+         "argument --home-spacing"),
+    Case("plan-pen-hold-negative", _plan("--pen-hold=-1"), "argument --pen-hold"),
+    Case("plan-pen-hold-nan", _plan("--pen-hold", "nan"), "argument --pen-hold"),
+    Case("plan-depth-span-negative", _plan("--depth-span=-1"), "argument --depth-span"),
+    Case("plan-depth-span-nan", _plan("--depth-span", "nan"), "argument --depth-span"),
+    Case("gesture-eval-nan-landmarks", ("gesture", "eval", "--landmarks", "{D}/nan_z.csv"),
+         "nan_z.csv line 2: NaN/inf landmark value"),
+    Case("sim-telemetry-hz-0", ("sim", "--telemetry-hz", "0", "--duration", "2"),
+         "argument --telemetry-hz"),
+    Case("run-nan-recording",
+         ("run", "--recording", "{D}/nan.jsonl", "--sim", "1", "--fast", "--console-port", "0",
+          "--journal", "{D}/run.jsonl"), "nan.jsonl line 2: bad recording record"),
+    # neighbours found while fixing the listed ones
+    Case("plan-base-alt-1e308", _plan("--base-alt", "1e308"), "argument --base-alt", False),
+    Case("plan-transition-speed-1e308", _plan("--transition-speed", "1e308"),
+         "argument --transition-speed", False),
+    Case("plan-depth-span-1e308", _plan("--depth-span", "1e308"), "argument --depth-span", False),
+    Case("plan-acceptance-radius-1e308", _plan("--acceptance-radius", "1e308"),
+         "argument --acceptance-radius", False),
+    Case("plan-points-over-limit", _plan("--canvas-width", "1000", "--spacing", "0.001",
+                                             drawing="{D}/zigzag.json"),
+         "more than the limit of 1,000,000", False),
+    Case("gesture-classify-nan-landmarks",
+         ("gesture", "classify", "--landmarks", "{D}/nan_z.csv"), "NaN/inf landmark", False),
+    Case("eval-canvas-width-nan", ("eval", "--strokes", "{EX}", "--target", "square",
+                                   "--canvas-width", "nan"), "argument --canvas-width", False),
+    Case("replay-sim-0", ("replay", "{D}/run.jsonl", "--sim", "0"), "argument --sim", False),
+    Case("sim-speedup-nan", ("sim", "--speedup", "nan", "--duration", "2"), "argument --speedup",
+         False),
+)
