@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-all bench lint setup clean
+.PHONY: demo test test-all test-px4 bench lint setup clean
 
 setup: $(STAMP)
 
@@ -23,6 +23,10 @@ test: $(STAMP)
 	@bash tools/ensure_chromium.sh
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
+
+# the real-PX4 tier alone (also part of `make test`): PX4 SITL from ../shared/px4_sitl, real time
+test-px4: $(STAMP)
+	$(PY) -m pytest -q -m px4 tests/px4
 
 test-all: $(STAMP)
 	@bash tools/ensure_chromium.sh

@@ -151,12 +151,15 @@ class Rig:
 
 @dataclass
 class Flight:
-    """One `dronepaint fly` run against the rig, with the wall-clock window it ran in."""
+    """One `dronepaint fly` run against the rig: its wall-clock window and what PX4 itself
+    reported meanwhile (kept with the flight, since the rig may be restarted afterwards)."""
 
     proc: subprocess.CompletedProcess
     log: Path
     t0_wall_s: float
     t1_wall_s: float
+    truth: list[list[tuple[float, float, float, float]]]
+    lights: list[list[tuple[float, int]]]
 
     @property
     def summary(self) -> dict | None:
@@ -171,19 +174,18 @@ class Flight:
 def fly(rig: Rig, plan_dir: Path, log: Path, *extra: str, timeout_s: float = 280.0) -> Flight:
     t0 = time.time()
     proc = dronepaint(*fly_args(plan_dir, rig.instances, log, *extra), timeout_s=timeout_s)
-    return Flight(proc, log, t0, time.time())
+    t1 = time.time()
+    truth = [w.truth.between(t0, t1) for w in rig.watches]
+    lights = [[(t, v) for t, v in w.peer.servo_changes(LIGHT_OUTPUT) if t0 <= t <= t1]
+              for w in rig.watches]
+    return Flight(proc, log, t0, t1, truth, lights)
 
 
-def score(watch: Watch, flight: Flight, plan_dir: Path, vehicle_id: int) -> StrokeScore:
-    """PX4's true path during `flight` against plan vehicle `vehicle_id`'s lit stroke."""
-    t, pos = truth_enu(watch.truth.between(flight.t0_wall_s, flight.t1_wall_s), ORIGIN)
+def score(flight: Flight, plan_dir: Path, vehicle_id: int) -> StrokeScore:
+    """PX4's true path (vehicle `vehicle_id` = instance `vehicle_id`) during `flight` against
+    that plan vehicle's lit stroke."""
+    t, pos = truth_enu(flight.truth[vehicle_id - 1], ORIGIN)
     return score_stroke(t, pos, read_stroke(plan_dir / f"vehicle_{vehicle_id}.trajectory.csv"))
-
-
-def light_changes(watch: Watch, flight: Flight) -> list[tuple[float, int]]:
-    """(t_wall_s, µs) of every change of PX4's light output during the flight."""
-    return [(t, v) for t, v in watch.peer.servo_changes(LIGHT_OUTPUT)
-            if flight.t0_wall_s <= t <= flight.t1_wall_s]
 
 
 class SimVehicles:
@@ -248,3 +250,26 @@ def sim_score(log: Path, plan_dir: Path, vehicle_id: int) -> StrokeScore:
     e0, n0, u0 = pymap3d.geodetic2enu(*home[:3], *ORIGIN)
     return score_stroke(t, enu + np.array([e0, n0, u0]), read_stroke(
         plan_dir / f"vehicle_{vehicle_id}.trajectory.csv"))
+
+
+@dataclass
+class SideBySide:
+    """The same plan and `dronepaint fly` command flown on PX4 and on `dronepaint sim` at the
+    same time (same machine load; saves a real-time flight's wall time)."""
+
+    px4: Flight
+    sim_proc: subprocess.CompletedProcess
+    sim_log: Path
+
+
+def fly_px4_and_sim(rig: Rig, plan_dir: Path, out: Path, *extra: str) -> SideBySide:
+    sim_log, sim_fly_log = out / "sim_log", out / "sim_fly"
+    result: dict = {}
+    with SimVehicles(plan_dir, sim_log) as sim:
+        worker = threading.Thread(target=lambda: result.update(proc=dronepaint(
+            "fly", str(plan_dir), "--connect", sim.urls, "--log", str(sim_fly_log), *extra,
+            timeout_s=280)))
+        worker.start()
+        flight = fly(rig, plan_dir, out / "px4_fly", *extra)
+        worker.join(300)
+    return SideBySide(flight, result["proc"], sim_log)

@@ -27,7 +27,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-SHARED_PX4 = REPO.parent / "shared" / "px4_sitl"
+#: `<repo>/../shared/px4_sitl`; DRONEPAINT_PX4_SITL points elsewhere (another PX4 SITL package
+#: with the same run.sh interface)
+SHARED_PX4 = Path(os.environ.get("DRONEPAINT_PX4_SITL", REPO.parent / "shared" / "px4_sitl"))
 READY_TIMEOUT_S = 120.0
 _VEHICLE_RE = re.compile(
     r"vehicle (\d+)\s+sysid (\d+)\s+mavsdk (\S+)\s+qgc udp:(\d+)\s+home ([-\d.]+),([-\d.]+),"
@@ -65,12 +67,12 @@ class Px4Instance:
 
 def require_shared_px4() -> Path:
     """The shared PX4 SITL package, or a Px4SitlError saying it is missing (the tier fails)."""
-    run_sh, px4 = SHARED_PX4 / "run.sh", SHARED_PX4 / "bin" / "px4"
-    if not (run_sh.is_file() and px4.is_file()):
+    shared = SHARED_PX4
+    if not ((shared / "run.sh").is_file() and (shared / "bin" / "px4").is_file()):
         raise Px4SitlError(
-            f"real PX4 SITL missing: {SHARED_PX4} must hold run.sh and bin/px4 (see "
+            f"real PX4 SITL missing: {shared} must hold run.sh and bin/px4 (see "
             "../shared/px4_sitl/README.md); the px4 test tier cannot run without it")
-    return SHARED_PX4
+    return shared
 
 
 def launch_folder(dest: Path) -> Path:

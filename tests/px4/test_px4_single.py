@@ -92,10 +92,38 @@ def _same_item(px4, planned: dict) -> bool:
     return px4.command == planned["command"] and px4.frame == frame and params_ok and pos_ok
 
 
+def test_do_set_servo_refused_by_px4(rig, plan_dir, tmp_path):
+    """(Before any flight: the vehicle must stand at its plan home.) PX4's mission protocol
+    refuses DO_SET_SERVO (183): MISSION_ACK UNSUPPORTED, and `fly`
+    of a `--light-command servo` plan fails naming it, nothing armed (the sim is held to the
+    same refusal below)."""
+    servo_plan = h.plan_square(tmp_path / "servo", "--light-command", "servo")
+    items = _plan_items(servo_plan)
+    assert 183 in {it["command"] for it in items}
+    w = rig.watches[0]
+    ack = w.peer.mission_upload([_wire(it) for it in items])
+    flight = h.fly(rig, servo_plan, tmp_path / "log")
+    said = flight.proc.stdout + flight.proc.stderr
+    h.write_artifact("px4_tier.json", "do_set_servo", {
+        "px4_ack": ack, "fly_rc": flight.proc.returncode, "fly_said": said[-400:]})
+    assert ack == mavlink.MAV_MISSION_UNSUPPORTED, ack
+    # fly refuses it before connecting (exit 2, bad input) or PX4 refuses the upload (exit 1)
+    assert flight.proc.returncode in (1, 2), flight.describe()
+    assert any(k in said for k in ("UNSUPPORTED", "DO_SET_SERVO", "183")), flight.describe()
+    assert not any(m.armed for m in w.peer.modes if m.t_wall_s >= flight.t0_wall_s)
+
+
 @pytest.fixture(scope="module")
-def mission_flight(rig, plan_dir, tmp_path_factory):
-    """The square flown once in mission mode through `dronepaint fly --land-at-end`."""
-    return h.fly(rig, plan_dir, tmp_path_factory.mktemp("fly_mission"), "--land-at-end")
+def mission_pair(rig, plan_dir, tmp_path_factory):
+    """The square flown once in mission mode through `dronepaint fly --land-at-end`, on PX4
+    and (at the same time) on `dronepaint sim`."""
+    return h.fly_px4_and_sim(rig, plan_dir, tmp_path_factory.mktemp("fly_mission"),
+                             "--land-at-end")
+
+
+@pytest.fixture(scope="module")
+def mission_flight(mission_pair):
+    return mission_pair.px4
 
 
 def test_mission_items_accepted_flown_and_light_seen(rig, plan_dir, mission_flight):
@@ -103,10 +131,10 @@ def test_mission_items_accepted_flown_and_light_seen(rig, plan_dir, mission_flig
     planned = _plan_items(plan_dir)
     kinds = sorted({it["command"] for it in planned})
     downloaded = w.peer.mission_download()
-    lights = h.light_changes(w, mission_flight)
+    lights = mission_flight.lights[0]
     modes = [m.mode for m in w.peer.mode_changes()
              if mission_flight.t0_wall_s <= m.t_wall_s <= mission_flight.t1_wall_s]
-    sc = h.score(w, mission_flight, plan_dir, 1)
+    sc = h.score(mission_flight, plan_dir, 1)
     h.write_artifact("px4_tier.json", "mission_items", {
         "fly_rc": mission_flight.proc.returncode, "commands": kinds,
         "downloaded": downloaded and len(downloaded), "planned": len(planned), "modes": modes,
@@ -136,29 +164,11 @@ def _precision(name: str, sc, target: dict, extra: dict) -> None:
 
 def test_mission_stroke_precision_on_px4(rig, plan_dir, mission_flight):
     assert mission_flight.proc.returncode == 0, mission_flight.describe()
-    sc = h.score(rig.watches[0], mission_flight, plan_dir, 1)
+    sc = h.score(mission_flight, plan_dir, 1)
     v = mission_flight.summary["vehicles"][0]
     _precision("mission_precision", sc, MISSION_TARGET, {
         "fly_planned_duration_s": v.get("planned_duration_s"),
         "fly_deviation_mean_m": v.get("deviation_mean_m")})
-
-
-def test_do_set_servo_refused_by_px4(rig, plan_dir, tmp_path):
-    """PX4's mission protocol refuses DO_SET_SERVO (183): MISSION_ACK UNSUPPORTED, and `fly`
-    of a `--light-command servo` plan fails naming it (the sim is held to this in
-    test_px4_vs_sim.py)."""
-    servo_plan = h.plan_square(tmp_path / "servo", "--light-command", "servo")
-    items = _plan_items(servo_plan)
-    assert 183 in {it["command"] for it in items}
-    w = rig.watches[0]
-    ack = w.peer.mission_upload([_wire(it) for it in items])
-    flight = h.fly(rig, servo_plan, tmp_path / "log")
-    h.write_artifact("px4_tier.json", "do_set_servo", {
-        "px4_ack": ack, "fly_rc": flight.proc.returncode})
-    assert ack == mavlink.MAV_MISSION_UNSUPPORTED, ack
-    assert flight.proc.returncode == 1, flight.describe()
-    assert "UNSUPPORTED" in flight.proc.stdout + flight.proc.stderr, flight.describe()
-    assert not any(m.armed for m in w.peer.modes if m.t_wall_s >= flight.t0_wall_s)
 
 
 def _wire(item: dict) -> dict:
@@ -172,17 +182,22 @@ def _wire(item: dict) -> dict:
 
 
 @pytest.fixture(scope="module")
-def offboard_flight(rig, plan_dir, tmp_path_factory, mission_flight):
-    """The square in offboard mode on a fresh PX4 (the mission flight landed off home)."""
+def offboard_pair(rig, plan_dir, tmp_path_factory, mission_flight):
+    """The square in offboard mode on a fresh PX4 (the mission flight landed off home), and on
+    `dronepaint sim` at the same time."""
     rig.start(1, plan_dir=plan_dir, params=h.PX4_LIGHT_PARAMS)
-    return h.fly(rig, plan_dir, tmp_path_factory.mktemp("fly_offboard"), "--mode", "offboard",
-                 "--land-at-end")
+    return h.fly_px4_and_sim(rig, plan_dir, tmp_path_factory.mktemp("fly_offboard"),
+                             "--mode", "offboard", "--land-at-end")
+
+
+@pytest.fixture(scope="module")
+def offboard_flight(offboard_pair):
+    return offboard_pair.px4
 
 
 def test_offboard_stroke_precision_and_light_on_px4(rig, plan_dir, offboard_flight):
-    w = rig.watches[0]
-    sc = h.score(w, offboard_flight, plan_dir, 1)
-    lights = h.light_changes(w, offboard_flight)
+    sc = h.score(offboard_flight, plan_dir, 1)
+    lights = offboard_flight.lights[0]
     summary = offboard_flight.summary or {"vehicles": [{}]}
     v = summary["vehicles"][0]
     _precision("offboard_precision", sc, OFFBOARD_TARGET, {
@@ -216,26 +231,23 @@ def test_sim_refuses_do_set_servo_like_px4(plan_dir, tmp_path):
 
 
 @pytest.mark.parametrize("mode", ["mission", "offboard"])
-def test_sim_is_not_kinder_than_px4(mode, rig, plan_dir, mission_flight, offboard_flight,
-                                    tmp_path):
-    """The same plan and the same `dronepaint fly` command on `dronepaint sim` (real time):
-    acceptance, stroke time and path error side by side; the sim's error must be at least
-    0.9 x PX4's (mean and max), its stroke time within 25 % of PX4's."""
-    flight = mission_flight if mode == "mission" else offboard_flight
-    px4 = h.score(rig.watches[0], flight, plan_dir, 1)
-    log = tmp_path / "flylog"
-    with h.SimVehicles(plan_dir, tmp_path / "simlog") as sim:
-        r = h.dronepaint("fly", str(plan_dir), "--connect", sim.urls, "--mode", mode,
-                         "--land-at-end", "--log", str(log), timeout_s=280)
-    sim_sc = h.sim_score(tmp_path / "simlog", plan_dir, 1)
+def test_sim_is_not_kinder_than_px4(mode, plan_dir, mission_pair, offboard_pair):
+    """The same plan and the same `dronepaint fly` command on `dronepaint sim` (real time, flown
+    alongside PX4): acceptance, stroke time and path error side by side; the sim's error must be
+    at least 0.9 x PX4's (mean and max), its stroke time within 25 % of PX4's."""
+    pair = mission_pair if mode == "mission" else offboard_pair
+    px4 = h.score(pair.px4, plan_dir, 1)
+    sim = h.sim_score(pair.sim_log, plan_dir, 1)
+    ratio = {k: round(a / b, 3) if b and math.isfinite(b) else None for k, a, b in (
+        ("mean", sim.mean_error_m, px4.mean_error_m), ("max", sim.max_error_m, px4.max_error_m),
+        ("time", sim.stroke_time_s, px4.stroke_time_s))}
     h.write_artifact("px4_vs_sim.json", mode, {
-        "px4": {**px4.as_dict(), "fly_rc": flight.proc.returncode},
-        "sim": {**sim_sc.as_dict(), "fly_rc": r.returncode},
-        "sim_over_px4_mean": round(sim_sc.mean_error_m / px4.mean_error_m, 3),
-        "sim_over_px4_max": round(sim_sc.max_error_m / px4.max_error_m, 3),
-        "sim_over_px4_time": round(sim_sc.stroke_time_s / px4.stroke_time_s, 3)})
-    assert flight.proc.returncode == r.returncode, (flight.describe(), r.stderr[-2000:])
-    assert sim_sc.reached_end and px4.reached_end, (sim_sc, px4)
-    assert sim_sc.mean_error_m >= 0.9 * px4.mean_error_m, (sim_sc.as_dict(), px4.as_dict())
-    assert sim_sc.max_error_m >= 0.9 * px4.max_error_m, (sim_sc.as_dict(), px4.as_dict())
-    assert abs(sim_sc.stroke_time_s / px4.stroke_time_s - 1) <= 0.25, (sim_sc, px4)
+        "px4": {**px4.as_dict(), "fly_rc": pair.px4.proc.returncode},
+        "sim": {**sim.as_dict(), "fly_rc": pair.sim_proc.returncode},
+        **{f"sim_over_px4_{k}": v for k, v in ratio.items()}})
+    assert pair.px4.proc.returncode == pair.sim_proc.returncode, (
+        pair.px4.describe(), pair.sim_proc.stderr[-2000:])
+    assert sim.reached_end and px4.reached_end, (sim, px4)
+    assert sim.mean_error_m >= 0.9 * px4.mean_error_m, (sim.as_dict(), px4.as_dict())
+    assert sim.max_error_m >= 0.9 * px4.max_error_m, (sim.as_dict(), px4.as_dict())
+    assert abs(sim.stroke_time_s / px4.stroke_time_s - 1) <= 0.25, (sim, px4)

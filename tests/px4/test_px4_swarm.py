@@ -41,7 +41,7 @@ def test_px4_away_from_plan_homes_is_refused(px4_rig, plan_dir, tmp_path):
     flight = h.fly(px4_rig, plan_dir, tmp_path / "log", timeout_s=120)
     armed = [w.instance.instance for w in px4_rig.watches
              if any(m.armed for m in w.peer.modes if m.t_wall_s >= flight.t0_wall_s)]
-    moved = [w.instance.instance for w in px4_rig.watches if _climb_time(w, flight) is not None]
+    moved = [k + 1 for k, tr in enumerate(flight.truth) if _climb_time(tr) is not None]
     h.write_artifact("px4_tier.json", "homes_refused", {
         "fly_rc": flight.proc.returncode, "stderr": flight.proc.stderr[-600:],
         "armed": armed, "moved": moved})
@@ -50,8 +50,9 @@ def test_px4_away_from_plan_homes_is_refused(px4_rig, plan_dir, tmp_path):
     assert not armed and not moved, (armed, moved)
 
 
-def _climb_time(w: h.Watch, flight: h.Flight) -> float | None:
-    s = np.asarray(w.truth.between(flight.t0_wall_s, flight.t1_wall_s)).reshape(-1, 4)
+def _climb_time(truth) -> float | None:
+    """When a vehicle's true position first rose CLIMB_M above where it stood."""
+    s = np.asarray(truth).reshape(-1, 4)
     if not len(s):
         return None
     up = s[:, 3] - s[0, 3]
@@ -59,12 +60,12 @@ def _climb_time(w: h.Watch, flight: h.Flight) -> float | None:
     return float(s[k[0], 0]) if len(k) else None
 
 
-def _min_separation(watches, t0: float, t1: float) -> tuple[float, float]:
+def _min_separation(truths, t0: float, t1: float) -> tuple[float, float]:
     """(minimum pairwise true distance, at t) on a 10 Hz grid while all are airborne."""
     grid = np.arange(t0, t1, 0.1)
     tracks = []
-    for w in watches:
-        t, p = h.truth_enu(w.truth.between(t0 - 1, t1 + 1), h.ORIGIN)
+    for truth in truths:
+        t, p = h.truth_enu(truth, h.ORIGIN)
         tracks.append(np.column_stack([np.interp(grid, t, p[:, k]) for k in range(3)]))
     best = (np.inf, np.nan)
     for a in range(len(tracks)):
@@ -82,15 +83,14 @@ def swarm_flight(px4_rig, plan_dir, tmp_path_factory):
 
 
 def test_three_vehicles_start_together_and_keep_separation(px4_rig, plan_dir, swarm_flight):
-    climbs = [_climb_time(w, swarm_flight) for w in px4_rig.watches]
+    climbs = [_climb_time(tr) for tr in swarm_flight.truth]
     summary = h.json.loads((plan_dir / "summary.json").read_text())
     limit = summary["min_separation_limit_m"]
     ok_climbs = [c for c in climbs if c is not None]
     sep = (np.nan, np.nan)
     if len(ok_climbs) == N:
-        sep = _min_separation(px4_rig.watches, max(ok_climbs) + 2.0, swarm_flight.t1_wall_s)
-    scores = [h.score(w, swarm_flight, plan_dir, k + 1).as_dict()
-              for k, w in enumerate(px4_rig.watches)]
+        sep = _min_separation(swarm_flight.truth, max(ok_climbs) + 2.0, swarm_flight.t1_wall_s)
+    scores = [h.score(swarm_flight, plan_dir, k + 1).as_dict() for k in range(N)]
     h.write_artifact("px4_tier.json", "swarm", {
         "fly_rc": swarm_flight.proc.returncode,
         "takeoff_spread_s": ok_climbs and round(max(ok_climbs) - min(ok_climbs), 3),
@@ -110,7 +110,8 @@ def test_vehicle_killed_mid_show_policy_holds_the_others(px4_rig, plan_dir, tmp_
     px4_rig.start(N, plan_dir=plan_dir, params=h.PX4_LIGHT_PARAMS)
     log = tmp_path / "log"
     t0 = time.time()
-    proc = subprocess.Popen([str(h.DRONEPAINT), *h.fly_args(plan_dir, px4_rig.instances, log)],
+    proc = subprocess.Popen([str(h.DRONEPAINT), *h.fly_args(plan_dir, px4_rig.instances, log,
+                                                              "--timeout", "120")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     out: dict = {}
     reader = threading.Thread(target=lambda: out.update(zip(("stdout", "stderr"),
@@ -125,6 +126,9 @@ def test_vehicle_killed_mid_show_policy_holds_the_others(px4_rig, plan_dir, tmp_
         t_kill = time.time()
         px4_rig.sitl.kill_instance(3)
     reader.join(200)
+    if proc.poll() is None:
+        proc.kill()
+        reader.join(10)
     t_end = time.time()
     holds = {w.instance.instance: _first_mode(w, "AUTO.LOITER", t_kill) for w in
              px4_rig.watches[:2]}
@@ -135,10 +139,13 @@ def test_vehicle_killed_mid_show_policy_holds_the_others(px4_rig, plan_dir, tmp_
         "lit_before_kill": lit, "fly_rc": proc.returncode,
         "hold_after_kill_s": {k: v and round(v - t_kill, 2) for k, v in holds.items()},
         "drift_m_5s_after_hold": drift, "failed": summary.get("failed"),
+        "states": {v["id"]: v["state"] for v in summary.get("vehicles", [])},
         "wall_s": round(t_end - t0, 1), "stderr": out.get("stderr", "")[-600:]})
     assert lit, "vehicle 1's light never came on: the show did not start"
     assert proc.returncode == 1, out
-    assert summary.get("failed") and any("3" in v for v in summary["failed"]), summary
+    by_id = {v["id"]: v for v in summary.get("vehicles", [])}
+    assert by_id[3]["ok"] is False and by_id[3]["state"] == "dropped", by_id.get(3)
+    assert all(by_id[k]["state"] == "held" for k in (1, 2)), by_id
     for k, t_hold in holds.items():
         assert t_hold is not None, f"vehicle {k} never held after vehicle 3 was killed"
         assert t_hold - t_kill < 10.0, (k, t_hold - t_kill)
