@@ -157,6 +157,52 @@ def z_speed_to_target(
     return min(max_speed_m_s, v)
 
 
+def _clamp_scale(norm: float, limit: float) -> float:
+    """PX4 `clampToXYNorm` / `clampToZNorm` scale factor (1: within the limit)."""
+    return limit / norm if norm > _EPS and limit < norm else 1.0
+
+
+def coupled_velocity(
+    to_dest: tuple[float, float, float], xy_speed_m_s: float, z_speed_m_s: float
+) -> tuple[float, float, float]:
+    """PX4's velocity target towards the destination for a 3-D waypoint: ONE direction (the
+    unit vector from the trajectory's position to the crossing point) of length
+    sqrt(xy^2 + z^2), then the whole vector scaled down until its horizontal norm fits
+    `xy_speed_m_s` and its vertical part `z_speed_m_s` (`clampToXYNorm` / `clampToZNorm` with
+    accuracy 0.5: below 0.5 m/s on both sides only that axis is scaled). So the slower axis
+    slows the other and a leg that changes altitude is flown along its straight line (the
+    horizontal and vertical speed limits are not applied independently).
+
+    Deadbands stand in for PX4's float32: within 0.1 mm horizontally / 1 mm vertically the
+    difference counts as zero (otherwise a level leg would chatter in altitude)."""
+    dx, dy, dz = to_dest
+    if math.hypot(dx, dy) <= _XY_SETTLED_M:
+        dx = dy = 0.0
+    if abs(dz) <= _Z_DEADBAND_M:
+        dz = 0.0
+    n3 = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if n3 <= 0.0:
+        return (0.0, 0.0, 0.0)
+    mag = math.sqrt(xy_speed_m_s * xy_speed_m_s + z_speed_m_s * z_speed_m_s) / n3
+    vx, vy, vz = dx * mag, dy * mag, dz * mag
+    acc = 0.5
+    nxy = math.hypot(vx, vy)
+    k = _clamp_scale(nxy, xy_speed_m_s)
+    if k < 1.0:
+        if xy_speed_m_s < acc and nxy < acc:
+            vx, vy = vx * k, vy * k
+        else:
+            vx, vy, vz = vx * k, vy * k, vz * k
+    nz = abs(vz)
+    k = _clamp_scale(nz, z_speed_m_s)
+    if k < 1.0:
+        if z_speed_m_s < acc and nz < acc:
+            vz *= k
+        else:
+            vx, vy, vz = vx * k, vy * k, vz * k
+    return (vx, vy, vz)
+
+
 class AxisSmoother:
     """One axis of PX4's VelocitySmoothing: a jerk-limited, minimum-time change of velocity.
 
@@ -445,15 +491,9 @@ class PositionSmoother:
             xy_speed = min(self._max_speed_prev, xy_speed)
         else:
             self._max_speed_prev = xy_speed
-        dx, dy, dz = cross[0] - p[0], cross[1] - p[1], cross[2] - p[2]
-        nxy = math.hypot(dx, dy)
-        # settled within 0.1 mm horizontally: no speed (float32-like; lets hover idle cheaply)
-        ux, uy = (dx / nxy, dy / nxy) if nxy > _XY_SETTLED_M else (0.0, 0.0)
-        # PX4 computes in float32: once the trajectory has settled on the target altitude the
-        # difference is exactly 0 and no vertical speed is commanded; float64 needs a deadband
-        # (otherwise a level leg towards a climbing corner would bang-bang in altitude).
-        zs = 1.0 if dz > _Z_DEADBAND_M else (-1.0 if dz < -_Z_DEADBAND_M else 0.0)
-        return (ux * xy_speed, uy * xy_speed, zs * z_speed)
+        return coupled_velocity(
+            (cross[0] - p[0], cross[1] - p[1], cross[2] - p[2]), xy_speed, z_speed
+        )
 
     def update(
         self,
