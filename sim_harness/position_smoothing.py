@@ -129,7 +129,6 @@ def z_speed_to_target(
     target: tuple[float, float, float],
     nxt: tuple[float, float, float],
     *,
-    vertical_leg: bool = True,
     alt_accept_radius_m: float,
     max_acc_m_s2: float,
     max_jerk_m_s3: float,
@@ -138,10 +137,12 @@ def z_speed_to_target(
     """Vertical speed limit: arrive at the target altitude at the turn speed (0 if the next
     waypoint is level with it), in the (horizontal distance from origin, down) plane as PX4.
 
-    The speed planned through the target is kept as a floor only on a `vertical_leg` (one
-    that climbs or descends more than it moves sideways): that is how PX4 climbs a dense
-    vertical stroke at MPC_Z_V_AUTO_UP and overshoots its top, while a level leg towards a
-    climbing corner holds its altitude (as the recorded flights show) instead of chattering.
+    The speed planned through the target is a floor on every leg, as PX4's
+    `computeMaxSpeedFromDistance` ("don't slow down more than the end speed"): that is how PX4
+    climbs a dense vertical stroke at MPC_Z_V_AUTO_UP and overshoots its top, and why a leg
+    that climbs into an apex (the next waypoint lower) reaches it still climbing. A level leg
+    towards a climbing corner still holds its altitude: the velocity target is one 3-D
+    direction (`coupled_velocity`), which has no vertical part there.
     """
     arrival = 0.0
     if abs(target[2] - nxt[2]) > 0.001:
@@ -151,9 +152,7 @@ def z_speed_to_target(
         alpha = _angle_between(t_xy - s_xy, target[2] - pos[2], t_xy - n_xy, target[2] - nxt[2])
         alpha = min(max(alpha, 0.0), math.pi - _EPS)
         arrival = min(max_speed_in_turn(alpha, max_acc_m_s2, alt_accept_radius_m), max_speed_m_s)
-    v = max_speed_from_distance(
-        max_jerk_m_s3, max_acc_m_s2, abs(target[2] - pos[2]), arrival, keep_final=vertical_leg
-    )
+    v = max_speed_from_distance(max_jerk_m_s3, max_acc_m_s2, abs(target[2] - pos[2]), arrival)
     return min(max_speed_m_s, v)
 
 
@@ -474,14 +473,10 @@ class PositionSmoother:
             cruise_speed_m_s=self.cruise_speed_m_s,
             turn_acc_scale=self.turn_acc_scale,
         )
-        vertical_leg = abs(target[2] - prev[2]) > math.hypot(
-            target[0] - prev[0], target[1] - prev[1]
-        )
         z_speed = z_speed_to_target(
             p,
             target,
             nxt,
-            vertical_leg=vertical_leg,
             alt_accept_radius_m=self.alt_accept_radius_m,
             max_acc_m_s2=d.max_accel,
             max_jerk_m_s3=d.max_jerk,
