@@ -19,6 +19,7 @@ what PX4's code flies, with margin, and the strays (<= 2 % beyond 30 cm) meet th
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import subprocess
@@ -40,12 +41,26 @@ CORNERS_DRAWING = {"image_size_px": [600, 600], "strokes": [
 _GLOBAL_ITEMS = (16, 21, 22)  # NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF carry lat/lon
 
 
-def _fly_from_the_cli(tmp_path: Path) -> tuple[Path, list[dict], dict]:
+def _dense_square(side_px: float = 300.0, image_px: int = 600) -> dict:
+    """The px4 tier's stroke (tests/px4/helpers.write_square): 61 samples per side at 50 Hz;
+    with --canvas-width 10 a 5 m axis-aligned square."""
+    lo, hi = (image_px - side_px) / 2, (image_px + side_px) / 2
+    corners = np.array([(lo, hi), (hi, hi), (hi, lo), (lo, lo), (lo, hi)])
+    f = np.linspace(0.0, 1.0, 61)[:-1, None]
+    pts = np.vstack([a + f * (b - a) for a, b in itertools.pairwise(corners)]
+                    + [corners[-1:]])
+    return {"image_size_px": [image_px, image_px], "strokes": [
+        {"t_s": [round(0.02 * k, 3) for k in range(len(pts))], "points_px": pts.tolist()}]}
+
+
+def _fly_from_the_cli(tmp_path: Path, drawing_json: dict = CORNERS_DRAWING,
+                      *plan_args: str) -> tuple[Path, list[dict], dict]:
     drawing = tmp_path / "sq.json"
-    drawing.write_text(json.dumps(CORNERS_DRAWING))
+    drawing.write_text(json.dumps(drawing_json))
     plan = tmp_path / "plan"
     subprocess.run([DRONEPAINT, "plan", str(drawing), "--origin", ORIGIN, "--out", str(plan),
-                    "--depth-span", "0"], check=True, capture_output=True, timeout=120)
+                    *(plan_args or ("--depth-span", "0"))], check=True, capture_output=True,
+                   timeout=120)
     port = consecutive_free_udp_ports(1)
     log = tmp_path / "simlog"
     sim = subprocess.Popen([DRONEPAINT, "sim", "--plan", str(plan), "--base-port", str(port),
@@ -120,3 +135,22 @@ def test_mission_fly_of_the_corner_square_follows_its_diagonal_legs(tmp_path: Pa
     print(f"sim log vs in-process autopilot: mean {d.mean() * 100:.1f} cm, "
           f"max {d.max() * 100:.1f} cm")
     assert d.mean() <= 0.02 and d.max() <= 0.06
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_mission_fly_of_the_px4_tier_square_meets_the_targets(tmp_path: Path) -> None:
+    """The px4 tier's plan (5 m axis-aligned square, planner's tuning) through the same CLI
+    flow: the issue's mission targets hold (real PX4 SITL with RTK noise flew it at 5.8 / 19.2
+    cm of its true position; this sim is noiseless, so its figure is the lower one: 4.7 / 17.1;
+    with 2 cm estimate noise the autopilot gives 7.2 / 21.1). Coverage within 15 cm is
+    below 95 % at the corners, as on PX4 (recorded corner square: 89 % of its estimate, 92 %
+    of its true position)."""
+    plan, rows, _ = _fly_from_the_cli(tmp_path, _dense_square(), "--speed", "1",
+                                      "--canvas-width", "10", "--base-alt", "5")
+    home = tuple(json.loads((plan / "vehicle_1.plan").read_text())["mission"]
+                 ["plannedHomePosition"])
+    cov = light_coverage(rows, lit_stroke_points(plan / "vehicle_1.trajectory.csv"), home)
+    print("px4 tier square, sim log:", {k: round(v, 4) for k, v in cov.items()})
+    assert cov["error_mean_m"] <= 0.06 and cov["error_max_m"] <= 0.20, cov
+    assert cov["stray_share"] <= 0.02 and cov["coverage"] >= 0.88, cov
