@@ -412,7 +412,8 @@ async def run_demo(cfg: DemoConfig, out_dir: Path,
         live_cfg = LiveConfig(plan=plan_cfg, swarm=SwarmConfig(
             formation=cfg.formation, spacing_m=cfg.formation_spacing_m, share="copy",
             transit_speed_m_s=cfg.transit_speed_m_s),
-            takeoff_alt_m=5.0, drag_coeff=cfg.drag_coeff, max_acc_m_s2=cfg.max_acc_m_s2)
+            takeoff_alt_m=5.0, drag_coeff=cfg.drag_coeff, max_acc_m_s2=cfg.max_acc_m_s2,
+            mode="offboard")
         with Journal(out_dir / "session.jsonl") as journal:
             session = Session(IMAGE_SIZE_PX, journal=journal, wall_clock=time.time,
                               formations=(cfg.formation, "line", "grid", "circle", "v"),

@@ -315,6 +315,7 @@ class OffboardStreamer:
         link_timeout_s: float = 1.5,
         corridor: Corridor | None = None,
         lights: bool = True,
+        stop: asyncio.Event | None = None,
         clock: Callable[[], float] = time.time,
     ) -> None:
         if not 1.0 <= rate_hz <= 100.0:
@@ -326,6 +327,7 @@ class OffboardStreamer:
         self.link_timeout_s = link_timeout_s
         self.corridor = corridor
         self.lights = lights          # command the schedule's light changes (set_light)
+        self.stop = stop              # set by a swarm-wide guard: end the stream, vehicle held
         self._clock = clock
         self._last_position: PositionSample | None = None
         self._last_heard_s: float | None = None
@@ -368,6 +370,8 @@ class OffboardStreamer:
             await self.link.start_offboard(start_timeout_s)
             if start_at_unix_s is not None:
                 while self._clock() < start_at_unix_s:
+                    if self.stop is not None and self.stop.is_set():
+                        await self._abort("the swarm was held by the live guard")
                     await self._send(p0, zero, zero)
                     sent += 1
                     await asyncio.sleep(min(period, max(0.0, start_at_unix_s - self._clock())))
@@ -405,6 +409,8 @@ class OffboardStreamer:
 
     async def _check_health(self, now: float, due: float) -> float:
         """Abort on a late loop, silent telemetry or a corridor breach; returns the lateness."""
+        if self.stop is not None and self.stop.is_set():
+            await self._abort("the swarm was held by the live guard")
         late = now - due
         if late > self.max_late_s:
             await self._abort(f"stream fell {late:.2f} s behind its {self.rate_hz:g} Hz "

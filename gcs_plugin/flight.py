@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs_plugin import flight_defaults
 from gcs_plugin.end_action import (
     EndAction,
     EndReport,
@@ -54,6 +55,7 @@ from gcs_plugin.execution import (
 from gcs_plugin.flight_record import FlightRecorder, deviation_stats
 from gcs_plugin.fly_summary import write_json_atomic
 from gcs_plugin.links.base import VehicleLink
+from gcs_plugin.mission_timeline import mission_timeline
 from gcs_plugin.swarm import DropoutPolicy, FlightState, SwarmController, VehicleTrack
 from mission.config import LightConfig
 from mission.model import GeoPoint, MissionItem, Trajectory
@@ -83,7 +85,7 @@ class FlyOptions:
     mode: str = "mission"                 # "mission" | "offboard"
     land_at_end: bool = False
     policy: DropoutPolicy = DropoutPolicy.HOLD_ALL
-    corridor_m: float = 1.0
+    corridor_m: float = flight_defaults.CORRIDOR_M    # ≤ (separation − buffer) / 2
     timeout_s: float = 600.0
     start_lead_s: float = 0.5             # arm, then start this long after (all together)
     connect_timeout_s: float = 30.0
@@ -94,7 +96,7 @@ class FlyOptions:
     transit_speed_m_s: float = 1.0        # offboard: take-off point -> first point
     # offboard: acc feed-forward += drag_coeff * vel (1/s), stroke and transit alike. 1.0 suits
     # SIH-like quadrotors (the sim leaves ~14 cm mean without it); set 0 for other airframes.
-    drag_coeff: float = 1.0
+    drag_coeff: float = flight_defaults.DRAG_PER_S
     dropout_after_s: float = 3.0
     # Battery margin before arming (`mission.safety.check_battery`): a vehicle whose reported
     # charge cannot cover the planned flight plus the reserve is refused. endurance_s None = off.
@@ -114,9 +116,15 @@ class FlyOptions:
     # None: not saved to a file (kept in memory only).
     params_dir: Path | None = None
     summary_every_s: float = 2.0          # fly_summary.json rewritten this often during flight
-    # offboard: the streamed schedules are verified against this before arming (the plan's
-    # summary.json min_separation_limit_m; 1.5 m outdoors)
-    min_separation_m: float = 1.5
+    # separation: the streamed schedules (offboard) / the missions on PX4's timing within
+    # timing_tolerance_s (mission) are verified against min_separation_m (the plan's summary.json
+    # min_separation_limit_m) before arming; live, the guards hold every vehicle when a pair
+    # closes below min_separation_m - separation_buffer_m or a mission drifts off its timing by
+    # more than timing_tolerance_s (gcs_plugin.flight_defaults, gcs_plugin.separation_guard)
+    min_separation_m: float = flight_defaults.MIN_SEPARATION_M
+    separation_buffer_m: float = flight_defaults.SEPARATION_BUFFER_M
+    timing_tolerance_s: float = flight_defaults.TIMING_TOLERANCE_S
+    guard_rate_hz: float = flight_defaults.GUARD_RATE_HZ
 
 
 class VehicleAirborne(UsageError):
@@ -178,7 +186,10 @@ class _Run:
         out = _summary(self.swarm, self.vs, self.opts, self.start_spread_s,
                        self.clock() - self.t_begin)
         out.update(complete=complete, aborted=self.aborted, on_abort=self.opts.on_abort.value,
-                   land_at_end=self.opts.land_at_end, cleanup_errors=list(self.cleanup_errors))
+                   land_at_end=self.opts.land_at_end, cleanup_errors=list(self.cleanup_errors),
+                   guards=dict(self.swarm.guards), min_separation_m=self.opts.min_separation_m,
+                   separation_buffer_m=self.opts.separation_buffer_m,
+                   timing_tolerance_s=self.opts.timing_tolerance_s)
         return out
 
     def write_summary(self, complete: bool) -> dict:
@@ -391,6 +402,12 @@ async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: Fl
     """Tune, upload, arm, start together, monitor. Parameters are restored and the vehicles
     brought down by fly_swarm's wrap-up, on every exit path."""
     names = [n for n, v in vs.items() if v.ok]
+    timelines = {n: mission_timeline(vs[n].plan, vs[n].origin, None if opts.tune else {})
+                 for n in names}
+    # PX4 times the mission itself: verified for every timing within the tolerance, before
+    # anything is tuned or uploaded (SeparationError, exit 2)
+    verify_mission_separation(timelines, {n: vs[n].origin for n in names},
+                              {n: vs[n].plan.vehicle_id for n in names}, opts)
     if opts.tune and names:
         for name, res in (await swarm.each(lambda link: _tune(vs[link.name], opts),
                                            names)).items():
@@ -418,10 +435,81 @@ async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: Fl
     corridors = {n: _painting_only(swarm, n, vs[n], Corridor(vs[n].path_enu_m,
                                                                opts.corridor_m))
                  for n in names if vs[n].path_enu_m is not None and len(vs[n].path_enu_m)}
-    await swarm.monitor(names, timeout_s=opts.timeout_s, corridors=corridors,
-                        on_update=(lambda tr: on_update(tr.vehicle, tr)) if on_update else None,
-                        **_battery_watch(opts))
+    started = report.at_unix_s          # the agreed start instant of every mission
+    watch = swarm.monitor(names, timeout_s=opts.timeout_s, corridors=corridors,
+                          on_update=(lambda tr: on_update(tr.vehicle, tr)) if on_update else None,
+                          **_battery_watch(opts))
+    planned = {n: timelines[n].waypoint_times_s for n in names}
+    await guarded(swarm, vs, names, opts, watch, planned_s=planned, start_unix_s=started)
     return report.ack_spread_s
+
+
+def verify_mission_separation(timelines: dict, origins: dict[str, GeoPoint],
+                              vehicle_ids: dict[str, int], opts: FlyOptions) -> dict | None:
+    """Mission mode: the whole flights (take-off, transit, stroke, landing) on PX4's timing
+    model, in one frame, for every timing within `opts.timing_tolerance_s` of it
+    (`mission.lagged_separation`); a vehicle holds where it is before its start and after its
+    end. Raises SeparationError (exit 2) before anything is uploaded."""
+    from mission.geo import enu_to_geodetic, geodetic_to_enu
+    from mission.lagged_separation import check_lagged_separation
+
+    if len(timelines) < 2:
+        return None
+    names = list(timelines)
+    ref = origins[names[0]]
+    t_end = max(float(timelines[n].t_s[-1]) for n in names)
+    paths = []
+    for n in names:
+        tl = timelines[n]
+        lat, lon, alt = enu_to_geodetic(tl.pos_enu_m, origins[n])
+        pos = geodetic_to_enu(lat, lon, alt, ref)
+        t, p = np.append(tl.t_s, t_end + 1.0), np.vstack([pos, pos[-1:]])
+        paths.append((t, p))
+    rep = check_lagged_separation(paths, opts.min_separation_m, opts.timing_tolerance_s,
+                                  vehicle_ids=[vehicle_ids[n] for n in names])
+    return {"min_separation_m": rep.min_separation_m, "lag_s": rep.lag_s}
+
+
+async def guarded(swarm: SwarmController, vs: dict[str, _Vehicle], names: Sequence[str],
+                  opts: FlyOptions, body, *, planned_s: dict | None = None,
+                  start_unix_s: float | None = None, stop: asyncio.Event | None = None):
+    """Await `body` (the monitor or the streams) with the swarm-wide live guards beside it
+    (`gcs_plugin.separation_guard`): a pair closing below the minimum less the buffer, or
+    (mission mode) a vehicle off its verified timing by more than the tolerance, holds every
+    vehicle (`SwarmController.hold_everyone`) and sets `stop` (offboard streams end)."""
+    from gcs_plugin.separation_guard import ScheduleGuard, SeparationGuard
+
+    links = {n: vs[n].link for n in names}
+    ids = {n: vs[n].plan.vehicle_id for n in names}
+
+    async def trip(reason: str) -> None:
+        if stop is not None:
+            stop.set()
+        await swarm.hold_everyone(list(names), reason)
+
+    guards = {"separation": SeparationGuard(links, ids, opts.min_separation_m,
+                                            opts.separation_buffer_m, trip,
+                                            rate_hz=opts.guard_rate_hz)}
+    if planned_s is not None and start_unix_s is not None:
+        # vehicles the drop-out / battery policies handle (silent for over a second, dropped,
+        # returning, …) are theirs: the schedule guard compares those flying or finished
+        def active(name: str) -> bool:
+            tr = swarm.tracks.get(name)
+            if tr is None:
+                return True
+            fresh = tr.last_heard_s is None or time.time() - tr.last_heard_s <= 1.0
+            return fresh and tr.state in (FlightState.FLYING, FlightState.FINISHED)
+
+        guards["schedule"] = ScheduleGuard(links, ids, planned_s, opts.timing_tolerance_s,
+                                           trip, start_unix_s=start_unix_s, is_active=active)
+    tasks = [asyncio.create_task(g.run()) for g in guards.values()]
+    try:
+        return await body
+    finally:
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        swarm.guards.update({k: g.to_json() for k, g in guards.items()})
 
 
 def _battery_watch(opts: FlyOptions) -> dict:
@@ -492,6 +580,19 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
         _fail(vs[name], "takeoff", res)
     names = [n for n in names if vs[n].ok]
 
+    stop = asyncio.Event()
+    return await guarded(swarm, vs, names, opts,
+                         _offboard_paint(swarm, vs, names, opts, schedules, offsets, clock, stop),
+                         stop=stop)
+
+
+async def _offboard_paint(swarm: SwarmController, vs: dict[str, _Vehicle], names: list[str],
+                          opts: FlyOptions, schedules: dict[str, Schedule],
+                          offsets: dict[str, float], clock, stop: asyncio.Event) -> float:
+    """Transit to the first points, then stream every schedule from one agreed instant (each
+    from its offset); `stop` (a live guard tripped) ends every stream with the vehicle held.
+    Returns the spread of the stream starts."""
+
     async def transit(link: VehicleLink) -> None:
         """Fly from where the take-off ended to the first point (rest to rest, in OFFBOARD)."""
         here = await anext(link.positions())
@@ -500,8 +601,8 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
         if np.linalg.norm(first - start) < 0.1:
             return
         sched = transit_schedule(start, first, opts)
-        await OffboardStreamer(link, rate_hz=opts.offboard_rate_hz, clock=clock).fly(
-            sched, hold_at_end=False)
+        await OffboardStreamer(link, rate_hz=opts.offboard_rate_hz, clock=clock,
+                               stop=stop).fly(sched, hold_at_end=False)
 
     for name, res in (await swarm.each(transit, names)).items():
         _fail(vs[name], "offboard transit", res)
@@ -512,13 +613,13 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
         v = vs[link.name]
         streamer = OffboardStreamer(link, rate_hz=opts.offboard_rate_hz,
                                     corridor=Corridor(v.streamed_path_enu_m, opts.corridor_m),
-                                    clock=clock)
-        swarm.tracks.setdefault(link.name, VehicleTrack(link.name))
+                                    clock=clock, stop=stop)
+        tr = swarm.tracks.setdefault(link.name, VehicleTrack(link.name))
+        tr.state = FlightState.FLYING
         rep = await streamer.fly(schedules[link.name], start_at_unix_s=at + offsets[link.name])
         v.stream_start_s, v.stream_end_s = rep.started_unix_s, rep.finished_unix_s
         v.light_commands = [{"t_unix_s": round(t, 3), "on": on, "error": err or None}
                             for t, on, err in rep.light_commands]
-        tr = swarm.tracks[link.name]
         tr.state, tr.started_s, tr.finished_s = FlightState.FINISHED, rep.started_unix_s, \
             rep.finished_unix_s
 
@@ -526,8 +627,10 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
         _fail(vs[name], "offboard", res)
         if not res.ok:
             tr = swarm.tracks.setdefault(name, VehicleTrack(name))
-            tr.state, tr.reason = FlightState.CORRIDOR if "corridor" in (res.error or "") \
-                else FlightState.FAILED, res.error or ""
+            held = tr.state is FlightState.HELD
+            tr.state = FlightState.HELD if held else FlightState.CORRIDOR \
+                if "corridor" in (res.error or "") else FlightState.FAILED
+            tr.reason = tr.reason if held else res.error or ""
     starts = [vs[n].stream_start_s for n in names if vs[n].stream_start_s is not None]
     return (max(starts) - min(starts)) if len(starts) >= 2 else 0.0
 

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from gcs_plugin import flight_defaults
 from gcs_plugin.battery import battery_verdict, first_battery_sample, no_report
 from gcs_plugin.console.model import ConsoleModel, VehicleView
 from gcs_plugin.errors import DRONEPAINT_ERRORS, BatteryRefused, LinkError, UsageError
@@ -120,16 +121,16 @@ class LiveConfig:
 
     plan: PlanConfig
     swarm: SwarmConfig = field(default_factory=SwarmConfig)
-    mode: str = "offboard"
+    mode: str = flight_defaults.MODE
     takeoff_alt_m: float = 5.0
     rate_hz: float = 20.0
     profile: str = "curvature"
     retime_rest_to_rest: bool = True
     settle_s: float = 5.0
     max_acc_m_s2: float = 2.0
-    drag_coeff: float = 0.0
+    drag_coeff: float = flight_defaults.DRAG_PER_S
     transit_speed_m_s: float = 1.0
-    corridor_m: float = 1.5
+    corridor_m: float = flight_defaults.CORRIDOR_M
     start_lead_s: float = 1.5
     step_timeout_s: float = 60.0
     endurance_s: float | None = 900.0

@@ -141,6 +141,20 @@ class SwarmController:
         self.dropout_after_s = dropout_after_s
         self._clock = clock
         self.tracks: dict[str, VehicleTrack] = {}
+        # what the live guards (gcs_plugin.separation_guard) saw, by guard name, for summaries
+        self.guards: dict[str, dict] = {}
+
+    async def hold_everyone(self, names: Sequence[str], reason: str) -> None:
+        """A swarm-wide guard tripped: every vehicle still flying is held (HELD, `reason` in
+        its events), whatever the drop-out policy; the fly wrap-up then lands them."""
+        flying = [n for n in names if self.tracks.setdefault(n, VehicleTrack(n)).state
+                  in (FlightState.FLYING, FlightState.DROPPED)]
+        for n in flying:
+            tr = self.tracks[n]
+            tr.state, tr.reason = FlightState.HELD, f"swarm held: {reason}"
+            tr.events.append(tr.reason)
+        await asyncio.gather(*(self._command(n, "hold") for n in names),
+                             return_exceptions=True)
 
     # ---------------------------------------------------------------- fan-out
     async def each(

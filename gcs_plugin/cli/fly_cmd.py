@@ -22,6 +22,14 @@ from pathlib import Path
 
 from gcs_plugin.cli.indoor_args import add_indoor_arguments
 from gcs_plugin.errors import DRONEPAINT_ERRORS, GcsError, UsageError
+from gcs_plugin.flight_defaults import (
+    DRAG_PER_S,
+    MIN_SEPARATION_M,
+    MODE,
+    SEPARATION_BUFFER_M,
+    TIMING_TOLERANCE_S,
+    corridor_for,
+)
 from gcs_plugin.home_check import DEFAULT_HOME_TOLERANCE_M
 from gcs_plugin.swarm import DropoutPolicy
 
@@ -45,7 +53,7 @@ def register(subparsers) -> None:
     p.add_argument("--cf-broadcast", metavar="URI",
                    help="Crazyflie: broadcast URI for the synchronized start (simulator: udp://)")
     p.add_argument("--no-land", action="store_true", help="Crazyflie: hover at the end")
-    p.add_argument("--mode", choices=("mission", "offboard"), default="mission",
+    p.add_argument("--mode", choices=("mission", "offboard"), default=MODE,
                    help="mission (default; survives link loss) or offboard (most precise)")
     p.add_argument("--land-at-end", action="store_true",
                    help="land every vehicle still in the air at the end (finished or not)")
@@ -71,13 +79,21 @@ def register(subparsers) -> None:
     p.add_argument("--log", metavar="DIR", type=Path, help="where to write logs (default PLAN_DIR)")
     p.add_argument("--policy", default="hold_all",
                    help="when a vehicle drops out: hold_all (default), return_all or continue")
-    p.add_argument("--corridor", type=float, default=1.0, metavar="M",
-                   help="hold a vehicle farther than M metres from its planned path (default 1)")
+    p.add_argument("--corridor", type=float, default=None, metavar="M",
+                   help="hold a vehicle farther than M metres from its planned path (default "
+                        "min(1, (separation - buffer) / 2): 0.6 m for the outdoor 1.5 m)")
+    p.add_argument("--separation-buffer", type=float, default=SEPARATION_BUFFER_M, metavar="M",
+                   help="the live guard holds every vehicle when two close below the plan's "
+                        "minimum separation less M metres (default 0.3)")
+    p.add_argument("--timing-tolerance", type=float, default=TIMING_TOLERANCE_S, metavar="S",
+                   help="mission mode: separation is verified for every timing within S seconds "
+                        "of PX4's own timing model, and the swarm is held live when a vehicle "
+                        "drifts further (default 3)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S",
                    help="give up on a mission after S seconds (default 600)")
     p.add_argument("--offboard-rate", type=float, default=20.0, metavar="HZ",
                    help="offboard setpoint rate, 20..50 Hz (default 20)")
-    p.add_argument("--drag", type=float, default=1.0, metavar="PER_S",
+    p.add_argument("--drag", type=float, default=DRAG_PER_S, metavar="PER_S",
                    help="offboard: drag feed-forward coefficient of the vehicle type, "
                         "acc += PER_S * vel, stroke and transit (default 1.0, for SIH-like "
                         "quadrotors; set 0 for other airframes)")
@@ -246,14 +262,19 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
             console.print(f"{link.name} stands {slots.distance_m[link.name]:.2f} m from the home "
                           f"of vehicle_{plan.vehicle_id}: it flies vehicle_{plan.vehicle_id}")
         await _recheck_separation(args, pairs, console)
+        min_sep = plan_separation_limit_m(args.plan_dir, MIN_SEPARATION_M)
         opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
-                          policy=DropoutPolicy.parse(args.policy), corridor_m=args.corridor,
+                          policy=DropoutPolicy.parse(args.policy),
+                          corridor_m=args.corridor if args.corridor is not None
+                          else corridor_for(min_sep, args.separation_buffer),
+                          separation_buffer_m=args.separation_buffer,
+                          timing_tolerance_s=args.timing_tolerance,
                           timeout_s=args.timeout, offboard_rate_hz=args.offboard_rate,
                           tune=not args.no_tune, start_lead_s=args.start_lead,
                           drag_coeff=args.drag,
                           endurance_s=battery_check_options(args)[0],
                           battery_reserve_frac=args.battery_reserve,
-                          min_separation_m=plan_separation_limit_m(args.plan_dir, 1.5),
+                          min_separation_m=min_sep,
                           **_safety_options(args))
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[state]}"), console=console) as progress:
@@ -299,6 +320,8 @@ async def _recheck_separation(args, pairs, console) -> None:
 #: NaN fails every comparison and so every range.
 NUMERIC_RANGES = (
     ("--corridor", "corridor", 0.0, 100.0, False, "m"),
+    ("--separation-buffer", "separation_buffer", 0.0, 10.0, True, "m"),
+    ("--timing-tolerance", "timing_tolerance", 0.0, 600.0, True, "s"),
     ("--timeout", "timeout", 0.0, 86400.0, False, "s"),
     ("--offboard-rate", "offboard_rate", 1.0, 50.0, True, "Hz"),
     ("--start-lead", "start_lead", 0.0, 10.0, True, "s (PX4 disarms after ~10 s)"),

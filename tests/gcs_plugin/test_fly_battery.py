@@ -35,7 +35,8 @@ def test_low_battery_vehicle_is_refused_other_flies(tmp_path, capsys):
     with FleetThread(2, origin=home, spacing_m=8.0, speedup=5.0,
                      faults="2:battery=0.27@0") as ft:
         code = main(["fly", str(plan_dir), "--connect", ",".join(ft.urls()), "--land-at-end",
-                     "--no-tune", "--endurance-s", "200", "--battery-reserve", "0.25",
+                     "--no-tune", "--corridor", "1", "--endurance-s", "200",
+                     "--battery-reserve", "0.25",
                      "--log", str(log)])
         ap2 = ft.fleet.vehicles[1].autopilot
         v2_charge = ap2.battery_remaining_frac
@@ -76,7 +77,8 @@ def test_unknown_charge_vehicle_flies_unchecked(tmp_path):
     with FleetThread(2, origin=home, spacing_m=8.0, speedup=5.0,
                      faults="2:battery_unknown") as ft:
         code = main(["fly", str(plan_dir), "--connect", ",".join(ft.urls()), "--land-at-end",
-                     "--no-tune", "--endurance-s", "200", "--battery-reserve", "0.25",
+                     "--no-tune", "--corridor", "1", "--endurance-s", "200",
+                     "--battery-reserve", "0.25",
                      "--log", str(log)])
     assert code == 0
     summary = json.loads((log / "fly_summary.json").read_text())

@@ -1,0 +1,33 @@
+"""One source for the flight defaults that `dronepaint fly`, `dronepaint run`, `replay` and the
+demo share (`FlyOptions`, `LiveConfig` and the CLI options read them from here).
+
+- MIN_SEPARATION_M: outdoor minimum distance between two vehicles (mission.separation's).
+- SEPARATION_BUFFER_M: the live monitor holds the whole swarm when two vehicles close below
+  the minimum less this buffer (telemetry noise and latency eat into the margin before it acts).
+- corridor_for(min_sep): a vehicle's corridor around its own path, at most (separation −
+  buffer) / 2, so two vehicles each inside their corridors can never close below the minimum
+  less the buffer where their paths are verified apart; never more than 1 m.
+- TIMING_TOLERANCE_S: mission mode is verified for every timing within this lag of PX4's own
+  timing model, and the live monitor holds the swarm when a vehicle drifts further.
+"""
+
+from __future__ import annotations
+
+from mission.separation import OUTDOOR_MIN_SEPARATION_M
+
+MIN_SEPARATION_M = OUTDOOR_MIN_SEPARATION_M
+SEPARATION_BUFFER_M = 0.3
+TIMING_TOLERANCE_S = 3.0
+GUARD_RATE_HZ = 10.0           # the swarm-wide separation check on telemetry (≥ 5 Hz)
+MODE = "mission"               # survives link loss; "offboard" is the most precise
+DRAG_PER_S = 1.0               # offboard drag feed-forward of SIH-like quadrotors
+MAX_CORRIDOR_M = 1.0
+
+
+def corridor_for(min_separation_m: float = MIN_SEPARATION_M,
+                 buffer_m: float = SEPARATION_BUFFER_M) -> float:
+    """The per-vehicle corridor a separation allows: min(1 m, (separation − buffer) / 2)."""
+    return max(min(MAX_CORRIDOR_M, (min_separation_m - buffer_m) / 2.0), 0.05)
+
+
+CORRIDOR_M = corridor_for()
