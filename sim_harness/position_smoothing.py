@@ -14,6 +14,9 @@ planner:
   waypoints closer than the acceptance radius force a stop at the target.
 - `z_speed_to_target`: vertical speed limit to the target altitude, full speed through
   intermediate altitudes (that is where the 1-2 m overshoot at the top of a climb comes from).
+- `coupled_velocity`: the velocity target, ONE 3-D direction to the crossing point scaled until
+  both the horizontal and the vertical limit hold (PX4 `_generateVelocitySetpoint` with
+  `clampToXYNorm` / `clampToZNorm`): a leg that changes altitude is flown on its straight line.
 - `AxisSmoother`: PX4 `VelocitySmoothing` (minimum-time jerk-limited velocity change, T1/T2/T3).
 - `PositionSmoother`: three axes time-synchronized, with PX4's time stretch when the vehicle
   lags the trajectory by up to MPC_XY_ERR_MAX.
