@@ -47,7 +47,6 @@ from gcs_plugin.execution import (
     acceptance_radius_m,
     apply_params,
     path_from_items,
-    px4_waypoint_times_s,
     restore_params,
     trajectory_from_path,
     waypoint_plan_from_items,
@@ -59,6 +58,7 @@ from gcs_plugin.mission_timeline import mission_timeline
 from gcs_plugin.swarm import DropoutPolicy, FlightState, SwarmController, VehicleTrack
 from mission.config import LightConfig
 from mission.model import GeoPoint, MissionItem, Trajectory
+from mission.px4_tuning import px4_waypoint_times_s
 
 NAV_WAYPOINT = 16
 
@@ -784,7 +784,7 @@ def _stroke_timing(v: _Vehicle):
 
 def _behind_schedule_max_s(v: _Vehicle, tr: VehicleTrack | None) -> float | None:
     """Mission mode: the largest lag of a waypoint's reach time behind PX4's planned time
-    (`execution.px4_waypoint_times_s`), counted from the first waypoint (reached = MAVSDK's
+    (`mission.px4_tuning.px4_waypoint_times_s`), counted from the first waypoint (reached = MAVSDK's
     `current` moved past it)."""
     if tr is None or v.stream_start_s is not None or v.schedule_s is not None:
         return None

@@ -1,15 +1,16 @@
 """A mission as PX4 is expected to fly it: the whole flight from the ground, on PX4's timing.
 
-`mission_timeline(plan, origin, params)` → `MissionTimeline`: the path (ENU metres from `origin`)
-with the time each point is planned (s from the common mission start): on the ground at home,
-the NAV_TAKEOFF climb (MPC_TKO_SPEED), the transit to the first waypoint at its commanded speed
-(`mission.safety.flight_time_s`'s phases), the stroke on PX4's waypoint timing with the stroke's
-parameters (`execution.px4_waypoint_times_s`: corner stops, waypoint speed caps, holds), then the
-end action (NAV_LAND: straight down at MPC_LAND_SPEED; RTL: up to the return altitude, home,
-down; hold: stays). `waypoint_times_s` maps each NAV_WAYPOINT's item seq to its planned time, the
-schedule the live `ScheduleGuard` holds the swarm to. Separation of mission flights is verified
-on these timelines for every timing within a lag (`mission.lagged_separation`), because PX4 flies
-the mission on its own clock, not on the planner's.
+`mission_timeline(plan, origin, params)` → `MissionTimeline`: the path (ENU metres from
+`origin`) with the time each point is planned (s from the common mission start): on the ground
+at home, the NAV_TAKEOFF climb (MPC_TKO_SPEED), the transit to the first waypoint at its
+commanded speed (`mission.safety.flight_time_s`'s phases), the stroke on PX4's waypoint timing
+with the stroke's parameters (`mission.px4_tuning.px4_waypoint_times_s`: corner stops, waypoint
+speed caps, holds), then the end action (NAV_LAND: straight down at MPC_LAND_SPEED; RTL: up to
+the return altitude, home, down; hold: stays). `waypoint_times_s` maps each NAV_WAYPOINT's item
+seq to its planned time: the schedule the live `ScheduleGuard` holds the swarm to. Separation of
+mission flights is verified on these timelines for every timing within a lag
+(`mission.lagged_separation`), because PX4 flies the mission on its own clock, not on the
+planner's.
 """
 
 from __future__ import annotations
@@ -21,11 +22,11 @@ import numpy as np
 
 from gcs_plugin.execution import (
     acceptance_radius_m,
-    px4_waypoint_times_s,
     waypoint_plan_from_items,
 )
 from mission.config import SafetyLimits
 from mission.model import GeoPoint
+from mission.px4_tuning import px4_waypoint_times_s
 
 NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 20, 21, 22
 

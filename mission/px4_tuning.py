@@ -51,6 +51,8 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 
@@ -230,3 +232,38 @@ def px4_stroke_time_s(wp: WaypointPlan, params: dict[str, float] | None = None,
         legs_t -= min(accept_radius_m / vp, legs_t) if big_h >= big_z else min(alt_r / vz, legs_t)
         total += legs_t + max(over_h, over_z, 0.0)
     return total
+
+
+def px4_waypoint_times_s(wp, params: Mapping[str, float] | None,
+                         accept_radius_m: float) -> np.ndarray:
+    """(K,) when PX4 is planned to have passed each waypoint of `wp`, from the first (s).
+
+    At forced stops (first, corners, holds, last) this is `mission.px4_tuning.px4_stroke_time_s`
+    of the waypoints up to there (its model sums runs between stops, so the prefix is exact
+    in it; the hold at the stop is counted: MAVSDK's `current` moves on after it); waypoints
+    flown through in between get that run's time shared by path length. The last entry is
+    the whole stroke's time.
+    """
+    k = len(wp)
+    if k == 0:
+        return np.zeros(0)
+    stops = np.unique(np.concatenate([[0, k - 1], np.flatnonzero(wp.corner | (wp.hold_s > 0))]))
+    t_stop = []
+    for s in stops.tolist():
+        corner = wp.corner[: s + 1].copy()
+        corner[-1] = True
+        prefix = replace(wp, index=wp.index[: s + 1], pos_enu_m=wp.pos_enu_m[: s + 1],
+                         leg_speed_m_s=wp.leg_speed_m_s[:s], leg_light_on=wp.leg_light_on[:s],
+                         corner=corner, hold_s=wp.hold_s[: s + 1])
+        t_stop.append(px4_stroke_time_s(prefix, params, accept_radius_m) if s > 0
+                      else float(wp.hold_s[0]))
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp.pos_enu_m, axis=0),
+                                                            axis=1))])
+    out = np.zeros(k)
+    out[stops] = t_stop
+    for (a, b), (ta, tb) in zip(itertools.pairwise(stops.tolist()),
+                                itertools.pairwise(t_stop), strict=True):
+        if b - a > 1:  # flown through: from leaving a to arriving at b (before b's hold)
+            span = max(along[b] - along[a], 1e-9)
+            out[a + 1:b] = ta + (tb - wp.hold_s[b] - ta) * (along[a + 1:b] - along[a]) / span
+    return out

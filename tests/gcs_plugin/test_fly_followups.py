@@ -62,12 +62,8 @@ def _vehicle(home, items, params):
 
 
 def test_waypoint_times_end_at_the_px4_stroke_time_and_share_runs_by_length():
-    from gcs_plugin.execution import (
-        acceptance_radius_m,
-        px4_waypoint_times_s,
-        waypoint_plan_from_items,
-    )
-    from mission.px4_tuning import px4_params_for, px4_stroke_time_s
+    from gcs_plugin.execution import acceptance_radius_m, waypoint_plan_from_items
+    from mission.px4_tuning import px4_params_for, px4_stroke_time_s, px4_waypoint_times_s
 
     home, items = _square_items(midpoint=True)
     wp = waypoint_plan_from_items(items, home, home, 1.0)
