@@ -16,6 +16,7 @@ locks or fixed ports held by another program, a PX4 that did not start).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import re
@@ -153,6 +154,7 @@ class Px4Sitl:
             ["bash", str(pkg / "run.sh"), *self.args], env=env, stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             start_new_session=True)
+        atexit.register(self.stop)  # also when the test process ends without teardown
         threading.Thread(target=self._read, daemon=True).start()
         if not self._ready.wait(timeout_s) or len(self.instances) != self.n:
             tail = "\n".join(self.output[-20:])
