@@ -159,6 +159,7 @@ class Flight:
     t0_wall_s: float
     t1_wall_s: float
     truth: list[list[tuple[float, float, float, float]]]
+    estimate: list[list[tuple[float, float, float, float]]]
     lights: list[list[tuple[float, int]]]
 
     @property
@@ -176,15 +177,20 @@ def fly(rig: Rig, plan_dir: Path, log: Path, *extra: str, timeout_s: float = 280
     proc = dronepaint(*fly_args(plan_dir, rig.instances, log, *extra), timeout_s=timeout_s)
     t1 = time.time()
     truth = [w.truth.between(t0, t1) for w in rig.watches]
+    estimate = [[e for e in list(w.peer.estimates) if t0 <= e[0] <= t1] for w in rig.watches]
     lights = [[(t, v) for t, v in w.peer.servo_changes(LIGHT_OUTPUT) if t0 <= t <= t1]
               for w in rig.watches]
-    return Flight(proc, log, t0, t1, truth, lights)
+    return Flight(proc, log, t0, t1, truth, estimate, lights)
 
 
-def score(flight: Flight, plan_dir: Path, vehicle_id: int) -> StrokeScore:
-    """PX4's true path (vehicle `vehicle_id` = instance `vehicle_id`) during `flight` against
-    that plan vehicle's lit stroke."""
-    t, pos = truth_enu(flight.truth[vehicle_id - 1], ORIGIN)
+def score(flight: Flight, plan_dir: Path, vehicle_id: int,
+          source: str = "truth") -> StrokeScore:
+    """The path of vehicle `vehicle_id` (= PX4 instance `vehicle_id`) during `flight` against
+    that plan vehicle's lit stroke: SIH's true position (`truth`, what the audience sees) or
+    PX4's own estimate (`estimate`, GLOBAL_POSITION_INT: the frame the targets and the recorded
+    PX4 flights in ../shared/data/px4_sitl are stated in)."""
+    samples = flight.truth if source == "truth" else flight.estimate
+    t, pos = truth_enu(samples[vehicle_id - 1], ORIGIN)
     return score_stroke(t, pos, read_stroke(plan_dir / f"vehicle_{vehicle_id}.trajectory.csv"))
 
 

@@ -8,7 +8,8 @@ share a bug.
   UDP 19410+i, recorded as (t_wall_s, lat_deg, lon_deg, alt_amsl_m).
 - `MavPeer(url)`: one MAVLink peer on PX4's GCS link (`udpout:127.0.0.1:18570+i`; PX4 answers the
   first partner that talks to it) or on a `dronepaint sim` vehicle's port (`udpin:...`). It sends
-  a GCS heartbeat at 1 Hz, records HEARTBEAT (mode, armed), SERVO_OUTPUT_RAW and STATUSTEXT, and
+  a GCS heartbeat at 1 Hz, records HEARTBEAT (mode, armed), GLOBAL_POSITION_INT (PX4's own
+  estimate; 50 Hz on PX4's GCS link), SERVO_OUTPUT_RAW and STATUSTEXT, and
   speaks the parameter, mission and command protocols synchronously for the tests.
 """
 
@@ -111,6 +112,8 @@ class MavPeer:
         self.modes: list[ModeSample] = []
         self.servos: list[ServoSample] = []
         self.texts: list[tuple[float, int, str]] = []
+        #: PX4's own position estimate, GLOBAL_POSITION_INT: (t_wall_s, lat, lon, alt_amsl_m)
+        self.estimates: list[tuple[float, float, float, float]] = []
         self._inbox: list = []
         self._count = 0
         self._cv = threading.Condition()
@@ -143,6 +146,8 @@ class MavPeer:
         elif kind == "SERVO_OUTPUT_RAW" and msg.port == 0:
             raw = tuple(getattr(msg, f"servo{k}_raw", 0) for k in range(1, 17))
             self.servos.append(ServoSample(t, raw))
+        elif kind == "GLOBAL_POSITION_INT":
+            self.estimates.append((t, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3))
         elif kind == "STATUSTEXT":
             self.texts.append((t, msg.severity, msg.text))
         with self._cv:

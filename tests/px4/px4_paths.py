@@ -2,7 +2,12 @@
 
 Independent of the ground station's own code (numpy and pymap3d only): the stroke is the lit part
 of `vehicle_<id>.trajectory.csv` that `dronepaint plan` wrote (the trajectory the plan's checks
-were verified on, ENU metres from the plan's origin); the flown path is SIH's ground truth.
+were verified on, ENU metres from the plan's origin); the flown path is SIH's ground truth or
+PX4's own estimate (GLOBAL_POSITION_INT), both (t, lat, lon, alt AMSL) samples.
+
+Checked against the recorded PX4 flights: on `rtk_O_smooth_posvelacc_drag1_v1` (EKF estimate)
+this scoring gives 4.88 / 18.4 cm and 26.3 s where the data README states 4.9 / 18 and 26 s (the
+true path of the same flight: 6.7 / 24.8 cm).
 
 The stroke window is found geometrically, the way the recorded PX4 flights in
 `../shared/data/px4_sitl` were scored ("between leaving the first corner and reaching the last"):

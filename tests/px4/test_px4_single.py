@@ -154,8 +154,17 @@ def test_mission_items_accepted_flown_and_light_seen(rig, plan_dir, mission_flig
     assert abs(off[0] - sc.t_end_wall_s) < 1.0, (off[0] - sc.t_end_wall_s)
 
 
-def _precision(name: str, sc, target: dict, extra: dict) -> None:
-    h.write_artifact("px4_tier.json", name, {**sc.as_dict(), "target": target, **extra})
+def _precision(name: str, flight, plan_dir, target: dict, extra: dict):
+    """Record, then check, the stroke's targets on PX4's own position estimate (as issue 20
+    and the recorded flights state them); SIH's true path is recorded beside it."""
+    sc = h.score(flight, plan_dir, 1, "estimate")
+    truth = h.score(flight, plan_dir, 1, "truth")
+    h.write_artifact("px4_tier.json", name, {**sc.as_dict(), "truth": truth.as_dict(),
+                                             "target": target, **extra})
+    return sc
+
+
+def _assert_targets(sc, target: dict) -> None:
     assert sc.reached_end, sc
     assert sc.mean_error_m * 100 <= target["mean_cm"], sc.as_dict()
     assert sc.max_error_m * 100 <= target["max_cm"], sc.as_dict()
@@ -163,12 +172,13 @@ def _precision(name: str, sc, target: dict, extra: dict) -> None:
 
 
 def test_mission_stroke_precision_on_px4(rig, plan_dir, mission_flight):
-    assert mission_flight.proc.returncode == 0, mission_flight.describe()
-    sc = h.score(mission_flight, plan_dir, 1)
-    v = mission_flight.summary["vehicles"][0]
-    _precision("mission_precision", sc, MISSION_TARGET, {
+    v = (mission_flight.summary or {"vehicles": [{}]})["vehicles"][0]
+    sc = _precision("mission_precision", mission_flight, plan_dir, MISSION_TARGET, {
+        "fly_rc": mission_flight.proc.returncode,
         "fly_planned_duration_s": v.get("planned_duration_s"),
         "fly_deviation_mean_m": v.get("deviation_mean_m")})
+    assert mission_flight.proc.returncode == 0, mission_flight.describe()
+    _assert_targets(sc, MISSION_TARGET)
 
 
 def _wire(item: dict) -> dict:
@@ -196,20 +206,20 @@ def offboard_flight(offboard_pair):
 
 
 def test_offboard_stroke_precision_and_light_on_px4(rig, plan_dir, offboard_flight):
-    sc = h.score(offboard_flight, plan_dir, 1)
     lights = offboard_flight.lights[0]
-    summary = offboard_flight.summary or {"vehicles": [{}]}
-    v = summary["vehicles"][0]
-    _precision("offboard_precision", sc, OFFBOARD_TARGET, {
+    v = (offboard_flight.summary or {"vehicles": [{}]})["vehicles"][0]
+    truth = h.score(offboard_flight, plan_dir, 1)
+    sc = _precision("offboard_precision", offboard_flight, plan_dir, OFFBOARD_TARGET, {
         "fly_rc": offboard_flight.proc.returncode,
         "fly_planned_duration_s": v.get("planned_duration_s"),
-        "light_us": [(round(t - sc.t_start_wall_s, 2), val) for t, val in lights]}
-               ) if offboard_flight.proc.returncode == 0 else None
+        "light_us": [(round(t - truth.t_start_wall_s, 2), val) for t, val in lights]})
     assert offboard_flight.proc.returncode == 0, offboard_flight.describe()
     on = [t for t, val in lights if val == ON_US]
     off = [t for t, val in lights if val == OFF_US and on and t > on[0]]
-    assert on and off, lights
-    assert abs(on[0] - sc.t_start_wall_s) < 1.0 and abs(off[-1] - sc.t_end_wall_s) < 1.0, lights
+    assert on and off, f"light never switched on and off in PX4's outputs: {lights}"
+    assert abs(on[0] - truth.t_start_wall_s) < 1.0, on[0] - truth.t_start_wall_s
+    assert abs(off[0] - truth.t_end_wall_s) < 1.0, off[0] - truth.t_end_wall_s
+    _assert_targets(sc, OFFBOARD_TARGET)
 
 
 def test_sim_refuses_do_set_servo_like_px4(plan_dir, tmp_path):
