@@ -57,6 +57,7 @@ from gcs_plugin.links.base import VehicleLink
 from gcs_plugin.mission_timeline import mission_timeline
 from gcs_plugin.swarm import DropoutPolicy, FlightState, SwarmController, VehicleTrack
 from mission.config import LightConfig
+from mission.errors import SeparationError
 from mission.model import GeoPoint, MissionItem, Trajectory
 from mission.px4_tuning import px4_waypoint_times_s
 
@@ -465,8 +466,15 @@ def verify_mission_separation(timelines: dict, origins: dict[str, GeoPoint],
         pos = geodetic_to_enu(lat, lon, alt, ref)
         t, p = np.append(tl.t_s, t_end + 1.0), np.vstack([pos, pos[-1:]])
         paths.append((t, p))
-    rep = check_lagged_separation(paths, opts.min_separation_m, opts.timing_tolerance_s,
-                                  vehicle_ids=[vehicle_ids[n] for n in names])
+    try:
+        rep = check_lagged_separation(paths, opts.min_separation_m, opts.timing_tolerance_s,
+                                      vehicle_ids=[vehicle_ids[n] for n in names])
+    except SeparationError as exc:
+        raise SeparationError(
+            f"{exc}. Mission mode cannot guarantee this plan on PX4's own timing: fly it with "
+            f"--mode offboard (the streamed schedule is verified as it is flown), or re-plan "
+            f"with more room between the vehicles' paths. Nothing was uploaded or armed."
+        ) from None
     return {"min_separation_m": rep.min_separation_m, "lag_s": rep.lag_s}
 
 
@@ -546,9 +554,13 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
     for n in names:
         v = vs[n]
         traj, offsets[n] = offboard_trajectory(v.plan, v.origin)
+        # the plan's verified trajectory is streamed on its own (feasible, acceleration-limited)
+        # time law: the swarm was verified at those times; rebuilt from items it has no timing
+        # of its own and is flown rest to rest
+        profile = "curvature" if v.plan.trajectory is not None else "rest_to_rest"
         schedules[n] = Schedule.of(offboard_setpoints(
-            traj, rate_hz=opts.offboard_rate_hz, max_acc_m_s2=opts.offboard_max_acc_m_s2,
-            drag_coeff=opts.drag_coeff))
+            traj, rate_hz=opts.offboard_rate_hz, profile=profile,
+            max_acc_m_s2=opts.offboard_max_acc_m_s2, drag_coeff=opts.drag_coeff))
         v.schedule_s = float(schedules[n].t_s[-1] - schedules[n].t_s[0])
         v.streamed_path_enu_m = schedules[n].pos_enu_m
     base = min(offsets.values(), default=0.0)

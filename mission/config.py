@@ -173,6 +173,9 @@ class PlanConfig:
     takeoff: start with NAV_TAKEOFF at home to the first waypoint's altitude.
     end_action: "land" (NAV_LAND at the last point), "rtl" (RETURN_TO_LAUNCH) or "hold".
     pen_hold_s: hold time (param1) at each stroke's first waypoint before painting.
+    corner_hold_s: hold (param1) at every interior corner and pen change, so PX4 stops there
+        instead of flying through at its corner speed (`mission.simplify.with_corner_holds`);
+        0 flies through.
     """
 
     origin: GeoPoint
@@ -197,6 +200,7 @@ class PlanConfig:
     takeoff: bool = True
     end_action: str = "land"
     pen_hold_s: float = 0.0
+    corner_hold_s: float = 0.1
     light: LightConfig = field(default_factory=LightConfig)
     geofence: Geofence | None = None
     limits: SafetyLimits = field(default_factory=SafetyLimits)

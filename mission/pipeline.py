@@ -32,6 +32,7 @@ from mission.resample import drop_jitter, resample_equidistant
 from mission.safety import check_mission
 from mission.simplify import fit_item_budget
 from mission.smoothing import alpha_beta_smooth
+from mission.start_sync import synchronize_starts
 from mission.timing import time_path
 from mission.waypoints import WaypointPlan
 
@@ -169,9 +170,14 @@ def plan_missions(trajs: Sequence[Trajectory], cfg: PlanConfig,
     if len(homes) != len(trajs):
         raise PlanError(f"{len(trajs)} trajectories but {len(homes)} homes")
     missions, wps, params, vehicles, checks = [], [], [], [], {}
-    for i, (traj, home) in enumerate(zip(trajs, homes, strict=True)):
+    built = [_mission(traj, cfg, home, i + 1)
+             for i, (traj, home) in enumerate(zip(trajs, homes, strict=True))]
+    sync = None
+    if len(built) > 1:  # PX4 times each mission itself: hold at the sync points
+        ms, ws, sync = synchronize_starts([b[0] for b in built], [b[1] for b in built], cfg)
+        built = [(m, w, b[2]) for m, w, b in zip(ms, ws, built, strict=True)]
+    for i, ((vm, wp, info), traj, home) in enumerate(zip(built, trajs, homes, strict=True)):
         vid = i + 1
-        vm, wp, info = _mission(traj, cfg, home, vid)
         if check:
             checks[f"vehicle_{vid}"] = check_mission(
                 vm, cfg.origin, cfg.limits, cfg.geofence,
@@ -196,6 +202,7 @@ def plan_missions(trajs: Sequence[Trajectory], cfg: PlanConfig,
     summary = {
         "vehicles": vehicles,
         "checks": {"passed": check, **checks},
+        "start_sync": sync,
         "config": {
             "origin": [cfg.origin.lat_deg, cfg.origin.lon_deg, cfg.origin.alt_amsl_m],
             "heading_deg": cfg.heading_deg, "canvas_width_m": cfg.canvas_width_m,

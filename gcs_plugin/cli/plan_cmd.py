@@ -100,6 +100,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="pen-up speed between strokes (default: --speed)")
     p.add_argument("--pen-hold", type=float_in(0, 600, unit="s"), default=0.0, metavar="S",
                    help="hold at each stroke start before painting")
+    p.add_argument("--corner-hold", type=float_in(0, 60, unit="s"), default=0.1, metavar="S",
+                   help="hold at every interior corner so PX4 stops there instead of cutting "
+                        "it (default 0.1; 0 flies through)")
     p.add_argument("--depth-span", type=float_in(0, 100, unit="m"), default=1.0, metavar="M",
                    help="canvas depth the hand distance maps onto (0: flat)")
     p.add_argument("--geofence", metavar="FILE",
@@ -189,6 +192,7 @@ def config_from_args(args: argparse.Namespace) -> PlanConfig:
                           output=args.light_output, pwm_on_us=args.pwm_on,
                           pwm_off_us=args.pwm_off, rgb_sets=_rgb_sets(args.rgb_sets)),
         transition_speed_m_s=args.transition_speed, pen_hold_s=args.pen_hold,
+        corner_hold_s=args.corner_hold,
         depth_span_m=args.depth_span, geofence=fence, limits=battery_limits(args))
 
 

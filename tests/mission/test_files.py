@@ -82,8 +82,9 @@ def test_wpl_round_trip_and_pymavlink_loader_agree(planned, tmp_path):
         w = loader.wp(it.seq + 1)
         assert w.seq == it.seq + 1 and w.command == it.command
         assert to_int[w.frame] == it.frame
-        assert (w.param1, w.param2, w.param3, w.param4) == (it.param1, it.param2, it.param3,
-                                                            it.param4)
+        # NaN (DO_SET_ACTUATOR: set unchanged) must come back as NaN in pymavlink too
+        np.testing.assert_array_equal([w.param1, w.param2, w.param3, w.param4],
+                                      [it.param1, it.param2, it.param3, it.param4])
         if it.frame in (5, 6):
             assert round(w.x * 1e7) == it.x and round(w.y * 1e7) == it.y
         assert w.z == it.z and w.autocontinue == int(it.autocontinue)
