@@ -1,6 +1,11 @@
 """Gesture benchmark: classifier per hand, and the whole path on 640x480 frames, on one core.
 
-    .venv/bin/python bench/bench_gesture.py [--frames-per-photo 30] [--iters 2000]
+    .venv/bin/python bench/bench_gesture.py [--frames-per-photo 30] [--iters 2000] \
+        [--min-fps 60] [--max-classifier-p99-ms 1.0]
+
+Targets (issue 16): the whole path (MediaPipe + features + classifier) >= 60 FPS in video mode on
+one core at 640x480, and the classifier (features + MLP + reject rule, per hand) p99 < 1 ms. The
+script exits 1 when either target is missed (0 when both are met), after printing the table.
 
 The process pins itself to one CPU core (sched_setaffinity) and torch to one thread, so MediaPipe,
 features and classifier all share one core. Frames: each real photo of ../shared/data/gestures/
@@ -49,6 +54,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames-per-photo", type=int, default=30)
     ap.add_argument("--iters", type=int, default=2000)
+    ap.add_argument("--min-fps", type=float, default=60.0, help="video-mode target (FPS)")
+    ap.add_argument("--max-classifier-p99-ms", type=float, default=1.0)
     args = ap.parse_args()
     core = sorted(os.sched_getaffinity(0))[-1]
     os.sched_setaffinity(0, {core})
@@ -109,13 +116,21 @@ def main() -> int:
         print(f"{name:<34}{p50:9.3f}{p99:9.3f}  {note}")
     ratio = res["video"]["fps"] / res["static"]["fps"]
     print(f"video vs static mode: {ratio:.2f}x FPS")
+    fps_ok = res["video"]["fps"] >= args.min_fps
+    p99_ok = cls["p99_ms"] < args.max_classifier_p99_ms
+    print(f"target video mode >= {args.min_fps:g} FPS: {'met' if fps_ok else 'MISSED'} "
+          f"({res['video']['fps']:.1f}); classifier p99 < {args.max_classifier_p99_ms:g} ms: "
+          f"{'met' if p99_ok else 'MISSED'} ({cls['p99_ms']:.3f})")
     print(json.dumps({"bench": "gesture", "cpu_core": core,
                       "classifier_p50_ms": cls["p50_ms"], "classifier_p99_ms": cls["p99_ms"],
                       "features_p50_ms": feat["p50_ms"],
                       "video_fps": res["video"]["fps"], "static_fps": res["static"]["fps"],
                       "video_vs_static": ratio, "video": res["video"], "static": res["static"],
-                      "target_fps": 30, "meets_target": res["video"]["fps"] >= 30}))
-    return 0
+                      "target_fps": args.min_fps,
+                      "target_classifier_p99_ms": args.max_classifier_p99_ms,
+                      "meets_fps": fps_ok, "meets_classifier_p99": p99_ok,
+                      "meets_target": fps_ok and p99_ok}))
+    return 0 if fps_ok and p99_ok else 1
 
 
 if __name__ == "__main__":

@@ -4,7 +4,12 @@ Model files: `<name>.pt` (a torch state_dict, loaded with `weights_only=True`) n
 `<name>.json` (metadata: classes, feature version, temperature, data files + sha256, metrics).
 The committed default lives in `gesture/models/`. Inference is one tiny forward pass (about
 0.3 ms per hand on one core, two thirds of it the features); batches go through
-`probs_from_points`.
+`probs_from_points` (probabilities) and `predict_points` (decisions).
+
+The decision applies the model's reject rule (`gesture.reject`, per-class thresholds chosen on
+validation data, metadata `reject_thresholds`): a hand whose most probable gesture is below its
+class's threshold is read as `none`, with confidence 1 - p(gesture). A model file without
+thresholds decides by the most probable class alone.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from gesture.datasets import CLASSES
 from gesture.errors import ModelError
 from gesture.features import FEATURE_DIM, FEATURE_VERSION, features_from_points
 from gesture.hand import HandLandmarks
+from gesture.reject import NONE, RejectRule
 
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "gesture_mlp.pt"
 
@@ -57,13 +63,15 @@ class GestureClassifier:
     """Classifies hands into CLASSES ("none" = any other pose) with a calibrated confidence."""
 
     def __init__(self, net: GestureNet, temperature: float = 1.0,
-                 classes: tuple[str, ...] = CLASSES, metadata: dict | None = None) -> None:
+                 classes: tuple[str, ...] = CLASSES, metadata: dict | None = None,
+                 reject: RejectRule | None = None) -> None:
         if temperature <= 0:
             raise ModelError(f"temperature must be > 0, got {temperature}")
         self.net = net.eval()
         self.temperature = float(temperature)
         self.classes = tuple(classes)
         self.metadata = dict(metadata or {})
+        self.reject = reject or RejectRule()
 
     @classmethod
     def load(cls, path: str | Path) -> GestureClassifier:
@@ -89,7 +97,11 @@ class GestureClassifier:
             net.load_state_dict(state)
         except RuntimeError as exc:
             raise ModelError(f"{path}: weights do not fit the network: {exc}") from exc
-        return cls(net, float(meta.get("temperature", 1.0)), CLASSES, meta)
+        try:
+            rule = RejectRule.from_json(meta.get("reject_thresholds"))
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise ModelError(f"{meta_path}: bad reject_thresholds: {exc}") from exc
+        return cls(net, float(meta.get("temperature", 1.0)), CLASSES, meta, rule)
 
     @classmethod
     def load_default(cls) -> GestureClassifier:
@@ -100,7 +112,8 @@ class GestureClassifier:
         path.parent.mkdir(parents=True, exist_ok=True)
         torch.save(self.net.state_dict(), path)
         meta = dict(metadata, classes=list(self.classes), feature_version=FEATURE_VERSION,
-                    temperature=self.temperature, hidden=list(self.net.hidden))
+                    temperature=self.temperature, hidden=list(self.net.hidden),
+                    reject_thresholds=self.reject.to_json())
         path.with_suffix(".json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
         self.metadata = meta
 
@@ -115,11 +128,21 @@ class GestureClassifier:
         e = np.exp(logits)
         return e / e.sum(axis=1, keepdims=True)
 
-    def classify_points(self, points: np.ndarray) -> GestureReading:
-        p = self.probs_from_points(points)[0]
+    def predict_points(self, points: np.ndarray) -> np.ndarray:
+        """(N,) class indices after the reject rule of (N, 21, 2|3) isotropic image points."""
+        return self.reject.decide(self.probs_from_points(points))
+
+    def reading_from_probs(self, p: np.ndarray) -> GestureReading:
+        """The reading of one hand's probabilities (n_classes,), after the reject rule."""
         k = int(np.argmax(p))
-        return GestureReading(self.classes[k], float(p[k]),
+        conf = float(p[k])
+        if int(self.reject.decide(p[None])[0]) != k:
+            k, conf = NONE, 1.0 - conf
+        return GestureReading(self.classes[k], conf,
                               {c: float(v) for c, v in zip(self.classes, p, strict=True)})
+
+    def classify_points(self, points: np.ndarray) -> GestureReading:
+        return self.reading_from_probs(self.probs_from_points(points)[0])
 
     def classify(self, hand: HandLandmarks) -> GestureReading:
         return self.classify_points(hand.landmarks_px())

@@ -8,6 +8,9 @@ Every reader returns a `LandmarkSet` whose `points` are (N, 21, 3) in *isotropic
 - with `z0` but no image size (hagrid_landmarks_train): the aspect ratio is unknown; rows are
   scaled as the common 512x683 portrait HaGRID frame and flagged `aspect_known=False` (training
   augments their aspect ratio);
+- with `z0` columns that are empty (hagrid_no_gesture_train: HaGRIDv2's 2-D auto-annotation):
+  normalized x, y of an unknown image size, scaled as the HaGRID-512 frame like the row above,
+  z NaN, `aspect_known=False`;
 - without `z0` (kazuhito_format_keypoints): 2-D wrist-relative rows of a mirrored webcam frame,
   already isotropic; z is NaN. Mirroring does not matter (features canonicalize chirality).
 
@@ -31,7 +34,8 @@ CLASSES: tuple[str, ...] = ("none", "one", "two", "three", "four", "five", "okay
                             "thumbs up")
 ASSUMED_HAGRID_SIZE_PX = (512, 683)  # width, height of the usual HaGRID-512 portrait frame
 DATA_FILES = ("hagrid_landmarks_train.csv", "hagrid512_landmarks_trainval.csv",
-              "kazuhito_format_keypoints.csv")
+              "kazuhito_format_keypoints.csv", "hagrid_no_gesture_train.csv")
+RELAXED_FILE = "hagrid_no_gesture_train.csv"  # HaGRIDv2 `no_gesture`: relaxed hands, 2-D only
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,7 +151,10 @@ def _row_points(row: dict, has_z: bool, has_size: bool, where: str) -> np.ndarra
     try:
         x = np.array([float(row[c]) for c in _XCOLS])
         y = np.array([float(row[c]) for c in _YCOLS])
-        z = np.array([float(row[c]) for c in _ZCOLS]) if has_z else np.full(21, np.nan)
+        zs = [row[c] for c in _ZCOLS] if has_z else []
+        if has_z and all((v or "").strip() == "" for v in zs):
+            zs = []  # a 2-D row of a file with z columns (hagrid_no_gesture_train)
+        z = np.array([float(v) for v in zs]) if zs else np.full(21, np.nan)
         if has_size:
             w_px, h_px = float(row["img_w"]), float(row["img_h"])
         elif has_z:
@@ -157,7 +164,7 @@ def _row_points(row: dict, has_z: bool, has_size: bool, where: str) -> np.ndarra
     except (TypeError, ValueError) as exc:
         raise LandmarkError(f"{where}: non-numeric landmark value ({exc})") from exc
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))
-            and (not has_z or np.all(np.isfinite(z)))):
+            and (not zs or np.all(np.isfinite(z)))):
         raise LandmarkError(f"{where}: NaN/inf landmark value")
     if not (0 < w_px < np.inf and 0 < h_px < np.inf):
         raise LandmarkError(f"{where}: img_w, img_h must be positive, got {w_px:g}, {h_px:g}")
@@ -165,7 +172,7 @@ def _row_points(row: dict, has_z: bool, has_size: bool, where: str) -> np.ndarra
 
 
 def read_shared_data(folder: str | Path) -> tuple[LandmarkSet, dict[str, str]]:
-    """All three shared CSVs of `folder` concatenated, and {file name: sha256}."""
+    """All shared CSVs (`DATA_FILES`) of `folder` concatenated, and {file name: sha256}."""
     folder = Path(folder)
     sets, hashes = [], {}
     for name in DATA_FILES:

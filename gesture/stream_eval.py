@@ -19,6 +19,7 @@ from gesture.classifier import GestureReading
 from gesture.commands import CommandConfig, CommandRecognizer
 from gesture.datasets import CLASSES, LandmarkSet
 from gesture.hand import HandLandmarks
+from gesture.reject import NONE, RejectRule
 
 _NOT_COUNTED = ("pen", "pen_up", "hand_lost")
 _FRAME_PX = (640, 480)
@@ -60,8 +61,10 @@ def _hand(points: np.ndarray, t_s: float) -> HandLandmarks:
 
 
 def replay_as_stream(data: LandmarkSet, probs: np.ndarray, config: CommandConfig | None = None,
-                     fps: float = 30.0, gap_s: float = 1.0) -> StreamReport:
-    """Replay `data` (file order) with per-row class probabilities `probs` (N, len(CLASSES))."""
+                     fps: float = 30.0, gap_s: float = 1.0,
+                     reject: RejectRule | None = None) -> StreamReport:
+    """Replay `data` (file order) with per-row class probabilities `probs` (N, len(CLASSES)),
+    decided by the reject rule `reject` (a rejected hand reads `none`, 1 - p)."""
     probs = np.asarray(probs, dtype=np.float64)
     if probs.shape != (len(data), len(CLASSES)):
         raise ValueError(f"probs must have shape ({len(data)}, {len(CLASSES)}), got {probs.shape}")
@@ -80,7 +83,10 @@ def replay_as_stream(data: LandmarkSet, probs: np.ndarray, config: CommandConfig
             prev, takes = take, takes + 1
         t += dt
         k = int(np.argmax(probs[i]))
-        reading = GestureReading(CLASSES[k], float(probs[i, k]))
+        conf = float(probs[i, k])
+        if reject is not None and int(reject.decide(probs[i:i + 1])[0]) != k:
+            k, conf = NONE, 1.0 - conf
+        reading = GestureReading(CLASSES[k], conf)
         for cmd in rec.update(reading, _hand(data.points[i], t), t):
             if cmd.kind in _NOT_COUNTED:
                 continue

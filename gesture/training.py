@@ -31,6 +31,16 @@ label smoothing (the shared data has real annotation noise: runs of frames recor
 label while the hand was changing pose). Temperature scaling is fitted on the
 validation split (min NLL), so smoothing does not leave the confidences too low.
 
+Relaxed hands and hard negatives (issue 16): HaGRIDv2's `no_gesture` rows (2-D) are trained on as
+`none`, their (source, label) cell weighed `relaxed_weight` (2) times a normal cell; the hard
+negatives of `gesture.hard_negatives` (hands in transition between two gestures of one person,
+partial hands cut by an image border) are made from the training rows only and weighed
+`transition_weight` / `partial_weight` (0.5) of a cell, so the reject class learns "no gesture"
+without eating `one` and `five`. These negatives turn freely in the plane (an odd hand is odd at any
+angle); only the thumbs-down copies and the real negatives stay upright. After training, the
+temperature and then the per-class reject thresholds (`gesture.reject`) are fitted on the
+validation rows; every reported accuracy is of the decision after the reject rule.
+
 `leave_one_out` is the honest check for new people: one training per webcam author (and one
 without the whole hagrid_landmarks_train file), measured on the rows left out
 (`dronepaint gesture train --report-loso`).
@@ -46,9 +56,16 @@ import torch
 from torch import nn
 
 from gesture.classifier import GestureClassifier, GestureNet
-from gesture.datasets import CLASSES, LandmarkSet
+from gesture.datasets import CLASSES, RELAXED_FILE, LandmarkSet
 from gesture.features import features_from_points
+from gesture.hard_negatives import (
+    PARTIAL_SOURCE,
+    TRANSITION_SOURCE,
+    NegativeConfig,
+    hard_negatives,
+)
 from gesture.label_audit import disputed_rows
+from gesture.reject import accept_rates, fa_miss_curve, fit_thresholds
 
 WEBCAM_FILE = "kazuhito_format_keypoints.csv"
 
@@ -78,6 +95,14 @@ class TrainConfig:
     inverted_range_deg: float = 60.0          # ... turned by 180 +- this
     webcam_weight: float = 3.0       # loss weight of the webcam file's rows relative to HaGRID's
     drop_disputed: bool = True       # leave out rows whose label contradicts their fingers
+    relaxed_weight: float = 2.0      # HaGRIDv2 no_gesture cell, relative to a normal cell
+    transition_weight: float = 0.5   # hard negatives (gesture.hard_negatives), per cell
+    partial_weight: float = 0.5
+    transitions_per_person: int = 300
+    partials: int = 600
+    free_rotation_sources: tuple[str, ...] = (RELAXED_FILE, TRANSITION_SOURCE, PARTIAL_SOURCE)
+    false_accept_cost: float = 3.0   # reject thresholds (gesture.reject)
+    relaxed_val_share: float = 0.25  # of the no_gesture users, validated on
 
     @classmethod
     def from_json(cls, obj: dict) -> TrainConfig:
@@ -85,8 +110,10 @@ class TrainConfig:
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in obj.items()})
 
 
-def validation_mask(data: LandmarkSet, rng: np.random.Generator) -> np.ndarray:
-    """Boolean mask of validation rows (see module docstring)."""
+def validation_mask(data: LandmarkSet, rng: np.random.Generator,
+                    share: float = 0.25) -> np.ndarray:
+    """Boolean mask of validation rows (see module docstring; `share` of the relaxed-hand users
+    too, person-disjoint)."""
     val = np.zeros(len(data), dtype=bool)
     val |= (data.source == "hagrid512_landmarks_trainval.csv") & (data.split == "val")
     ht = np.flatnonzero(data.source == "hagrid_landmarks_train.csv")
@@ -101,7 +128,17 @@ def validation_mask(data: LandmarkSet, rng: np.random.Generator) -> np.ndarray:
             rows = np.flatnonzero(kz & (data.group == author) & (data.labels == lab))
             if len(rows):
                 val[rows[int(np.floor(0.8 * len(rows))):]] = True
+    val |= relaxed_validation_mask(data, rng, share)
     return val
+
+
+def relaxed_validation_mask(data: LandmarkSet, rng: np.random.Generator,
+                            share: float = 0.25) -> np.ndarray:
+    """Rows of a random `share` of the relaxed-hand (no_gesture) users."""
+    rel = data.source == RELAXED_FILE
+    users = np.unique(data.group[rel])
+    pick = rng.choice(users, size=round(share * len(users)), replace=False) if len(users) else []
+    return rel & np.isin(data.group, pick)
 
 
 def augment(points: np.ndarray, aspect_known: np.ndarray, cfg: TrainConfig,
@@ -176,19 +213,21 @@ def fit_temperature(logits: np.ndarray, y: np.ndarray) -> float:
     return best_t
 
 
-def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
-          log=None) -> tuple[GestureClassifier, dict]:
-    """Train on ~val rows, calibrate and measure on val rows. Returns (classifier, metrics)."""
-    torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    keep = ~val
-    if cfg.drop_disputed:
-        keep &= ~disputed_rows(data.points, data.labels, data.orig_label)
+def _training_set(data: LandmarkSet, keep: np.ndarray, cfg: TrainConfig,
+                  rng: np.random.Generator):
+    """(rows, loss weights, small-rotation flags, inverted flags) of the training rows `keep`,
+    with the hard negatives and the turned thumbs up added (see module)."""
     tr = data.subset(keep)
+    neg_cfg = NegativeConfig(transitions_per_person=cfg.transitions_per_person,
+                             partials=cfg.partials)
+    tr = LandmarkSet.concat([tr, hard_negatives(tr, neg_cfg, rng)])
     w = sample_weights(tr, cfg.webcam_weight)
+    w *= np.select([tr.source == RELAXED_FILE, tr.source == TRANSITION_SOURCE,
+                    tr.source == PARTIAL_SOURCE],
+                   [cfg.relaxed_weight, cfg.transition_weight, cfg.partial_weight], 1.0)
     small_rot = np.isin(tr.labels, cfg.orientation_bound) | np.isin(tr.orig_label,
                                                                     cfg.orientation_bound_orig)
+    small_rot &= ~np.isin(tr.source, cfg.free_rotation_sources)
     inverted = np.zeros(len(tr), dtype=bool)
     if cfg.inverted_negatives:
         # an upside-down thumbs up is a thumbs down, a `none`: teach it with turned copies
@@ -200,6 +239,11 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
         w = np.concatenate([w, w[src]])
         small_rot = np.concatenate([small_rot, np.zeros(len(neg), dtype=bool)])
         inverted = np.concatenate([inverted, np.ones(len(neg), dtype=bool)])
+    return tr, w / w.mean(), small_rot, inverted
+
+
+def _fit(tr: LandmarkSet, w: np.ndarray, small_rot: np.ndarray, inverted: np.ndarray,
+         cfg: TrainConfig, rng: np.random.Generator, log=None) -> GestureNet:
     y_tr = torch.from_numpy(tr.label_idx())
     w_tr = torch.from_numpy(w).float()
     f0 = features_from_points(tr.points)
@@ -228,24 +272,48 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig,
         if log is not None and (epoch % 10 == 9 or epoch == cfg.epochs - 1):
             log(f"epoch {epoch + 1}/{cfg.epochs} loss {total / len(tr):.4f} "
                 f"({time.perf_counter() - t0:.0f} s)")
-    net.eval()
+    return net.eval()
+
+
+def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig, log=None,
+          exclude: np.ndarray | None = None) -> tuple[GestureClassifier, dict]:
+    """Train on the rows neither in `val` nor in `exclude` (held-out test rows), calibrate the
+    temperature and the reject thresholds and measure on the `val` rows. Returns (classifier,
+    metrics)."""
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    keep = ~val if exclude is None else ~val & ~exclude
+    n_real = int(keep.sum())
+    if cfg.drop_disputed:
+        keep &= ~disputed_rows(data.points, data.labels, data.orig_label)
+    t0 = time.perf_counter()
+    tr, w, small_rot, inverted = _training_set(data, keep, cfg, rng)
+    net = _fit(tr, w, small_rot, inverted, cfg, rng, log)
     clf = GestureClassifier(net, 1.0)
     va = data.subset(val)
+    metrics: dict = {}
     if len(va):
         logits = clf.logits_from_features(features_from_points(va.points))
         clf.temperature = fit_temperature(logits, va.label_idx())
-    metrics = evaluate_by_source(clf, va) if len(va) else {}
-    metrics["train_rows"] = int(keep.sum())  # real rows, without the turned copies
-    metrics["disputed_rows_left_out"] = int((~val).sum() - keep.sum())
+        probs = clf.probs_from_points(va.points)
+        clf.reject = fit_thresholds(probs, va.label_idx(), cfg.false_accept_cost)
+        metrics = evaluate_by_source(clf, va)
+        metrics["reject_curve"] = fa_miss_curve(probs, va.label_idx(), clf.reject)
+    metrics["train_rows"] = int(keep.sum())  # real rows, without the made negatives
+    metrics["hard_negatives"] = {str(s): int(np.sum(tr.source == s))
+                                 for s in (TRANSITION_SOURCE, PARTIAL_SOURCE)}
+    metrics["disputed_rows_left_out"] = n_real - int(keep.sum())
     metrics["val_rows"] = len(va)
     metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
     return clf, metrics
 
 
 def evaluate_by_source(clf: GestureClassifier, data: LandmarkSet) -> dict:
-    """Accuracy overall, per source file, per webcam author; each also on the undisputed rows
-    only (`accuracy_undisputed`, see gesture.label_audit)."""
-    pred = np.argmax(clf.probs_from_points(data.points), axis=1)
+    """Accuracy (of the decision after the reject rule) overall, per source file, per webcam
+    author; each also on the undisputed rows only (`accuracy_undisputed`, see
+    gesture.label_audit); false-accept and miss rates (`gesture.reject.accept_rates`)."""
+    pred = clf.predict_points(data.points)
     ok = pred == data.label_idx()
     fair = ~disputed_rows(data.points, data.labels, data.orig_label)
 
@@ -254,7 +322,8 @@ def evaluate_by_source(clf: GestureClassifier, data: LandmarkSet) -> dict:
                 "accuracy_undisputed": float(ok[m & fair].mean()) if (m & fair).any() else None,
                 "n_disputed": int((m & ~fair).sum())}
 
-    out: dict = {**cell(np.ones(len(ok), dtype=bool)), "per_source": {}, "per_author": {}}
+    out: dict = {**cell(np.ones(len(ok), dtype=bool)), "per_source": {}, "per_author": {},
+                 **accept_rates(pred, data.label_idx())}
     for src in np.unique(data.source):
         out["per_source"][str(src)] = cell(data.source == src)
     kz = data.source == WEBCAM_FILE
@@ -298,13 +367,15 @@ def blocked_cross_validation(data: LandmarkSet, cfg: TrainConfig, k: int = 5,
     including the rotated and downward hands near the ends of the recordings, is scored."""
     probs = np.zeros((len(data), len(CLASSES)))
     fold_of = np.full(len(data), -1)
+    pred_all = np.zeros(len(data), dtype=np.int64)
     for i, (test, out) in enumerate(webcam_blocks(data, k, buffer_rows)):
         clf, _ = train(data, out, cfg)
         probs[test] = clf.probs_from_points(data.points[test])
+        pred_all[test] = clf.predict_points(data.points[test])
         fold_of[test] = i
         if log is not None:
             log(f"blocked fold {i + 1}/{k} done")
-    pred, y = np.argmax(probs, axis=1), data.label_idx()
+    pred, y = pred_all, data.label_idx()
     ok = pred == y
     fair = ~disputed_rows(data.points, data.labels, data.orig_label)
     res: dict = {}
@@ -346,7 +417,7 @@ def leave_one_out(data: LandmarkSet, cfg: TrainConfig, log=None,
         clf, _ = train(data, mask, cfg)
         held = data.subset(mask)
         probs = clf.probs_from_points(held.points)
-        pred = np.argmax(probs, axis=1)
+        pred = clf.reject.decide(probs)
         y = held.label_idx()
         ok = pred == y
         out[name] = {"accuracy": float(np.mean(ok)), "n": int(mask.sum()),

@@ -71,7 +71,8 @@ def test_train_writes_model_and_metadata(tmp_path, capsys):
     assert main(["gesture", "train", "--data", str(GESTURE_DATA), "--out", str(out),
                  "--epochs", "3"]) == 0
     meta = json.loads(out.with_suffix(".json").read_text())
-    assert len(meta["data_files"]) == 3 and meta["config"]["epochs"] == 3
+    assert len(meta["data_files"]) == 4 and meta["config"]["epochs"] == 3
+    assert set(meta["reject_thresholds"]) == set(meta["classes"])
     assert meta["metrics_validation"]["accuracy"] > 0.8
     assert main(["gesture", "eval", "--model", str(out), "--landmarks",
                  str(GESTURE_DATA / "hagrid512_landmarks_trainval.csv")]) == 0
@@ -101,3 +102,43 @@ def test_record_a_video_then_replay(tmp_path, capsys):
 def test_record_missing_camera_exits_2(tmp_path, capsys):
     assert main(["gesture", "record", "--camera", "97", "--out", str(tmp_path / "r.jsonl")]) == 2
     assert "camera index 97" in capsys.readouterr().err
+
+
+def test_eval_streams_prints_false_commands_per_minute_beside_accuracy(tmp_path):
+    """As a user runs it: `dronepaint gesture eval --streams` on the relaxed hands and HaGRID's
+    gestures, judged from its output."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).parent / "dronepaint"
+    r = subprocess.run([str(exe), "gesture", "eval", "--landmarks",
+                        str(GESTURE_DATA / "hagrid_no_gesture_train.csv"),
+                        str(GESTURE_DATA / "hagrid512_landmarks_trainval.csv"),
+                        "--streams", "--stream-minutes", "1"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert lines[0].startswith("accuracy")
+    assert any(line.startswith("relaxed stream (") and "per minute" in line for line in lines)
+    assert any(line.startswith("spliced stream (") for line in lines)
+    rep = json.loads(lines[-1])
+    assert rep["n"] == 229 + 748 and rep["n_negative"] == 229 + 72
+    for kind in ("relaxed", "spliced"):
+        s = rep["streams"][kind]
+        assert s["minutes"] > 0.8 and s["false_per_min"] == pytest.approx(
+            s["n_false"] / s["minutes"], abs=1e-3)
+    assert rep["streams"]["spliced"]["intended_commands"] > 0
+    assert rep["streams"]["relaxed"]["intended_commands"] == 0
+    assert set(rep["reject_thresholds"]) == set(rep["per_class"])
+
+
+def test_eval_streams_without_negative_rows_exits_2(tmp_path, capsys):
+    p = tmp_path / "g.csv"
+    lines = (GESTURE_DATA / "hagrid512_landmarks_trainval.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    lab = head.index("label8")
+    ones = [ln for ln in lines[1:] if ln.split(",")[lab] == "one"][:5]
+    p.write_text("\n".join([lines[0], *ones]) + "\n")
+    assert main(["gesture", "eval", "--landmarks", str(p), "--streams"]) == 2
+    assert "no relaxed-hand or `none` rows" in capsys.readouterr().err

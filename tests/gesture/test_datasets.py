@@ -6,20 +6,31 @@ from gesture.errors import LandmarkError, SourceError
 from tests.gesture.helpers import GESTURE_DATA, shared_path
 
 
-def test_reads_the_three_shared_files_with_their_conventions():
+def test_reads_the_four_shared_files_with_their_conventions():
     data, hashes = read_shared_data(GESTURE_DATA)
-    assert len(data) == 3106 + 748 + 6463
+    assert len(data) == 3106 + 748 + 6463 + 229
     assert set(hashes) == {"hagrid_landmarks_train.csv", "hagrid512_landmarks_trainval.csv",
-                           "kazuhito_format_keypoints.csv"}
+                           "kazuhito_format_keypoints.csv", "hagrid_no_gesture_train.csv"}
     assert set(np.unique(data.labels)) == set(CLASSES)
     kz = data.source == "kazuhito_format_keypoints.csv"
-    assert np.all(np.isnan(data.points[kz, :, 2]))          # 2-D only
-    assert np.all(np.isfinite(data.points[~kz]))            # HaGRID has z
+    rel = data.source == "hagrid_no_gesture_train.csv"
+    assert np.all(np.isnan(data.points[kz | rel, :, 2]))    # 2-D only
+    assert np.all(np.isfinite(data.points[~kz & ~rel]))     # HaGRID has z
     assert np.allclose(data.points[kz, 0, :2], 0)           # wrist-relative
     assert len(np.unique(data.group[kz])) == 5              # five webcam authors
     hg = data.source == "hagrid512_landmarks_trainval.csv"
     assert (data.split[hg] == "val").sum() == 84
     assert not data.aspect_known[data.source == "hagrid_landmarks_train.csv"].any()
+
+
+def test_relaxed_hands_are_2d_negatives_of_140_users_with_unknown_aspect():
+    d = read_landmark_csv(shared_path("hagrid_no_gesture_train.csv"))
+    assert len(d) == 229 and set(d.labels) == {"none"} and set(d.orig_label) == {"no_gesture"}
+    assert len(np.unique(d.group)) == 140 and "" not in set(d.group)
+    assert np.all(np.isnan(d.points[..., 2])) and np.all(np.isfinite(d.points[..., :2]))
+    assert not d.aspect_known.any()
+    # normalized coordinates scaled like a HaGRID-512 frame (512 x 683), not left in 0..1
+    assert 100 < np.ptp(d.points[..., 1]) < 683 + 50
 
 
 def test_hagrid512_rows_are_scaled_by_their_own_image_size(tmp_path):
