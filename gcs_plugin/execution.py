@@ -7,7 +7,8 @@
   in OFFBOARD at a fixed rate (20-50 Hz): streams the first setpoint for `pre_stream_s` before
   switching (PX4 refuses OFFBOARD without a live stream), then the schedule on the wall clock,
   and holds (AUTO.LOITER) on link trouble (a failed send, telemetry silent for `link_timeout_s`)
-  or when the loop cannot keep its rate (`max_late_s` behind).
+  or when the loop cannot keep its rate (`max_late_s` behind: 0.5 s, half PX4's offboard-loss
+  timeout COM_OF_LOSS_T of 1 s, during which PX4 keeps the last setpoint).
 - `Corridor`: the distance of a position from the planned path, beyond `corridor_m` a breach.
   The swarm monitor (mission mode) and the streamer (offboard mode) put a vehicle that leaves
   it into hold and report it — never left to fly on (DESIGN.md: a missed waypoint once sent a
@@ -271,7 +272,7 @@ class OffboardStreamer:
         *,
         rate_hz: float = 20.0,
         pre_stream_s: float = 1.0,
-        max_late_s: float = 0.25,
+        max_late_s: float = 0.5,
         link_timeout_s: float = 1.5,
         corridor: Corridor | None = None,
         lights: bool = True,

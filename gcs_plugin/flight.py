@@ -200,9 +200,12 @@ class _Run:
         return out
 
     async def write_periodically(self) -> None:
+        """Rewrite fly_summary.json during the flight on a worker thread: the summary's
+        deviation statistics cost tens of milliseconds per vehicle, and the event loop also
+        streams the offboard setpoints (it fell 0.25 s behind with 8 vehicles)."""
         while True:
             await asyncio.sleep(self.opts.summary_every_s)
-            self.write_summary(complete=False)
+            await asyncio.to_thread(self.write_summary, False)
 
 
 async def fly_swarm(
@@ -628,7 +631,17 @@ async def _offboard_paint(swarm: SwarmController, vs: dict[str, _Vehicle], names
                                     clock=clock, stop=stop)
         tr = swarm.tracks.setdefault(link.name, VehicleTrack(link.name))
         tr.state = FlightState.FLYING
-        rep = await streamer.fly(schedules[link.name], start_at_unix_s=at + offsets[link.name])
+        try:
+            rep = await streamer.fly(schedules[link.name],
+                                     start_at_unix_s=at + offsets[link.name])
+        except LinkError as exc:
+            # one stream stopped (its vehicle is held): the others would fly on out of step
+            # with it, off the timing they were verified on: hold the whole swarm
+            if not stop.is_set() and len(names) > 1:
+                stop.set()
+                await swarm.hold_everyone(names, f"vehicle {v.plan.vehicle_id}'s stream "
+                                                 f"stopped: {exc.detail}")
+            raise
         v.stream_start_s, v.stream_end_s = rep.started_unix_s, rep.finished_unix_s
         v.light_commands = [{"t_unix_s": round(t, 3), "on": on, "error": err or None}
                             for t, on, err in rep.light_commands]

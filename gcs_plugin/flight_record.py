@@ -20,6 +20,7 @@ mean, max and RMS in metres.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import csv
 import math
 import os
@@ -102,6 +103,7 @@ class FlightRecorder:
         self.rows: list[dict] = []
         self.csv_path = Path(csv_path) if csv_path is not None else None
         self._fsync_every_s = fsync_every_s
+        self._pending_sync: asyncio.Future | None = None
         self._clock = clock
         self._fh = None
         self._writer = None
@@ -121,15 +123,25 @@ class FlightRecorder:
         self._sync(force=True)
 
     def _sync(self, force: bool = False) -> None:
+        """Flush, and fsync at most every `fsync_every_s`: in the flight, on a worker thread
+        (an fsync can block for tens of milliseconds, and the event loop also streams the
+        offboard setpoints); forced (open, close) right here."""
         now = self._clock()
         if self._fh is not None and (force or now - self._last_sync >= self._fsync_every_s):
             self._fh.flush()
-            os.fsync(self._fh.fileno())
+            fd = self._fh.fileno()
+            loop = _running_loop()
+            if force or loop is None:
+                os.fsync(fd)
+            elif self._pending_sync is None or self._pending_sync.done():
+                self._pending_sync = loop.run_in_executor(None, _fsync_quiet, fd)
             self._last_sync = now
 
     def close(self) -> None:
         """Flush, fsync and close the streamed CSV (idempotent)."""
         if self._fh is not None:
+            if self._pending_sync is not None and not self._pending_sync.done():
+                self._pending_sync.cancel()
             self._sync(force=True)
             self._fh.close()
             self._fh = None
@@ -229,3 +241,16 @@ class FlightRecorder:
             for r in self.rows:
                 w.writerow({k: _fmt(v) for k, v in r.items()})
         tmp.replace(path)
+
+
+def _running_loop() -> asyncio.AbstractEventLoop | None:
+    try:
+        return asyncio.get_running_loop()
+    except RuntimeError:
+        return None
+
+
+def _fsync_quiet(fd: int) -> None:
+    """fsync on a worker thread; a file closed meanwhile is no error (close fsyncs itself)."""
+    with contextlib.suppress(OSError, ValueError):
+        os.fsync(fd)

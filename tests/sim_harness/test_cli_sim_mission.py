@@ -8,13 +8,13 @@ The simulator applied PX4's horizontal and vertical speed limits independently, 
 were flown at 45 degrees: 31 / 72 cm off the stroke, half the light-on samples more than 30 cm
 away. PX4 scales one 3-D direction (PositionSmoothing::_generateVelocitySetpoint).
 
-What is left is PX4's own corner behaviour (from its source, re-implemented in
+What was left is PX4's own corner behaviour (from its source, re-implemented in
 `sim_harness.position_smoothing`): a corner whose legs go on in the same horizontal direction
 is passed at the full horizontal speed (the turn is only vertical), and a leg climbing into an
-apex arrives still climbing (the vertical speed floor of computeMaxSpeedFromDistance). The
-setpoint itself leaves the stroke there by 19 and 30 cm, so the issue's mission targets (<= 6 /
-20 cm, >= 95 % covered within 15 cm) are out of PX4's reach on this plan; the bounds below are
-what PX4's code flies, with margin, and the strays (<= 2 % beyond 30 cm) meet the target.
+apex arrives still climbing (the vertical speed floor of computeMaxSpeedFromDistance): 10 / 28
+cm. The planner now holds 0.1 s at every interior corner (`--corner-hold`, PX4 stops at a
+waypoint with a hold), and the flight meets the issue's mission targets: <= 6 / 20 cm, >= 95 %
+of the lit stroke covered within 15 cm, <= 2 % of light-on samples beyond 30 cm.
 """
 
 from __future__ import annotations
@@ -121,8 +121,8 @@ def test_mission_fly_of_the_corner_square_follows_its_diagonal_legs(tmp_path: Pa
     print("mission, sim log:", {k: round(v, 4) for k, v in cov.items()})
     assert cov["samples_on"] > 100
     assert cov["stray_share"] <= 0.02, cov  # the issue's target
-    assert cov["error_mean_m"] <= 0.12 and cov["error_max_m"] <= 0.32, cov  # PX4's corners
-    assert cov["coverage"] >= 0.6, cov
+    assert cov["error_mean_m"] <= 0.06 and cov["error_max_m"] <= 0.20, cov  # the issue's
+    assert cov["coverage"] >= 0.95, cov
     # The MAVLink path (upload, NAV_TAKEOFF start, DO_CHANGE_SPEED / DO_SET_ACTUATOR between
     # waypoints, fly's parameter writes) flies the path the autopilot flies on its own.
     params = {**record["params"]["tuned"], record["light_output"]["param"]:
