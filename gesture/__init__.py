@@ -18,6 +18,7 @@ from typing import Any
 _EXPORTS = {
     "CLASSES": "gesture.datasets",
     "FEATURE_VERSION": "gesture.features",
+    "TRACKER_BACKENDS": "gesture.tracking",
     "CameraSource": "gesture.sources",
     "Command": "gesture.commands",
     "CommandConfig": "gesture.commands",
@@ -33,6 +34,7 @@ _EXPORTS = {
     "LandmarkError": "gesture.errors",
     "LandmarkSet": "gesture.datasets",
     "MediaPipeHandTracker": "gesture.tracking",
+    "MediaPipeTasksHandTracker": "gesture.tracking_tasks",
     "ModelError": "gesture.errors",
     "RecordingWriter": "gesture.sources",
     "SourceError": "gesture.errors",
@@ -41,6 +43,7 @@ _EXPORTS = {
     "hand_depth_m": "gesture.commands",
     "hand_features": "gesture.features",
     "open_source": "gesture.sources",
+    "open_tracker": "gesture.tracking",
     "pen_px": "gesture.commands",
     "read_landmark_csv": "gesture.datasets",
     "read_recording": "gesture.sources",
