@@ -5,7 +5,7 @@ Trajectories come from PLAN_DIR, per vehicle id, preferring the exact timed traj
 origin; `dronepaint plan` writes it, see `gcs_plugin.trajectory_files`) and otherwise rebuilt
 from `vehicle_<id>.plan`: waypoints → local ENU from the plan's home (taken as the mocap
 origin; with several vehicles only right when they share the home: prefer the .csv files),
-the pen state from the light's DO_SET_SERVO items, and the timing by `mission.timing.time_path`
+the pen state from the light items (`mission.items.light_of_item`), and the timing by `mission.timing.time_path`
 (rest-to-rest per pen state, curvature and acceleration limited) at the plan's cruise speed.
 Vehicles are matched to URIs in order (sorted ids).
 
@@ -207,15 +207,16 @@ async def fly_crazyflies(
         recorders = [asyncio.create_task(record(link)) for link in links]
         t0 = time.time() + opts.start_lead_s
         if opts.broadcast_uri:
-            bc = CrazyflieBroadcaster(opts.broadcast_uri)
+            bc = CrazyflieBroadcaster(opts.broadcast_uri,
+                                      min(link.protocol_version for link in links))
             bc.open()
             try:
                 await asyncio.sleep(max(t0 - time.time(), 0.0))
                 bc.start_trajectory(1)
+                for link in links:  # before closing: cflib's driver takes up to 1 s to close
+                    link.mark_started(t0)
             finally:
-                bc.close()
-            for link in links:
-                link.mark_started(t0)
+                await bc.aclose()
         else:
             await asyncio.gather(*(link.start_mission(t0) for link in links))
         log("drawing")
