@@ -5,7 +5,8 @@ Trajectories come from PLAN_DIR, per vehicle id, preferring the exact timed traj
 origin; `dronepaint plan` writes it, see `gcs_plugin.trajectory_files`) and otherwise rebuilt
 from `vehicle_<id>.plan`: waypoints → local ENU from the plan's home (taken as the mocap
 origin; with several vehicles only right when they share the home: prefer the .csv files),
-the pen state from the light items (`mission.items.light_of_item`), and the timing by `mission.timing.time_path`
+the pen state from the light items (`mission.items.light_of_item`), and the timing by
+`mission.timing.time_path`
 (rest-to-rest per pen state, curvature and acceleration limited) at the plan's cruise speed.
 Vehicles are matched to URIs in order (sorted ids).
 
