@@ -53,6 +53,7 @@ from gcs_plugin.execution import Corridor, OffboardStreamer, Schedule
 from gcs_plugin.flight_record import FlightRecorder
 from gcs_plugin.lights import ensure_light_output
 from gcs_plugin.links.base import BatterySample, VehicleLink
+from gcs_plugin.separation_guard import SeparationGuard
 from gcs_plugin.session import (
     Effect,
     FollowTarget,
@@ -532,16 +533,23 @@ class SwarmExecutor:
             rec.vehicles[link.name] = VehicleFlight(link.name, traj, sched,
                                                     float(full.t_s[-1] - traj.duration_s))
         at = self.unix() + self.cfg.start_lead_s + 1.0  # 1 s pre-stream, then the agreed start
+        stop = asyncio.Event()
 
         async def fly(link: VehicleLink) -> None:
             vf = rec.vehicles[link.name]
             streamer = OffboardStreamer(link, rate_hz=self.cfg.rate_hz, clock=self.unix,
                                         corridor=Corridor(vf.schedule.pos_enu_m,
-                                                          self.cfg.corridor_m))
-            rep = await streamer.fly(Schedule.of(vf.schedule), start_at_unix_s=at)
+                                                          self.cfg.corridor_m), stop=stop)
+            try:
+                rep = await streamer.fly(Schedule.of(vf.schedule), start_at_unix_s=at)
+            except LinkError as exc:   # one stream stopped: hold them all, they fly together
+                await self._hold_swarm(stop, f"{link.name}'s stream stopped: {exc.detail}")
+                raise
             vf.started_unix_s, vf.finished_unix_s = rep.started_unix_s, rep.finished_unix_s
 
-        res = await asyncio.gather(*(fly(link) for link in self.links), return_exceptions=True)
+        res = await self._with_guard(
+            stop, rec, asyncio.gather(*(fly(link) for link in self.links),
+                                      return_exceptions=True))
         ok = True
         for link, r in zip(self.links, res, strict=True):
             vf = rec.vehicles[link.name]
@@ -550,6 +558,32 @@ class SwarmExecutor:
                     raise r
                 vf.error, ok = str(r), False
         return ok
+
+    async def _hold_swarm(self, stop: asyncio.Event, why: str) -> None:
+        """Hold every vehicle (once) and end every stream of this painting."""
+        if stop.is_set() or len(self.links) < 2:
+            stop.set()
+            return
+        stop.set()
+        self.log(f"swarm held: {why}")
+        await asyncio.gather(*(link.hold() for link in self.links), return_exceptions=True)
+
+    async def _with_guard(self, stop: asyncio.Event, rec: PaintingRecord, body):
+        """Await `body` with the swarm-wide separation guard on telemetry beside it
+        (`gcs_plugin.separation_guard`): two vehicles closing below the swarm's minimum less
+        the buffer hold every vehicle; what it saw goes into the painting's summary."""
+        guard = SeparationGuard({x.name: x for x in self.links},
+                                {x.name: k + 1 for k, x in enumerate(self.links)},
+                                self.cfg.swarm.min_separation_m,
+                                flight_defaults.SEPARATION_BUFFER_M,
+                                lambda why: self._hold_swarm(stop, why))
+        task = asyncio.create_task(guard.run())
+        try:
+            return await body
+        finally:
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
+            rec.summary["separation_guard"] = guard.to_json()
 
     async def _missions(self, trajs: list[Trajectory]):
         """Checked PX4 missions (from the hover: no take-off item, hold at the end)."""
