@@ -4,7 +4,6 @@ cleanly with flight logs flushed."""
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -13,33 +12,10 @@ import pytest
 
 from gcs_plugin.cli.main import main
 from sim_harness.flight_log import read_flight_log
-from tests.conftest import REPO
+from tests.conftest import REPO, consecutive_free_udp_ports
 from tests.sim_harness.endpoint_helpers import MavutilGcs
 
 pytestmark = pytest.mark.timeout(60)
-
-
-def _consecutive_free_udp_ports(n: int) -> int:
-    """A base port P with P..P+n-1 free a moment ago."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = s.getsockname()[1]
-        if base + n > 65535:
-            continue
-        socks = []
-        try:
-            for p in range(base, base + n):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", p))
-            return base
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-    raise RuntimeError("no run of free UDP ports found")
 
 
 @pytest.mark.parametrize(
@@ -57,7 +33,7 @@ def test_bad_input_exits_2_with_a_message(argv: list[str], needle: str, capsys) 
 
 
 def test_duration_run_writes_logs(tmp_path: Path, capsys) -> None:
-    base = _consecutive_free_udp_ports(2)
+    base = consecutive_free_udp_ports(2)
     code = main(["sim", "--vehicles", "2", "--base-port", str(base), "--speedup", "5",
                  "--duration", "0.6", "--log", str(tmp_path), "--spacing", "2"])
     assert code == 0
@@ -71,7 +47,7 @@ def test_duration_run_writes_logs(tmp_path: Path, capsys) -> None:
     "sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)]
 )
 def test_signal_stops_cleanly_and_flushes_logs(tmp_path: Path, sig: signal.Signals) -> None:
-    base = _consecutive_free_udp_ports(2)
+    base = consecutive_free_udp_ports(2)
     clients = [MavutilGcs(base), MavutilGcs(base + 1)]
     proc = subprocess.Popen(
         [sys.executable, "-m", "gcs_plugin.cli.main", "sim", "--vehicles", "2", "--base-port",
