@@ -55,8 +55,10 @@ def make_files(folder: Path) -> None:
     vals = row.strip().split(",")
     vals[cols.index("z3")] = "nan"
     (folder / "nan_z.csv").write_text(header + ",".join(vals) + "\n")
+    real = [[float(vals[cols.index(f"{a}{i}")]) for a in "xyz"] for i in range(21)]
+    real[3][2] = 0.0  # the row's z3 was made NaN above
     hand = {"t_s": 0.0, "image_size_px": [640, 480], "handedness": "Right", "score": 0.9,
-            "landmarks_norm": [[0.5, 0.5, None]] * 21, "world_landmarks_m": None}
+            "landmarks_norm": real, "world_landmarks_m": None}
     (folder / "nan.jsonl").write_text(
         json.dumps({"t_s": 0.0, "frame": 0, "hands": [hand]}) + "\n"
         + json.dumps({"t_s": float("nan"), "frame": 1, "hands": [hand]}) + "\n")
