@@ -86,30 +86,46 @@ def truth_enu(samples, origin_lat_lon_alt: tuple[float, float, float]) -> tuple:
     return arr[:, 0], np.column_stack([e, n, u])
 
 
-def _segment_projection(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    ab = b - a
-    den = float(ab @ ab)
-    f = 0.0 if den == 0 else float(np.clip((p - a) @ ab / den, 0.0, 1.0))
-    return f, float(np.linalg.norm(a + f * ab - p))
+def _segments(verts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Segment starts, directions, squared lengths and the arc position of each start."""
+    a, ab = verts[:-1], np.diff(verts, axis=0)
+    len2 = np.einsum("ij,ij->i", ab, ab)
+    cum = np.r_[0.0, np.cumsum(np.sqrt(len2))]
+    return a, ab, len2, cum
 
 
-def _project(p: np.ndarray, verts: np.ndarray, cum: np.ndarray, s_lo: float,
-             s_hi: float) -> tuple[float, float]:
-    """(arc position, distance) of p's nearest point on the stroke within arc [s_lo, s_hi]."""
-    best = (0.0, np.inf)
-    for k in range(len(verts) - 1):
-        if cum[k + 1] < s_lo or cum[k] > s_hi:
-            continue
-        f, d = _segment_projection(p, verts[k], verts[k + 1])
-        if d < best[1]:
-            best = (cum[k] + f * (cum[k + 1] - cum[k]), d)
-    return best
+def _nearest(pts: np.ndarray, a: np.ndarray, ab: np.ndarray, len2: np.ndarray,
+             mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """For each point: (index of its nearest segment, fraction along it, distance), vectorized
+    over points x segments; `mask` (points x segments) excludes segments."""
+    rel = pts[:, None, :] - a[None, :, :]
+    f = np.clip(np.einsum("psk,sk->ps", rel, ab) / np.where(len2 > 0, len2, 1.0), 0.0, 1.0)
+    d = np.linalg.norm(rel - f[..., None] * ab[None], axis=2)
+    if mask is not None:
+        d = np.where(mask, d, np.inf)
+    k = np.argmin(d, axis=1)
+    rows = np.arange(len(pts))
+    return k, f[rows, k], d[rows, k]
 
 
 def distance_to_polyline(pts: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    """Distance of each point to the whole polyline (3-D)."""
-    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(verts, axis=0), axis=1))]
-    return np.array([_project(p, verts, cum, -1.0, cum[-1] + 1.0)[1] for p in pts])
+    """Distance of each point to the whole polyline (3-D), in chunks of 256 points."""
+    a, ab, len2, _ = _segments(verts)
+    out = [_nearest(pts[i:i + 256], a, ab, len2)[2] for i in range(0, len(pts), 256)]
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _progress(pts: np.ndarray, verts: np.ndarray) -> np.ndarray:
+    """Arc position of each sample, each searched only within SEARCH_M of the previous one."""
+    a, ab, len2, cum = _segments(verts)
+    arc = np.empty(len(pts))
+    s_prev = 0.0
+    for i, p in enumerate(pts):
+        near = (cum[1:] >= s_prev - SEARCH_M) & (cum[:-1] <= s_prev + SEARCH_M)
+        k, f, _ = _nearest(p[None], a, ab, len2, near[None])
+        s_prev = float(cum[k[0]] + f[0] * (cum[k[0] + 1] - cum[k[0]]))
+        arc[i] = s_prev
+    return arc
 
 
 def score_stroke(t_s: np.ndarray, pos_enu_m: np.ndarray, stroke: Stroke) -> StrokeScore:
@@ -121,10 +137,7 @@ def score_stroke(t_s: np.ndarray, pos_enu_m: np.ndarray, stroke: Stroke) -> Stro
         return StrokeScore(np.inf, np.inf, np.inf, stroke.duration_s, 0, np.nan, np.nan, False)
     first = int(np.argmax(near))
     arc = np.full(len(t_s), np.nan)
-    s_prev = 0.0
-    for k in range(first, len(t_s)):
-        s_prev, _ = _project(pos_enu_m[k], verts, cum, s_prev - SEARCH_M, s_prev + SEARCH_M)
-        arc[k] = s_prev
+    arc[first:] = _progress(pos_enu_m[first:], verts)
     a = arc[first:]
     third = np.nonzero(a > cum[-1] / 3)[0]
     head = a[: third[0]] if len(third) else a
