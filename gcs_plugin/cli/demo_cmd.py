@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from gcs_plugin.cli.arg_types import SEED, float_in, int_in
+from gcs_plugin.cli.arg_types import PORT_MAX, SEED, float_in, int_in
 from gcs_plugin.errors import UsageError
 from mission.evaluation import SHAPES
 
@@ -45,7 +45,7 @@ def register(subparsers) -> None:
                    help="painting speed (default 1 m/s)")
     p.add_argument("--no-slip", action="store_true", help="do not draw and erase a slip")
     p.add_argument("--seed", type=SEED, default=7, help="seed of the virtual operator")
-    p.add_argument("--console-port", type=int, metavar="P",
+    p.add_argument("--console-port", type=int_in(0, PORT_MAX), metavar="P",
                    help="watch it in the web console on 127.0.0.1:P (0: any free port); open "
                         "the URL printed on stderr, with its token, once")
     p.set_defaults(func=run)

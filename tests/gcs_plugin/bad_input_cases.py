@@ -75,7 +75,7 @@ CASES: tuple[Case, ...] = (
          "not a UTF-8 text CSV"),
     Case("sim-seed-negative", ("sim", "--seed", "-1", "--duration", "2"), "argument --seed"),
     Case("demo-console-port-negative",
-         ("demo", "--console-port", "-1", "--out", "{D}/demo"), "--console-port"),
+         ("demo", "--console-port", "-1", "--out", "{D}/demo"), "argument --console-port"),
     Case("demo-shapes-empty", ("demo", "--shapes", "", "--out", "{D}/demo"), "argument --shapes"),
     # garbage accepted with exit 0 before the fix
     Case("plan-t_s-strings", _plan(drawing="{D}/t_strings.json"),

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from concurrent.futures import Future, ThreadPoolExecutor
+import tempfile
 from pathlib import Path
+from typing import IO
 
 import pytest
 
@@ -29,26 +30,55 @@ def bad_dir(tmp_path_factory) -> Path:
     return d
 
 
+class Runs:
+    """Runs the listed cases as subprocesses, the next one started while a test waits for its
+    own (two at a time), all from the test's thread (Popen from worker threads hit EFAULT
+    under load); stderr goes to a file so no pipe can fill up."""
+
+    def __init__(self, cases: list[Case], folder: Path) -> None:
+        self.cases, self.folder = cases, folder
+        self.started: dict[str, tuple[subprocess.Popen, IO[str]]] = {}
+
+    def _start(self, case: Case) -> None:
+        err = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115 - closed in close()
+        proc = subprocess.Popen([str(DRONEPAINT), *case.args(self.folder)], cwd=self.folder,
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=err, text=True)
+        self.started[case.id] = (proc, err)
+
+    def result(self, case: Case) -> tuple[int, str]:
+        i = self.cases.index(case)
+        for c in self.cases[i:i + 2]:
+            if c.id not in self.started:
+                self._start(c)
+        proc, err = self.started[case.id]
+        code = proc.wait(timeout=120)
+        err.seek(0)
+        return code, err.read()
+
+    def close(self) -> None:
+        for proc, err in self.started.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            err.close()
+
+
 @pytest.fixture(scope="module")
 def runs(bad_dir):
-    """Every listed case started as a subprocess up front, two at a time; {id: Future}."""
-    def run(case: Case) -> subprocess.CompletedProcess:
-        return subprocess.run([str(DRONEPAINT), *case.args(bad_dir)], capture_output=True,
-                              text=True, timeout=120, cwd=bad_dir)
-
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        futures: dict[str, Future] = {c.id: pool.submit(run, c) for c in LISTED}
-        yield futures
+    r = Runs(LISTED, bad_dir)
+    yield r
+    r.close()
 
 
 @pytest.mark.parametrize("case", LISTED, ids=[c.id for c in LISTED])
 def test_listed_bad_input_exits_2_naming_the_problem(case, runs, bad_dir):
-    proc = runs[case.id].result()
-    assert "Traceback" not in proc.stderr, proc.stderr
-    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
-    last = proc.stderr.strip().splitlines()[-1]  # one line says it (argparse adds usage)
-    assert last.startswith("dronepaint ") and " error: " in last, proc.stderr
-    assert case.stderr_has in last, proc.stderr
+    code, err = runs.result(case)
+    assert "Traceback" not in err, err
+    assert code == 2, (code, err[-2000:])
+    last = err.strip().splitlines()[-1]  # one line says it (argparse adds usage)
+    assert last.startswith("dronepaint ") and " error: " in last, err
+    assert case.stderr_has in last, err
     assert not (bad_dir / "out").exists()
 
 
