@@ -79,11 +79,16 @@ def _target_px(args, stroke, meta: dict) -> np.ndarray | None:
         try:
             doc = json.loads(path.read_text())
             poly = np.asarray(doc["polyline_px"], dtype=float)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (OSError, ValueError, KeyError, TypeError, OverflowError, RecursionError) as exc:
             raise UsageError(f"--target {path}: expected a shape name or a JSON file with "
                              f"'polyline_px' ({exc})") from exc
-        if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 2:
-            raise UsageError(f"--target {path}: polyline_px must be [[u, v], ...] (>= 2 points)")
+        numbers = isinstance(doc["polyline_px"], list) and all(
+            isinstance(p, list) and all(type(v) in (int, float) for v in p)
+            for p in doc["polyline_px"])
+        if not numbers or poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 2 \
+                or not np.isfinite(poly).all():
+            raise UsageError(f"--target {path}: polyline_px must be [[u, v], ...] (>= 2 points, "
+                             "finite numbers)")
         return poly
     if args.fit:
         return None

@@ -44,6 +44,9 @@ def _origin(text: str) -> tuple[float, float, float]:
         raise argparse.ArgumentTypeError(f"--origin must be LAT,LON,ALT, got {text!r}") from None
     if not (-90 <= lat <= 90 and -180 <= lon <= 180):
         raise argparse.ArgumentTypeError(f"--origin {text!r}: latitude/longitude out of range")
+    if not -500.0 <= alt <= 9000.0:  # NaN fails too
+        raise argparse.ArgumentTypeError(f"--origin {text!r}: altitude must be in [-500, 9000] "
+                                         "m AMSL")
     return lat, lon, alt
 
 

@@ -44,6 +44,7 @@ def make_files(folder: Path) -> None:
     (folder / "t_strings.json").write_text(json.dumps({
         "image_size_px": [640, 480],
         "strokes": [{"t_s": ["0", "0.1", "0.2"], "points_px": [[10, 10], [50, 50], [90, 10]]}]}))
+    (folder / "target.json").write_text(json.dumps({"polyline_px": [["0", "1"], ["2", "3"]]}))
     zigzag = [[10.0 + 620.0 * (k % 2), 20.0 + 10.0 * k] for k in range(9)]  # 8 image widths
     (folder / "zigzag.json").write_text(json.dumps({
         "image_size_px": [640, 480],
@@ -112,6 +113,12 @@ CASES: tuple[Case, ...] = (
     Case("eval-canvas-width-nan", ("eval", "--strokes", "{EX}", "--target", "square",
                                    "--canvas-width", "nan"), "argument --canvas-width", False),
     Case("replay-sim-0", ("replay", "{D}/run.jsonl", "--sim", "0"), "argument --sim", False),
+    Case("plan-origin-altitude-1e300", ("plan", "{EX}", "--origin", "47.4,8.5,1e300", "--out",
+                                        "{D}/out"), "altitude 1e+300 m AMSL is outside", False),
+    Case("sim-origin-altitude-nan", ("sim", "--origin", "47.4,8.5,nan", "--duration", "2"),
+         "altitude must be in [-500, 9000] m AMSL", False),
+    Case("eval-target-strings", ("eval", "--strokes", "{EX}", "--target", "{D}/target.json"),
+         "polyline_px must be [[u, v], ...]", False),
     Case("sim-speedup-nan", ("sim", "--speedup", "nan", "--duration", "2"), "argument --speedup",
          False),
 )
