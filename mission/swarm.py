@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from mission.assignment import optimal_assignment, share_work, transit_leg
+from mission.assignment import assign, share_work, transit_leg
 from mission.deconflict import DeconflictConfig, Deviations, deconflict
 from mission.errors import PlanError, SeparationError
 from mission.formation import FORMATION_ORDER, custom_offsets, formation_offsets
@@ -250,9 +250,9 @@ def plan_swarm(
         if lands.ndim != 2 or lands.shape[1] != 3 or lands.shape[0] < n:
             raise PlanError(f"swarm: landing_enu_m must be (>= {n}, 3), got {lands.shape}")
         starts = np.array([w.pos_enu_m[0] for w in work])
-        order = optimal_assignment(homes, starts)
+        order = assign(homes, starts)
         ends = np.array([work[order[v]].pos_enu_m[-1] for v in range(n)])
-        land_of = optimal_assignment(ends, lands)
+        land_of = assign(ends, lands)
         t_start = max(float(transit_leg(np.array([*homes[v][:2], starts[order[v]][2]]),
                                         starts[order[v]], cfg.transit_speed_m_s,
                                         cfg.transit_acc_m_s2)[0][-1]) for v in range(n))

@@ -45,6 +45,20 @@ def default_homes_enu(n_vehicles: int, cfg: PlanConfig, spacing_m: float) -> np.
     return formation_offsets("grid", n_vehicles, spacing_m) + centre
 
 
+def field_within_limits(swarm: SwarmConfig, cfg: PlanConfig) -> SwarmConfig:
+    """`swarm` with the field's limits fitted to what the safety limits leave (module doc)."""
+    if swarm.deconflict is not None:
+        return swarm
+    # corrections on top of the pipeline's timing must stay inside the safety limits: the
+    # reference uses up to max_acc_m_s2 itself, 0.3 m/s² margin for sampling effects
+    field = swarm.field_config()
+    acc = max(0.5, cfg.limits.max_acc_m_s2 - cfg.max_acc_m_s2 - 0.3)
+    field = replace(field, max_accel_m_s2=acc,
+                    max_attraction_m_s2=min(field.max_attraction_m_s2, 0.4 * acc),
+                    max_speed_m_s=max(0.5, cfg.limits.max_speed_m_s - 0.2))
+    return replace(swarm, deconflict=field)
+
+
 def plan_swarm_drawing(
     drawing: Drawing,
     cfg: PlanConfig,
@@ -67,15 +81,7 @@ def plan_swarm_drawing(
     def retime(pos: np.ndarray) -> np.ndarray:
         return time_path(pos, cfg.speed_m_s, cfg.max_acc_m_s2)
 
-    if swarm.deconflict is None:
-        # corrections on top of the pipeline's timing must stay inside the safety limits: the
-        # reference uses up to max_acc_m_s2 itself, 0.3 m/s² margin for sampling effects
-        field = swarm.field_config()
-        acc = max(0.5, cfg.limits.max_acc_m_s2 - cfg.max_acc_m_s2 - 0.3)
-        field = replace(field, max_accel_m_s2=acc,
-                        max_attraction_m_s2=min(field.max_attraction_m_s2, 0.4 * acc),
-                        max_speed_m_s=max(0.5, cfg.limits.max_speed_m_s - 0.2))
-        swarm = replace(swarm, deconflict=field)
+    swarm = field_within_limits(swarm, cfg)
     plan = plan_swarm(trajs, n_vehicles, homes_enu_m, replace(swarm, retime=retime))
     lat, lon, alt = enu_to_geodetic(homes_enu_m, cfg.origin)
     homes = [GeoPoint(float(a), float(b), float(c)) for a, b, c in zip(lat, lon, alt, strict=True)]

@@ -14,11 +14,12 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
 from gcs_plugin.cli.arg_types import float_in, int_in
+from gcs_plugin.cli.stage_progress import StageProgress
 from gcs_plugin.errors import UsageError
 from gcs_plugin.trajectory_files import trajectory_path, write_trajectory_csv
 from mission.config import (
@@ -34,6 +35,7 @@ from mission.formation import FORMATION_ORDER
 from mission.model import GeoPoint, Trajectory
 from mission.obstacle_files import load_formation_file, load_obstacles
 from mission.pipeline import PlanResult, plan_missions, trajectories_for_drawing
+from mission.show_pipeline import plan_show_drawing
 from mission.swarm import SwarmConfig
 from mission.swarm_pipeline import plan_swarm_drawing
 
@@ -43,7 +45,8 @@ MAX_CANVAS_WIDTH_M = 2 * SafetyLimits().max_distance_from_home_m
 MIN_SPACING_M = 0.001
 MAX_ALT_M = 1000.0
 MIN_AMSL_M, MAX_AMSL_M = -500.0, 9000.0  # the Dead Sea shore to above Everest
-MAX_VEHICLES = 250  # MAVLink system ids 1..250 for vehicles
+MAX_VEHICLES = 20000  # a plan; one MAVLink network flies ids 1..250 (`fly`)
+SHOW_MIN_VEHICLES = 251  # above one network's ids: the show-scale planner (mission.show_pipeline)
 SPEED = float_in(0, MAX_SPEED_M_S, unit="m/s", lo_open=True)
 CANVAS_WIDTH = float_in(0, MAX_CANVAS_WIDTH_M, unit="m", lo_open=True)
 SPACING = float_in(MIN_SPACING_M, 10, unit="m")
@@ -143,7 +146,10 @@ def add_swarm_arguments(p: argparse.ArgumentParser) -> None:
     """Swarm options (issue 6): formation, sharing, verified separation, obstacles."""
     g = p.add_argument_group("swarm", "several vehicles: formation, deconfliction, separation")
     g.add_argument("--vehicles", type=int_in(1, MAX_VEHICLES), default=1, metavar="N",
-                   help="number of vehicles (ids 1..N); > 1, or --obstacles, plans a swarm")
+                   help="number of vehicles (ids 1..N); > 1, or --obstacles, plans a swarm; "
+                        f"with --share copy more than {SHOW_MIN_VEHICLES - 1} use the "
+                        "show-scale planner (families of translated copies, progress on "
+                        "stderr)")
     g.add_argument("--formation", default="line", metavar="line|grid|circle|v|FILE",
                    help="slot layout for --share copy, or a JSON file {offsets_enu_m: [[e,n,u]]}")
     g.add_argument("--formation-spacing", type=float_in(0, 1000, unit="m", lo_open=True),
@@ -211,21 +217,27 @@ def _rgb_sets(text: str | None) -> tuple[int, int, int] | None:
 
 
 def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path,
-                  trajectories: Sequence[Trajectory] = ()) -> None:
+                  trajectories: Sequence[Trajectory] = (),
+                  progress: Callable[[str, int, int], None] | None = None) -> None:
     """Write every file into a fresh temp dir beside `out`, then swap it into place.
-    `trajectories[i]` (if given) belongs to `result.missions[i]`."""
+    `trajectories[i]` (if given) belongs to `result.missions[i]`. Large plans (show scale)
+    write summary.json without indentation (json's C encoder)."""
     out = out.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         fences = (cfg.geofence.polygon_latlon_deg,) if cfg.geofence is not None else ()
-        for vm in result.missions:
+        total = len(result.missions)
+        for k, vm in enumerate(result.missions):
             (tmp / f"vehicle_{vm.vehicle_id}.plan").write_text(plan_to_text(
                 vm.items, vm.home, vm.cruise_speed_m_s, vm.cruise_speed_m_s, fences))
             (tmp / f"vehicle_{vm.vehicle_id}.waypoints").write_text(wpl_to_text(vm.items, vm.home))
-        for vm, traj in zip(result.missions, trajectories, strict=False):
-            write_trajectory_csv(trajectory_path(tmp, vm.vehicle_id), traj)
-        (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+            if k < len(trajectories):
+                write_trajectory_csv(trajectory_path(tmp, vm.vehicle_id), trajectories[k])
+            if progress is not None and (k % 100 == 99 or k == total - 1):
+                progress("writing", k + 1, total)
+        indent = 2 if total < SHOW_MIN_VEHICLES else None
+        (tmp / "summary.json").write_text(json.dumps(result.summary, indent=indent) + "\n")
         old = None
         if out.exists():
             if not out.is_dir():
@@ -259,6 +271,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg = config_from_args(args)
         drawing = read_drawing(args.drawing)
+        if args.vehicles >= SHOW_MIN_VEHICLES and args.share == "copy":
+            with StageProgress() as progress:
+                result, _plan = plan_show_drawing(
+                    drawing, cfg, args.vehicles, swarm_config_from_args(args, cfg),
+                    home_spacing_m=args.home_spacing, progress=progress)
+                trajectories = [m.trajectory for m in result.missions]
+                write_outputs(result, cfg, Path(args.out), trajectories, progress)
+            return _report(result, args)
         if args.vehicles != 1 or args.obstacles:
             result, swarm_plan = plan_swarm_drawing(drawing, cfg, args.vehicles,
                                                     swarm_config_from_args(args, cfg),
@@ -275,13 +295,23 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"internal: {len(trajectories)} trajectories for "
                          f"{len(result.missions)} missions")
     write_outputs(result, cfg, Path(args.out), trajectories)
-    for v in result.summary["vehicles"]:
+    return _report(result, args)
+
+
+def _report(result: PlanResult, args: argparse.Namespace) -> int:
+    vehicles = result.summary["vehicles"]
+    shown = vehicles if len(vehicles) < SHOW_MIN_VEHICLES else vehicles[:3]
+    for v in shown:
         print(f"vehicle {v['id']}: {v['items']} items, {v['length_m']:.2f} m, "
               f"{v['duration_s']:.1f} s -> {args.out}/vehicle_{v['id']}.plan")
         bat = result.summary["checks"].get(f"vehicle_{v['id']}", {}).get("battery")
         if bat:
             print(f"  battery: flight {bat['value']:.0f} s of {bat['limit']:.0f} s usable "
                   f"({bat['endurance_s']:g} s endurance, {bat['reserve_frac']:.0%} reserve)")
+    if len(shown) < len(vehicles):
+        print(f"... {len(vehicles) - len(shown)} more vehicles -> {args.out}/vehicle_<id>.plan "
+              f"({result.summary.get('families')} families, verification "
+              f"{result.summary.get('verification')})")
     if "min_separation_m" in result.summary:
         s = result.summary
         print(f"swarm: minimum separation {s['min_separation_m']} m (limit "
