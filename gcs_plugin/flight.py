@@ -126,6 +126,12 @@ class FlyOptions:
     separation_buffer_m: float = flight_defaults.SEPARATION_BUFFER_M
     timing_tolerance_s: float = flight_defaults.TIMING_TOLERANCE_S
     guard_rate_hz: float = flight_defaults.GUARD_RATE_HZ
+    # GPS fix (gcs_plugin.rtk.fix): before anything is tuned or armed every vehicle must report
+    # require_fix ("rtk-fixed" | "rtk-float" | "3d"; None: not checked) within fix_wait_s, else
+    # FixTooLow (exit 2); live, a vehicle below it for fix_grace_s holds the swarm
+    require_fix: str | None = flight_defaults.REQUIRE_FIX
+    fix_wait_s: float = flight_defaults.FIX_WAIT_S
+    fix_grace_s: float = 1.0
 
 
 class VehicleAirborne(UsageError):
@@ -182,6 +188,8 @@ class _Run:
     aborted: str | None = None
     rec_tasks: list[asyncio.Task] = field(default_factory=list)
     cleanup_errors: list[str] = field(default_factory=list)
+    extras: Callable[[], dict] | None = None     # more summary entries (e.g. "rtk")
+    gps_fix: dict | None = None                  # the pre-flight fix check
 
     def summary(self, complete: bool) -> dict:
         out = _summary(self.swarm, self.vs, self.opts, self.start_spread_s,
@@ -190,7 +198,9 @@ class _Run:
                    land_at_end=self.opts.land_at_end, cleanup_errors=list(self.cleanup_errors),
                    guards=dict(self.swarm.guards), min_separation_m=self.opts.min_separation_m,
                    separation_buffer_m=self.opts.separation_buffer_m,
-                   timing_tolerance_s=self.opts.timing_tolerance_s)
+                   timing_tolerance_s=self.opts.timing_tolerance_s, gps_fix=self.gps_fix)
+        if self.extras is not None:
+            out.update(self.extras())
         return out
 
     def write_summary(self, complete: bool) -> dict:
@@ -215,6 +225,7 @@ async def fly_swarm(
     log_dir: Path | None = None,
     on_update: Callable[[str, VehicleTrack], None] | None = None,
     clock: Callable[[], float] = time.time,
+    extras: Callable[[], dict] | None = None,
 ) -> dict:
     """Fly every (plan, link) pair; return the summary (also written to log_dir, and rewritten
     there every `opts.summary_every_s` during the flight; flight_<id>.csv streamed as it flies).
@@ -228,7 +239,8 @@ async def fly_swarm(
     vs = {link.name: _Vehicle(plan, link) for plan, link in pairs}
     swarm = SwarmController([v.link for v in vs.values()], policy=opts.policy,
                             dropout_after_s=opts.dropout_after_s, clock=clock)
-    run = _Run(vs, swarm, opts, clock, Path(log_dir) if log_dir is not None else None, clock())
+    run = _Run(vs, swarm, opts, clock, Path(log_dir) if log_dir is not None else None, clock(),
+               extras=extras)
     writer = asyncio.create_task(run.write_periodically()) if log_dir is not None else None
     try:
         await _connect_and_fly(run, on_update)
@@ -261,6 +273,7 @@ async def _connect_and_fly(run: _Run, on_update) -> None:
         v.recorder = FlightRecorder(v.link, csv_path)
         run.rec_tasks.append(asyncio.create_task(v.recorder.run()))
     await _refuse_airborne(vs)
+    await _check_fix(run)
     names = [n for n, v in vs.items() if v.ok]
     for name, res in (await swarm.each(lambda link: _light_output(vs[link.name]),
                                        names)).items():
@@ -274,6 +287,21 @@ async def _connect_and_fly(run: _Run, on_update) -> None:
         run.start_spread_s = await _fly_mission(swarm, vs, opts, on_update)
     else:
         run.start_spread_s = await _fly_offboard(swarm, vs, opts, run.clock)
+
+
+async def _check_fix(run: _Run) -> None:
+    """Before anything is set or armed: every vehicle reports the GPS fix the show needs
+    (gcs_plugin.rtk.fix.require_fix; FixTooLow, exit 2, names the vehicles below it)."""
+    from gcs_plugin.rtk.fix import require_fix
+
+    if run.opts.require_fix is None:
+        return
+    ok = [v for v in run.vs.values() if v.ok]
+    ids = {v.link.name: v.plan.vehicle_id for v in ok}
+    run.gps_fix = {"require_fix": run.opts.require_fix, "wait_s": run.opts.fix_wait_s}
+    fixes = await require_fix([v.link for v in ok], run.opts.require_fix, run.opts.fix_wait_s,
+                              ids)
+    run.gps_fix["fix_type"] = {str(ids[n]): f for n, f in fixes.items()}
 
 
 async def _light_output(v: _Vehicle) -> None:
@@ -501,6 +529,11 @@ async def guarded(swarm: SwarmController, vs: dict[str, _Vehicle], names: Sequen
     guards = {"separation": SeparationGuard(links, ids, opts.min_separation_m,
                                             opts.separation_buffer_m, trip,
                                             rate_hz=opts.guard_rate_hz)}
+    if opts.require_fix is not None:
+        from gcs_plugin.rtk.fix import FixGuard
+
+        guards["gps_fix"] = FixGuard(links, ids, opts.require_fix, trip,
+                                     grace_s=opts.fix_grace_s)
     if planned_s is not None and start_unix_s is not None:
         # vehicles the drop-out / battery policies handle (silent for over a second, dropped,
         # returning, …) are theirs: the schedule guard compares those flying or finished

@@ -9,6 +9,9 @@ demo share (`FlyOptions`, `LiveConfig` and the CLI options read them from here).
   less the buffer where their paths are verified apart; never more than 1 m.
 - TIMING_TOLERANCE_S: mission mode is verified for every timing within this lag of PX4's own
   timing model, and the live monitor holds the swarm when a vehicle drifts further.
+- REQUIRE_FIX / FIX_WAIT_S: the GPS fix every vehicle must report before a show (an outdoor
+  light painting needs RTK fixed: stock GPS puts strokes 0.5-1 m off) and how long fly waits for
+  it while corrections converge (gcs_plugin.rtk.fix).
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ GUARD_RATE_HZ = 10.0           # the swarm-wide separation check on telemetry (â
 MODE = "mission"               # survives link loss; "offboard" is the most precise
 DRAG_PER_S = 1.0               # offboard drag feed-forward of SIH-like quadrotors
 MAX_CORRIDOR_M = 1.0
+REQUIRE_FIX = "rtk-fixed"      # "rtk-fixed" | "rtk-float" | "3d"
+FIX_WAIT_S = 60.0
 
 
 def corridor_for(min_separation_m: float = MIN_SEPARATION_M,

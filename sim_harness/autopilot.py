@@ -160,6 +160,8 @@ class Autopilot:
             first 120 s after take-off; items in a relative-altitude frame are flown relative to
             the drifting estimate (PX4 on stock-noise GPS: up to +-1.5 m; on RTK none). None:
             0 below 0.1 m of GPS noise, else min(1.5, 4 * gps_noise_m).
+        gnss: a `sim_harness.gnss.GnssReceiver` (RTK fix and its position error, fed by
+            GPS_RTCM_DATA); None: a plain GPS with a 3-D fix and only `gps_noise_m`.
     """
 
     def __init__(
@@ -178,6 +180,7 @@ class Autopilot:
         battery_endurance_s: float = 1200.0,
         home_alt_reestimation_m: float | None = None,
         accept_servo: bool = False,
+        gnss=None,
     ) -> None:
         overrides = {"MAV_SYS_ID": float(system_id)}
         overrides.update(params or {})
@@ -207,6 +210,7 @@ class Autopilot:
         self._battery_unknown = False
         self._gps_lost = False
         self._gps_noise_m = float(gps_noise_m)
+        self.gnss = gnss
         self._noise_tau_s = 2.0
         if home_alt_reestimation_m is None:
             home_alt_reestimation_m = 0.0 if gps_noise_m < 0.1 else min(1.5, 4.0 * gps_noise_m)
@@ -354,8 +358,11 @@ class Autopilot:
 
     @property
     def gps_fix_type(self) -> int:
-        """GPS_FIX_TYPE: 3 (3-D fix) normally, 0 when GPS is lost."""
-        return 0 if self._gps_lost else 3
+        """GPS_FIX_TYPE: 0 when GPS is lost, else the receiver's (3 3-D, 5 RTK float, 6 RTK
+        fixed; 3 without a `gnss` model)."""
+        if self._gps_lost:
+            return 0
+        return self.gnss.fix_type if self.gnss is not None else 3
 
     @property
     def gps_satellites(self) -> int:
@@ -364,7 +371,11 @@ class Autopilot:
     @property
     def gps_eph_m(self) -> float:
         """Horizontal position accuracy (1 sigma), metres."""
-        return 99.99 if self._gps_lost else max(0.3, self._gps_noise_m)
+        if self._gps_lost:
+            return 99.99
+        if self.gnss is not None:
+            return max(self.gnss.eph_m, self._gps_noise_m)
+        return max(0.3, self._gps_noise_m)
 
     @property
     def home(self) -> tuple[float, float, float]:
@@ -909,6 +920,8 @@ class Autopilot:
         h = dt_s / n
         for _ in range(n):
             self._tick(h)
+        if self.gnss is not None:
+            self.gnss.step(self._t, dt_s)
         ev, self._events = self._events, []
         return ev
 
@@ -934,6 +947,9 @@ class Autopilot:
             self._est = (d.pn + nz[0], d.pe + nz[1], d.pd + nz[2])
         else:
             self._est = (d.pn, d.pe, d.pd)
+        if self.gnss is not None and not self._gps_lost:
+            en, ee, ed = self.gnss.error_ned_m
+            self._est = (self._est[0] + en, self._est[1] + ee, self._est[2] + ed)
 
     def _update_home_alt_estimate(self, h: float) -> None:
         """Random walk of the home-altitude estimate for 120 s after take-off, then frozen."""

@@ -16,6 +16,9 @@ Spec syntax (CLI `--faults`, or `parse_fault_spec` from Python)::
                                    -1, voltage still reported; the vehicle still arms
              | silent=T            the vehicle stops answering (sends and hears nothing) from T
              | reject_mission      every mission/fence/rally upload ends in MISSION_ACK DENIED
+             | corrections_lost=T  RTK corrections (GPS_RTCM_DATA) no longer reach the GNSS
+                                   receiver from T on (e.g. its radio failed): the fix falls
+                                   back once they age (sim_harness.gnss)
 
     DUR     := number with unit "ms" or "s" (bare number: milliseconds)
     T       := seconds of vehicle (virtual) time since the fleet started
@@ -53,6 +56,7 @@ class VehicleFaults:
     battery_unknown_at_s: float | None = None
     silent_at_s: float | None = None
     reject_mission: bool = False
+    corrections_lost_at_s: float | None = None   # RTK corrections no longer reach the GNSS
 
     def merged_over(self, base: VehicleFaults) -> VehicleFaults:
         """This vehicle's own faults on top of `base` (the "*" entry)."""
@@ -125,9 +129,11 @@ def _parse_fault(token: str, faults: VehicleFaults, where: str) -> VehicleFaults
         return replace(faults, battery_frac=frac, battery_at_s=t)
     if key == "silent":
         return replace(faults, silent_at_s=_num(value, "silent", where))
+    if key == "corrections_lost":
+        return replace(faults, corrections_lost_at_s=_num(value, "corrections_lost", where))
     raise SimConfigError(
         f"fault spec {where}: unknown fault {key!r} (known: loss, latency, outage, gps_loss, "
-        "battery, battery_unknown, silent, reject_mission)"
+        "battery, battery_unknown, silent, reject_mission, corrections_lost)"
     )
 
 
@@ -188,6 +194,8 @@ def format_fault_spec(spec: dict[int | str, VehicleFaults]) -> str:
             tokens.append(f"silent={_fmt(f.silent_at_s)}")
         if f.reject_mission:
             tokens.append("reject_mission")
+        if f.corrections_lost_at_s is not None:
+            tokens.append(f"corrections_lost={_fmt(f.corrections_lost_at_s)}")
         if tokens:
             entries.append(f"{target}:{','.join(tokens)}")
     return ";".join(entries)

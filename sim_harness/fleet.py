@@ -32,7 +32,14 @@ Faults (see sim_harness.faults) apply per vehicle: link faults in the transport,
 battery drops and an unknown charge at their vehicle times through the autopilot, mission
 rejection in the mission protocol. `fleet.vehicles[i].set_faults(VehicleFaults(...))` changes
 them while running.
-Flight logs go to `log_dir/vehicle_<id>.csv` (flushed on stop).
+Flight logs go to `log_dir/vehicle_<id>.csv` (flushed on stop), with the GNSS receiver's
+record beside them (`sim_harness.gnss_log`: the RTCM bytes received, the fix and its error).
+
+GNSS: `gnss="rtk-fixed"` (default) gives every vehicle an RTK-fixed receiver with no added
+error, the level the sim is calibrated for; `gnss="corrections"` a receiver that starts at a
+3-D fix with metre-level wandering error and needs RTCM3 corrections over MAVLink
+(GPS_RTCM_DATA) to reach RTK float, then fixed (`sim_harness.gnss`); fault
+`corrections_lost=T` cuts them off.
 """
 
 from __future__ import annotations
@@ -54,6 +61,8 @@ from sim_harness.errors import SimConfigError
 from sim_harness.faults import LinkFaultFilter, VehicleFaults, faults_for, parse_fault_spec
 from sim_harness.flight_log import FlightLog
 from sim_harness.geodesy import ned2geodetic
+from sim_harness.gnss import GnssReceiver
+from sim_harness.gnss_log import GnssLog
 from sim_harness.mavlink_endpoint import VehicleEndpoint
 from sim_harness.transport import VehicleTransport, open_vehicle_transport
 
@@ -109,6 +118,7 @@ class SimVehicle:
     link_filter: LinkFaultFilter | None = None
     transport: VehicleTransport | None = None
     log: FlightLog | None = None
+    gnss_log: GnssLog | None = None
     _gps_lost: bool = False
     _battery_done: bool = False
     _battery_unknown: bool = False
@@ -132,6 +142,9 @@ class SimVehicle:
         if self._battery_unknown and faults.battery_unknown_at_s is None:
             self.autopilot.inject_battery_unknown(False)
             self._battery_unknown = False
+        gnss = self.autopilot.gnss
+        if gnss is not None and faults.corrections_lost_at_s is None:
+            gnss.corrections_blocked = False
 
     def apply_timed_faults(self) -> None:
         t = self.autopilot.t_s
@@ -146,6 +159,10 @@ class SimVehicle:
                 and t >= f.battery_unknown_at_s):
             self._battery_unknown = True
             self.autopilot.inject_battery_unknown(True)
+        gnss = self.autopilot.gnss
+        if (gnss is not None and f.corrections_lost_at_s is not None
+                and not gnss.corrections_blocked and t >= f.corrections_lost_at_s):
+            gnss.corrections_blocked = True
 
 
 class Fleet:
@@ -174,6 +191,7 @@ class Fleet:
         homes: Sequence[tuple[float, float, float]] | None = None,
         system_ids: Sequence[int] | None = None,
         accept_servo: bool = False,
+        gnss: str = "rtk-fixed",
         wall_clock_s: Callable[[], float] = time.monotonic,
         unix_time_s: Callable[[], float] = time.time,
     ) -> None:
@@ -225,7 +243,7 @@ class Fleet:
         dyn_names = [dynamics] * n_vehicles if isinstance(dynamics, str) else list(dynamics)
         if len(dyn_names) != n_vehicles:
             raise SimConfigError(f"{len(dyn_names)} dynamics names for {n_vehicles} vehicles")
-        seeds = np.random.SeedSequence(seed).spawn(2 * n_vehicles)
+        seeds = np.random.SeedSequence(seed).spawn(3 * n_vehicles)
         self._unix0 = unix_time_s()
         self.vehicles: list[SimVehicle] = []
         for i, (home, port) in enumerate(zip(self.homes, self.ports, strict=True)):
@@ -234,6 +252,7 @@ class Fleet:
                 system_id=sysid, home_lat_deg=home[0], home_lon_deg=home[1],
                 home_alt_amsl_m=home[2], dynamics=dyn_names[i], params=dict(base_params),
                 rng=np.random.default_rng(seeds[2 * i]), accept_servo=accept_servo,
+                gnss=GnssReceiver(gnss, rng=np.random.default_rng(seeds[2 * n_vehicles + i])),
             )
             vf = faults_for(spec, sysid)
             vehicle = SimVehicle(i, sysid, port, ap, None, vf)  # type: ignore[arg-type]
@@ -245,6 +264,7 @@ class Fleet:
             vehicle.link_filter = LinkFaultFilter(vf, np.random.default_rng(seeds[2 * i + 1]))
             if self.log_dir is not None:
                 vehicle.log = FlightLog(self.log_dir / f"vehicle_{sysid}.csv", log_period_s)
+                vehicle.gnss_log = GnssLog(self.log_dir, sysid, ap.gnss, unix_time_s=unix_time_s)
             self.vehicles.append(vehicle)
         self._task: asyncio.Task | None = None
         self.steps = 0
@@ -315,6 +335,9 @@ class Fleet:
             if v.log is not None:
                 v.log.sample(v.autopilot, force=True)  # the state at shutdown
                 v.log.close()
+            if v.gnss_log is not None:
+                v.gnss_log.close()
+                v.gnss_log = None
 
     async def __aenter__(self) -> Fleet:
         await self.start()
@@ -333,6 +356,8 @@ class Fleet:
             v.endpoint.after_step(events)
             if v.log is not None:
                 v.log.sample(v.autopilot)
+            if v.gnss_log is not None:
+                v.gnss_log.sample(v.autopilot.t_s)
         self.steps += 1
 
     async def _run(self) -> None:

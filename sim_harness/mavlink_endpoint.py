@@ -273,6 +273,10 @@ class VehicleEndpoint:
             return
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._on_command(msg)
+        elif kind == "GPS_RTCM_DATA":
+            gnss = getattr(self.ap, "gnss", None)
+            if gnss is not None:   # RTK corrections for the receiver (sim_harness.gnss)
+                gnss.on_gps_rtcm_data(msg.flags, bytes(msg.data[: msg.len]))
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             self._on_setpoint_local(msg)
         elif kind == "SET_POSITION_TARGET_GLOBAL_INT":

@@ -24,8 +24,10 @@ from gcs_plugin.cli.indoor_args import add_indoor_arguments
 from gcs_plugin.errors import DRONEPAINT_ERRORS, GcsError, UsageError
 from gcs_plugin.flight_defaults import (
     DRAG_PER_S,
+    FIX_WAIT_S,
     MIN_SEPARATION_M,
     MODE,
+    REQUIRE_FIX,
     SEPARATION_BUFFER_M,
     TIMING_TOLERANCE_S,
     corridor_for,
@@ -101,6 +103,7 @@ def register(subparsers) -> None:
                    help="start every mission S seconds after arming, all at one instant")
     p.add_argument("--no-tune", action="store_true",
                    help="mission mode: do not set (and restore) the PX4 parameters for the stroke")
+    add_rtk_arguments(p)
     p.add_argument("--mavsdk", choices=("auto", "per_vehicle", "pooled"), default="auto",
                    help="MAVSDK instances: one per vehicle up to 12 vehicles, else a pool of 8 "
                         "shared ones (auto, default); pooled links take the plans' ids in order "
@@ -109,6 +112,53 @@ def register(subparsers) -> None:
         p, "before arming, a vehicle whose reported charge cannot cover the planned flight plus "
            "the reserve is refused")
     p.set_defaults(func=run)
+
+
+def add_rtk_arguments(p: argparse.ArgumentParser) -> None:
+    """--rtk / --require-fix / --fix-wait, shared by fly and run (gcs_plugin.rtk)."""
+    p.add_argument("--rtk", metavar="SOURCE",
+                   help="RTK corrections for every vehicle: ntrip://USER:PASS@HOST:PORT/MOUNT"
+                        "[?version=1|2&gga=auto|on|off] or serial:DEVICE[:BAUD] "
+                        "(forwarded as GPS_RTCM_DATA while the show flies)")
+    p.add_argument("--require-fix", choices=("rtk-fixed", "rtk-float", "3d"),
+                   default=REQUIRE_FIX,
+                   help="GPS fix every vehicle must report before anything is armed, and keep "
+                        "during the show (default rtk-fixed, for outdoor shows); below it: "
+                        "exit 2 before the flight, the swarm held during it")
+    p.add_argument("--fix-wait", type=float, default=FIX_WAIT_S, metavar="S",
+                   help="wait up to S seconds for the required fix while corrections converge "
+                        f"(default {FIX_WAIT_S:g})")
+
+
+async def wait_for_fix(args, links, ids, console) -> dict:
+    """Connect every link and wait for the required fix (before the home check: with metre
+    error on a 3-D fix a vehicle cannot be placed within the RTK home tolerance). FixTooLow
+    (exit 2) closes the links; nothing was armed."""
+    from gcs_plugin.rtk.fix import require_fix
+
+    res = await asyncio.gather(*(link.connect(args.connect_timeout) for link in links),
+                               return_exceptions=True)
+    if any(isinstance(r, BaseException) for r in res):
+        return {}   # the home check names who does not answer; fly_swarm checks the fix too
+    console.print(f"waiting up to {args.fix_wait:g} s for GPS fix {args.require_fix}…")
+    try:
+        return await require_fix(links, args.require_fix, args.fix_wait, ids)
+    except DRONEPAINT_ERRORS:
+        for link in links:
+            with contextlib.suppress(Exception):
+                await link.close()
+        raise
+
+
+def rtk_session(args, links, gga_position, console):
+    """The RtkSession for --rtk (None without it); progress lines every 5 s on the console."""
+    if not getattr(args, "rtk", None):
+        return None
+    from gcs_plugin.rtk.session import RtkSession
+    from gcs_plugin.rtk.spec import parse_rtk_spec
+
+    return RtkSession(parse_rtk_spec(args.rtk), links, gga_position=gga_position,
+                      report_every_s=5.0, report=console.print)
 
 
 def add_battery_check_arguments(p: argparse.ArgumentParser, what: str) -> None:
@@ -235,13 +285,10 @@ def match_plans(plans: dict, system_ids: list[int]) -> list[int]:
 
 async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-    from gcs_plugin.flight import FlyOptions, fly_swarm
-    from gcs_plugin.home_check import pair_by_position
     from gcs_plugin.lights import px4_light_kwargs
     from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
-    from gcs_plugin.trajectory_files import plan_light, plan_separation_limit_m
+    from gcs_plugin.trajectory_files import plan_light
 
     console = Console(stderr=True)
     pooled = args.mavsdk == "pooled" or (args.mavsdk == "auto" and len(urls) > PER_VEHICLE_LIMIT)
@@ -254,46 +301,64 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
             links, pool = px4_links(urls, list(plans)[: len(urls)], mavsdk="pooled", **light_kw)
         else:
             links, _ = px4_links(urls, mavsdk="per_vehicle", **light_kw)
-        console.print(f"connecting to {len(links)} vehicle(s)…")
-        pairs, slots = await pair_by_position(
-            links, plans, tolerance_m=args.home_tolerance, skip=_skip_slots(args.skip_slots),
-            connect_timeout_s=args.connect_timeout)
-        for plan, link in pairs:
-            console.print(f"{link.name} stands {slots.distance_m[link.name]:.2f} m from the home "
-                          f"of vehicle_{plan.vehicle_id}: it flies vehicle_{plan.vehicle_id}")
-        await _recheck_separation(args, pairs, console)
-        min_sep = plan_separation_limit_m(args.plan_dir, MIN_SEPARATION_M)
-        opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
-                          policy=DropoutPolicy.parse(args.policy),
-                          corridor_m=args.corridor if args.corridor is not None
-                          else corridor_for(min_sep, args.separation_buffer),
-                          separation_buffer_m=args.separation_buffer,
-                          timing_tolerance_s=args.timing_tolerance,
-                          timeout_s=args.timeout, offboard_rate_hz=args.offboard_rate,
-                          tune=not args.no_tune, start_lead_s=args.start_lead,
-                          drag_coeff=args.drag,
-                          endurance_s=battery_check_options(args)[0],
-                          battery_reserve_frac=args.battery_reserve,
-                          min_separation_m=min_sep,
-                          **_safety_options(args))
-        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn("{task.fields[state]}"), console=console) as progress:
-            bars = {link.name: progress.add_task(f"vehicle {plan.vehicle_id} ({link.name})",
-                                                 total=len(plan.items), state="")
-                    for plan, link in pairs}
-
-            def on_update(name, tr) -> None:
-                if name in bars:
-                    mode = tr.status.flight_mode if tr.status else ""
-                    progress.update(bars[name], completed=tr.items_reached,
-                                    state=f"{tr.state.value} {mode}")
-
-            summary = await fly_swarm(pairs, opts, log_dir=log_dir, on_update=on_update)
-        summary["slots"] = slots.to_json()
+        first_home = next((p.home for p in plans.values() if p.home is not None), None)
+        rtk = rtk_session(args, links, first_home, console)
+        async with rtk or contextlib.nullcontext():
+            summary = await _fly_links(args, links, plans, log_dir, console, rtk)
         return summary
     finally:
         if pool is not None:
             pool.close()
+
+
+async def _fly_links(args, links, plans: dict, log_dir: Path, console, rtk) -> dict:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from gcs_plugin.flight import FlyOptions, fly_swarm
+    from gcs_plugin.home_check import pair_by_position
+    from gcs_plugin.trajectory_files import plan_separation_limit_m
+
+    console.print(f"connecting to {len(links)} vehicle(s)…")
+    await wait_for_fix(args, links, None, console)
+    pairs, slots = await pair_by_position(
+        links, plans, tolerance_m=args.home_tolerance, skip=_skip_slots(args.skip_slots),
+        connect_timeout_s=args.connect_timeout)
+    for plan, link in pairs:
+        console.print(f"{link.name} stands {slots.distance_m[link.name]:.2f} m from the home "
+                      f"of vehicle_{plan.vehicle_id}: it flies vehicle_{plan.vehicle_id}")
+    await _recheck_separation(args, pairs, console)
+    min_sep = plan_separation_limit_m(args.plan_dir, MIN_SEPARATION_M)
+    opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
+                      policy=DropoutPolicy.parse(args.policy),
+                      corridor_m=args.corridor if args.corridor is not None
+                      else corridor_for(min_sep, args.separation_buffer),
+                      separation_buffer_m=args.separation_buffer,
+                      timing_tolerance_s=args.timing_tolerance,
+                      timeout_s=args.timeout, offboard_rate_hz=args.offboard_rate,
+                      tune=not args.no_tune, start_lead_s=args.start_lead,
+                      drag_coeff=args.drag,
+                      endurance_s=battery_check_options(args)[0],
+                      battery_reserve_frac=args.battery_reserve,
+                      min_separation_m=min_sep, require_fix=args.require_fix,
+                      fix_wait_s=args.fix_wait,
+                      **_safety_options(args))
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[state]}"), console=console) as progress:
+        bars = {link.name: progress.add_task(f"vehicle {plan.vehicle_id} ({link.name})",
+                                             total=len(plan.items), state="")
+                for plan, link in pairs}
+
+        def on_update(name, tr) -> None:
+            if name in bars:
+                mode = tr.status.flight_mode if tr.status else ""
+                progress.update(bars[name], completed=tr.items_reached,
+                                state=f"{tr.state.value} {mode}")
+
+        extras = (lambda: {"rtk": rtk.to_json()}) if rtk is not None else None
+        summary = await fly_swarm(pairs, opts, log_dir=log_dir, on_update=on_update,
+                                  extras=extras)
+    summary["slots"] = slots.to_json()
+    return summary
 
 
 async def _recheck_separation(args, pairs, console) -> None:
@@ -328,6 +393,7 @@ NUMERIC_RANGES = (
     ("--drag", "drag", 0.0, 5.0, True, "per second"),
     ("--abort-hold", "abort_hold", 0.0, 600.0, True, "s"),
     ("--home-tolerance", "home_tolerance", 0.0, 100.0, False, "m"),
+    ("--fix-wait", "fix_wait", 0.0, 3600.0, True, "s"),
 )
 
 
@@ -398,6 +464,10 @@ def run(args) -> int:
     urls = parse_urls(args.connect, args.ports)
     check_numeric_options(args)
     DropoutPolicy.parse(args.policy)
+    if args.rtk:
+        from gcs_plugin.rtk.spec import parse_rtk_spec
+
+        parse_rtk_spec(args.rtk)   # a bad --rtk is exit 2 before any link is opened
     plans = load_plans(args.plan_dir)
     from gcs_plugin.links.mavsdk_bridge import route_mavsdk_log
 

@@ -25,6 +25,7 @@ Frames: `positions()` gives WGS84 (AMSL and relative to home) and ENU metres fro
 from __future__ import annotations
 
 import asyncio
+import base64
 import contextlib
 import math
 import time
@@ -46,6 +47,7 @@ from mavsdk.plugins.offboard import (
     VelocityNedYaw,
 )
 from mavsdk.plugins.param import Param, ParamError, ParamResult
+from mavsdk.plugins.rtk import RtcmData, Rtk, RtkError
 from mavsdk.plugins.telemetry import FlightMode, Telemetry, TelemetryResult
 
 from gcs_plugin.errors import CommandDenied, LinkError, LinkTimeout, MissionRejected
@@ -97,6 +99,20 @@ _REJECTED_MISSION = {
     MissionRawResult.CURRENT_INVALID,
     MissionRawResult.INT_MESSAGES_NOT_SUPPORTED,
 }
+
+
+@dataclass(frozen=True)
+class GpsSample:
+    """GPS_RAW_INT as MAVSDK's gps_info gives it: fix_type 0 none … 3 3-D, 4 DGPS, 5 RTK float,
+    6 RTK fixed."""
+
+    t_s: float
+    fix_type: int
+    satellites: int
+
+
+# MAVSDK's rtk plugin sends one call as at most 4 GPS_RTCM_DATA fragments of 180 bytes
+RTCM_CALL_MAX_BYTES = 4 * 180
 
 
 @dataclass(frozen=True)
@@ -293,6 +309,7 @@ class PX4Link:
         self._telemetry = Telemetry(system)
         self._offboard = Offboard(system)
         self._param = Param(system)
+        self._rtk = Rtk(system)
         self._start_streams(loop)
         await self._set_rates()
 
@@ -320,6 +337,7 @@ class PX4Link:
         self.progress_hub: Broadcast[MissionProgress] = Broadcast(loop)
         self.health_hub: Broadcast[HealthSample] = Broadcast(loop)
         self.connected_hub: Broadcast[bool] = Broadcast(loop)
+        self.gps_hub: Broadcast[GpsSample] = Broadcast(loop)
         self._mode = FlightMode.UNKNOWN
         self._armed = False
         self._in_air = False
@@ -370,6 +388,10 @@ class PX4Link:
         def on_connected(c, _ud) -> None:
             _post(loop, self._on_connected, bool(c))
 
+        def on_gps(g, _ud) -> None:
+            _post(loop, self.gps_hub.publish,
+                  GpsSample(self._clock(), int(g.fix_type), int(g.num_satellites)))
+
         self._subs = [
             (tel.unsubscribe_position, tel.subscribe_position(on_position)),
             (tel.unsubscribe_velocity_ned, tel.subscribe_velocity_ned(on_velocity)),
@@ -379,6 +401,7 @@ class PX4Link:
             (tel.unsubscribe_in_air, tel.subscribe_in_air(on_in_air)),
             (tel.unsubscribe_home, tel.subscribe_home(on_home)),
             (tel.unsubscribe_health, tel.subscribe_health(on_health)),
+            (tel.unsubscribe_gps_info, tel.subscribe_gps_info(on_gps)),
             (self._mission.unsubscribe_mission_progress,
              self._mission.subscribe_mission_progress(on_progress)),
             (self._system.unsubscribe_is_connected,
@@ -502,6 +525,34 @@ class PX4Link:
     def mission_progress(self) -> AsyncIterator[MissionProgress]:
         self._require("mission_progress")
         return self.progress_hub.stream()
+
+    def gps(self) -> AsyncIterator[GpsSample]:
+        """GPS fix reports (GPS_RAW_INT.fix_type, satellites), as they arrive."""
+        self._require("gps")
+        return self.gps_hub.stream()
+
+    @property
+    def mavsdk_instance(self) -> object:
+        """The Mavsdk instance this link sends through: GPS_RTCM_DATA has no target system, so
+        MAVSDK sends it on every connection of the instance (gcs_plugin.rtk.forwarder sends
+        once per instance)."""
+        return self._own_mavsdk if self._own_mavsdk is not None else self._host
+
+    def send_rtcm(self, frame: bytes) -> int:
+        """Send RTCM3 bytes as GPS_RTCM_DATA through MAVSDK's rtk plugin (which fragments
+        each call into <= 4 x 180 bytes with the fragment id and one sequence id per call, as
+        the MAVLink definition says); longer data goes in 720-byte calls. Non-blocking (MAVSDK
+        queues the messages). Returns the number of calls; LinkError when MAVSDK refuses."""
+        self._require("send_rtcm")
+        calls = 0
+        for i in range(0, len(frame), RTCM_CALL_MAX_BYTES):
+            chunk = frame[i:i + RTCM_CALL_MAX_BYTES]
+            try:
+                self._rtk.send_rtcm_data(RtcmData(base64.b64encode(chunk).decode("ascii")))
+            except RtkError as exc:
+                raise LinkError(self.name, "send_rtcm", str(exc)) from exc
+            calls += 1
+        return calls
 
     # ----------------------------------------------------------------- missions
     async def upload_mission(self, items: Sequence[MissionItem], timeout_s: float = 60.0) -> None:
