@@ -85,6 +85,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dynamics", choices=DYNAMICS, default="pointmass")
     p.add_argument("--faults", default="", metavar="SPEC", help="fault injection spec")
     p.add_argument("--log", default=None, metavar="DIR", help="write DIR/vehicle_<id>.csv")
+    p.add_argument("--gnss", choices=("rtk-fixed", "corrections"), default="rtk-fixed",
+                   help="rtk-fixed (default): RTK fixed from the start; corrections: a 3-D fix "
+                        "with metre-level error until RTCM3 corrections (GPS_RTCM_DATA) bring "
+                        "RTK float, then fixed (sim_harness.gnss; fault corrections_lost=T)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of all randomness (default 0)")
     p.add_argument("--telemetry-hz", type=float_in(0, 500, unit="Hz", lo_open=True), default=10.0,
                    help="position/attitude stream rate, Hz of vehicle time (default 10)")
@@ -172,6 +176,7 @@ async def _serve(args: argparse.Namespace) -> int:
         faults=args.faults or None, log_dir=args.log, seed=args.seed,
         telemetry_hz=args.telemetry_hz, homes=args.homes, system_ids=args.system_ids,
         params=args.params, accept_servo=args.accept_servo,
+        gnss=getattr(args, "gnss", "rtk-fixed"),
     )
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
