@@ -61,9 +61,14 @@ def plan_square(out: Path, *extra: str, speed_m_s: float = 1.0) -> Path:
     return out
 
 
+#: PX4 SITL's SIH GPS reports a 3-D fix (fix_type 3), never RTK, even with `--noise rtk`; fly's
+#: default (--require-fix rtk-fixed, for outdoor shows) would refuse it
+SITL_FIX = ("--require-fix", "3d")
+
+
 def fly_args(plan_dir: Path, instances: list[Px4Instance], log: Path, *extra: str) -> list[str]:
     urls = ",".join(f"udpin://0.0.0.0:{i.api_port}" for i in instances)
-    return ["fly", str(plan_dir), "--connect", urls, "--log", str(log), *extra]
+    return ["fly", str(plan_dir), "--connect", urls, "--log", str(log), *SITL_FIX, *extra]
 
 
 @dataclass
@@ -273,7 +278,8 @@ def fly_px4_and_sim(rig: Rig, plan_dir: Path, out: Path, *extra: str) -> SideByS
     result: dict = {}
     with SimVehicles(plan_dir, sim_log) as sim:
         worker = threading.Thread(target=lambda: result.update(proc=dronepaint(
-            "fly", str(plan_dir), "--connect", sim.urls, "--log", str(sim_fly_log), *extra,
+            "fly", str(plan_dir), "--connect", sim.urls, "--log", str(sim_fly_log), *SITL_FIX,
+            *extra,
             timeout_s=280)))
         worker.start()
         flight = fly(rig, plan_dir, out / "px4_fly", *extra)
