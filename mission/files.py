@@ -139,10 +139,10 @@ def write_drawing(path: str | Path, drawing: Drawing) -> None:
 
 
 def _load_json(path: str | Path) -> object:
-    return _parse_json(_read_text(path), str(path))
+    return parse_json(read_text_file(path), str(path))
 
 
-def _read_text(path: str | Path) -> str:
+def read_text_file(path: str | Path) -> str:
     """The file as UTF-8 text; MissionFileError naming the file when it cannot be read or is
     not text (a binary file)."""
     try:
@@ -154,7 +154,7 @@ def _read_text(path: str | Path) -> str:
                                f"{exc.reason})") from None
 
 
-def _parse_json(text: str, source: str) -> object:
+def parse_json(text: str, source: str) -> object:
     """json.loads with every failure a MissionFileError naming `source`: syntax errors (line,
     column), numbers Python refuses (over 4300 digits) and nesting deeper than the parser's
     recursion limit (a file of 100,000 brackets)."""
@@ -271,7 +271,7 @@ def _list_at(d: object, key: str, where: str) -> list:
 
 def plan_from_text(text: str, source: str = "<plan>") -> PlanFile:
     """Parse a QGroundControl .plan document (SimpleItems only)."""
-    doc = _parse_json(text, source)
+    doc = parse_json(text, source)
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise MissionFileError(f"{source}: fileType must be \"Plan\"")
     if doc.get("version") != 1:
@@ -322,7 +322,7 @@ def plan_from_text(text: str, source: str = "<plan>") -> PlanFile:
 
 
 def read_plan(path: str | Path) -> PlanFile:
-    return plan_from_text(_read_text(path), str(path))
+    return plan_from_text(read_text_file(path), str(path))
 
 
 # ----------------------------------------------------------------------------- QGC WPL 110
@@ -382,7 +382,7 @@ def wpl_from_text(text: str, source: str = "<wpl>") -> tuple[GeoPoint, tuple[Mis
 
 
 def read_wpl(path: str | Path) -> tuple[GeoPoint, tuple[MissionItem, ...]]:
-    return wpl_from_text(_read_text(path), str(path))
+    return wpl_from_text(read_text_file(path), str(path))
 
 
 # ----------------------------------------------------------------------------- geofence

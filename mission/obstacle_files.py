@@ -18,12 +18,12 @@ obstacle index or key.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from mission.errors import MissionFileError, PlanError
+from mission.files import parse_json, read_text_file
 from mission.obstacles import Box, GeofenceWalls, Ground, Obstacle, Sphere, VerticalCylinder
 
 _KINDS: dict[str, tuple[type, frozenset[str]]] = {
@@ -36,14 +36,8 @@ _KINDS: dict[str, tuple[type, frozenset[str]]] = {
 
 
 def _read_json(path: Path) -> object:
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as e:
-        raise MissionFileError(f"{path}: cannot read ({e.strerror or e})") from e
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as e:
-        raise MissionFileError(f"{path}: line {e.lineno}: invalid JSON ({e.msg})") from e
+    """The file's JSON; MissionFileError naming it (unreadable, binary, syntax, nesting)."""
+    return parse_json(read_text_file(path), str(path))
 
 
 def obstacles_from_dict(doc: object, where: str = "obstacles") -> tuple[Obstacle, ...]:

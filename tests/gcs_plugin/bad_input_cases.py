@@ -119,6 +119,12 @@ CASES: tuple[Case, ...] = (
          "altitude must be in [-500, 9000] m AMSL", False),
     Case("eval-target-strings", ("eval", "--strokes", "{EX}", "--target", "{D}/target.json"),
          "polyline_px must be [[u, v], ...]", False),
+    Case("plan-binary-obstacles", _plan("--vehicles", "2", "--obstacles", "{D}/binary.json"),
+         "binary.json: not a UTF-8 text file", False),
+    Case("plan-nested-formation", _plan("--vehicles", "2", "--formation", "{D}/nested.json"),
+         "nested.json: invalid JSON: nested too deeply", False),
+    Case("plan-binary-geofence", _plan("--geofence", "{D}/binary.json"),
+         "binary.json: not a UTF-8 text file", False),
     Case("sim-speedup-nan", ("sim", "--speedup", "nan", "--duration", "2"), "argument --speedup",
          False),
 )
