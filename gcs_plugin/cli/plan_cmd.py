@@ -21,6 +21,7 @@ from pathlib import Path
 from gcs_plugin.cli.arg_types import float_in, int_in
 from gcs_plugin.cli.stage_progress import StageProgress
 from gcs_plugin.errors import UsageError
+from gcs_plugin.show_files import ROUNDING_BOUND_M, write_show_files
 from gcs_plugin.trajectory_files import trajectory_path, write_trajectory_csv
 from mission.config import (
     FRAME_GLOBAL_INT,
@@ -36,6 +37,7 @@ from mission.model import GeoPoint, Trajectory
 from mission.obstacle_files import load_formation_file, load_obstacles
 from mission.pipeline import PlanResult, plan_missions, trajectories_for_drawing
 from mission.show_pipeline import plan_show_drawing
+from mission.show_plan import ShowPlan
 from mission.swarm import SwarmConfig
 from mission.swarm_pipeline import plan_swarm_drawing
 
@@ -218,17 +220,21 @@ def _rgb_sets(text: str | None) -> tuple[int, int, int] | None:
 
 def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path,
                   trajectories: Sequence[Trajectory] = (),
-                  progress: Callable[[str, int, int], None] | None = None) -> None:
+                  progress: Callable[[str, int, int], None] | None = None,
+                  show_plan: ShowPlan | None = None) -> None:
     """Write every file into a fresh temp dir beside `out`, then swap it into place.
-    `trajectories[i]` (if given) belongs to `result.missions[i]`. Large plans (show scale)
-    write summary.json without indentation (json's C encoder)."""
+    `trajectories[i]` (if given) belongs to `result.missions[i]`. A show-scale plan
+    (`show_plan`) writes its files per family (`gcs_plugin.show_files`, the same bytes) and
+    summary.json without indentation (json's C encoder)."""
     out = out.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         fences = (cfg.geofence.polygon_latlon_deg,) if cfg.geofence is not None else ()
         total = len(result.missions)
-        for k, vm in enumerate(result.missions):
+        if show_plan is not None:
+            write_show_files(tmp, show_plan, result.missions, fences, progress)
+        for k, vm in enumerate(() if show_plan is not None else result.missions):
             (tmp / f"vehicle_{vm.vehicle_id}.plan").write_text(plan_to_text(
                 vm.items, vm.home, vm.cruise_speed_m_s, vm.cruise_speed_m_s, fences))
             (tmp / f"vehicle_{vm.vehicle_id}.waypoints").write_text(wpl_to_text(vm.items, vm.home))
@@ -273,11 +279,14 @@ def run(args: argparse.Namespace) -> int:
         drawing = read_drawing(args.drawing)
         if args.vehicles >= SHOW_MIN_VEHICLES and args.share == "copy":
             with StageProgress() as progress:
-                result, _plan = plan_show_drawing(
+                result, show = plan_show_drawing(
                     drawing, cfg, args.vehicles, swarm_config_from_args(args, cfg),
                     home_spacing_m=args.home_spacing, progress=progress)
-                trajectories = [m.trajectory for m in result.missions]
-                write_outputs(result, cfg, Path(args.out), trajectories, progress)
+                s = result.summary
+                if s.get("min_separation_m") is not None:  # the files' micrometre rounding
+                    s["min_separation_m"] = round(s["min_separation_m"] - 2 * ROUNDING_BOUND_M, 6)
+                s["trajectory_file_rounding_m"] = ROUNDING_BOUND_M
+                write_outputs(result, cfg, Path(args.out), (), progress, show)
             return _report(result, args)
         if args.vehicles != 1 or args.obstacles:
             result, swarm_plan = plan_swarm_drawing(drawing, cfg, args.vehicles,
