@@ -81,20 +81,12 @@ def wpl_template(vm: VehicleMission) -> str:
 
 
 def _values(vm: VehicleMission, positional: list[int]) -> list[str]:
+    """The member's numbers as both writers format them (repr of the float)."""
     h = vm.home
     vals = [repr(float(h.lat_deg)), repr(float(h.lon_deg)), repr(float(h.alt_amsl_m))]
     for i in positional:
         it = vm.items[i]
         vals += [repr(it.x / 1e7), repr(it.y / 1e7), repr(float(it.z))]
-    return vals
-
-
-def _values_plan(vm: VehicleMission, positional: list[int]) -> list[str]:
-    h = vm.home
-    vals = [repr(h.lat_deg), repr(h.lon_deg), repr(h.alt_amsl_m)]
-    for i in positional:
-        it = vm.items[i]
-        vals += [repr(it.x / 1e7), repr(it.y / 1e7), repr(it.z)]
     return vals
 
 
@@ -163,10 +155,9 @@ def write_show_files(tmp: Path, plan: ShowPlan, missions: Sequence[VehicleMissio
             csvs = traj_tpl.texts(np.stack([missions[v].trajectory.pos_enu_m for v in chunk]))
             for v, csv_text in zip(chunk, csvs, strict=True):
                 vm = missions[v]
-                (tmp / f"vehicle_{vm.vehicle_id}.plan").write_text(
-                    plan_tpl.format(*_values_plan(vm, positional)))
-                (tmp / f"vehicle_{vm.vehicle_id}.waypoints").write_text(
-                    wpl_tpl.format(*_values(vm, positional)))
+                vals = _values(vm, positional)
+                (tmp / f"vehicle_{vm.vehicle_id}.plan").write_text(plan_tpl.format(*vals))
+                (tmp / f"vehicle_{vm.vehicle_id}.waypoints").write_text(wpl_tpl.format(*vals))
                 trajectory_path(tmp, vm.vehicle_id).write_text(csv_text, newline="")
                 done += 1
                 if progress is not None and (done % 200 == 0 or done == total):

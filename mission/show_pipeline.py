@@ -224,15 +224,19 @@ def _member_items(items: tuple[MissionItem, ...], wp, f: Family, homes: list[Geo
         home = homes[v]
         z = (alt[j] if cfg.altitude_frame == 5 else alt[j] - home.alt_amsl_m).tolist()
         xj, yj, w, row = x[j], y[j], 0, []
-        for it in items:
+        for it in items:  # items without a position are shared (immutable)
             if it.command == NAV_WAYPOINT:
-                it = replace(it, x=xj[w], y=yj[w], z=z[w])
+                it = _moved(it, xj[w], yj[w], z[w])
                 w += 1
             elif it.command == NAV_TAKEOFF:
-                it = replace(it, x=int(to_e7(home.lat_deg)), y=int(to_e7(home.lon_deg)),
-                             z=z[0])
+                it = _moved(it, int(to_e7(home.lat_deg)), int(to_e7(home.lon_deg)), z[0])
             elif it.command == NAV_LAND:
-                it = replace(it, x=xj[-1], y=yj[-1], z=z[-1])
+                it = _moved(it, xj[-1], yj[-1], z[-1])
             row.append(it)
         out.append(tuple(row))
     return out
+
+
+def _moved(it: MissionItem, x: int, y: int, z: float) -> MissionItem:
+    return MissionItem(it.seq, it.frame, it.command, it.param1, it.param2, it.param3, it.param4,
+                       x, y, z, it.autocontinue, it.current, it.mission_type)
