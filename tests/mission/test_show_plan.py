@@ -44,7 +44,8 @@ def test_sparse_assignment_is_the_dense_optimum_when_every_target_is_a_candidate
 
 def test_sparse_assignment_matches_a_translated_grid_exactly_and_is_near_the_dense_optimum():
     a = formation_offsets("grid", 3000, 4.0)
-    np.testing.assert_array_equal(sparse_assignment(a, a + [30.0, -12.0, 8.0]), np.arange(3000))
+    shift = np.array([30.0, -12.0, 8.0])
+    np.testing.assert_array_equal(sparse_assignment(a, a + shift), np.arange(3000))
     rng = np.random.default_rng(3)
     a, b = rng.uniform(0, 100, (600, 3)), rng.uniform(0, 100, (650, 3))
     c = lambda o: np.linalg.norm(a - b[o], axis=1).sum()  # noqa: E731
@@ -59,7 +60,7 @@ def _swarm(**kw) -> SwarmConfig:
 def test_one_family_is_verified_exactly_and_agrees_with_the_independent_check():
     cfg = PlanConfig(origin=ORIGIN)
     n = 30
-    homes = formation_offsets("grid", n, 8.0) + [0.0, 0.0, 0.0]
+    homes = formation_offsets("grid", n, 8.0)
     plan = plan_show(_drawing_trajs(cfg), n, homes, _swarm())
     assert len(plan.families) == 1 and plan.extra["verification"] == "translation"
     trajs = plan.trajectories()
@@ -89,7 +90,7 @@ def test_the_field_repairs_a_conflict_and_the_repaired_swarm_is_verified():
     cfg = PlanConfig(origin=ORIGIN)
     # two slots on one line whose ground homes are swapped: the legs cross head-on
     offsets = np.array([[-4.0, 0.0, 0.0], [4.0, 0.0, 0.0]])
-    homes = np.array([[4.0, 20.0, 0.0], [-4.0, 20.0, 0.0]]) + offsets * 0
+    homes = np.array([[4.0, 20.0, 0.0], [-4.0, 20.0, 0.0]])
     sw = _swarm(formation="custom", custom_offsets_enu_m=offsets)
     plan = plan_show(_drawing_trajs(cfg), 2, homes, sw)
     ref = check_separation(plan.trajectories(), 1.5)
