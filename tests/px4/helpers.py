@@ -265,23 +265,28 @@ def sim_score(log: Path, plan_dir: Path, vehicle_id: int) -> StrokeScore:
 
 @dataclass
 class SideBySide:
-    """The same plan and `dronepaint fly` command flown on PX4 and on `dronepaint sim` at the
-    same time (same machine load; saves a real-time flight's wall time)."""
+    """The same plan and `dronepaint fly` command flown on PX4 and on `dronepaint sim`."""
 
     px4: Flight
     sim_proc: subprocess.CompletedProcess
     sim_log: Path
 
 
-def fly_px4_and_sim(rig: Rig, plan_dir: Path, out: Path, *extra: str) -> SideBySide:
+def fly_px4_and_sim(rig: Rig, plan_dir: Path, out: Path, *extra: str,
+                    together: bool = True) -> SideBySide:
+    """Fly PX4 and the sim; `together` flies them at the same time (same machine load, one
+    real-time flight's wall time). Offboard is flown one after the other: two ground stations
+    streaming at once on 2 loaded cores made fly's own guard stop PX4's stream ("fell 0.66 s
+    behind its 20 Hz schedule")."""
     sim_log, sim_fly_log = out / "sim_log", out / "sim_fly"
     result: dict = {}
+    flight = None if together else fly(rig, plan_dir, out / "px4_fly", *extra)
     with SimVehicles(plan_dir, sim_log) as sim:
         worker = threading.Thread(target=lambda: result.update(proc=dronepaint(
             "fly", str(plan_dir), "--connect", sim.urls, "--log", str(sim_fly_log), *SITL_FIX,
-            *extra,
-            timeout_s=280)))
+            *extra, timeout_s=280)))
         worker.start()
-        flight = fly(rig, plan_dir, out / "px4_fly", *extra)
+        if flight is None:
+            flight = fly(rig, plan_dir, out / "px4_fly", *extra)
         worker.join(300)
     return SideBySide(flight, result["proc"], sim_log)

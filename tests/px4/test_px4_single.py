@@ -193,11 +193,11 @@ def _wire(item: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def offboard_pair(rig, plan_dir, tmp_path_factory, mission_flight):
-    """The square in offboard mode on a fresh PX4 (the mission flight landed off home), and on
-    `dronepaint sim` at the same time."""
+    """The square in offboard mode on a fresh PX4 (the mission flight landed off home), then on
+    `dronepaint sim`."""
     rig.start(1, plan_dir=plan_dir, params=h.PX4_LIGHT_PARAMS)
     return h.fly_px4_and_sim(rig, plan_dir, tmp_path_factory.mktemp("fly_offboard"),
-                             "--mode", "offboard", "--land-at-end")
+                             "--mode", "offboard", "--land-at-end", together=False)
 
 
 @pytest.fixture(scope="module")
@@ -242,9 +242,10 @@ def test_sim_refuses_do_set_servo_like_px4(plan_dir, tmp_path):
 
 @pytest.mark.parametrize("mode", ["mission", "offboard"])
 def test_sim_is_not_kinder_than_px4(mode, plan_dir, mission_pair, offboard_pair):
-    """The same plan and the same `dronepaint fly` command on `dronepaint sim` (real time, flown
-    alongside PX4): acceptance, stroke time and path error side by side; the sim's error must be
-    at least 0.9 x PX4's (mean and max), its stroke time within 25 % of PX4's."""
+    """The same plan and the same `dronepaint fly` command on `dronepaint sim` (real time;
+    mission mode flown alongside PX4, offboard after it): acceptance, stroke time and path
+    error side by side; the sim's error must be at least 0.9 x PX4's true error (mean and max),
+    its stroke time within 25 % of PX4's."""
     pair = mission_pair if mode == "mission" else offboard_pair
     px4 = h.score(pair.px4, plan_dir, 1)
     sim = h.sim_score(pair.sim_log, plan_dir, 1)
