@@ -17,6 +17,7 @@ from mission.files import read_drawing
 from mission.formation import formation_offsets
 from mission.items import mission_items
 from mission.model import GeoPoint
+from mission.obstacles import Sphere
 from mission.pipeline import trajectories_for_drawing
 from mission.separation import check_separation
 from mission.show_pipeline import _member_items, plan_show_drawing
@@ -88,14 +89,18 @@ def test_several_families_use_the_streamed_grid_check_and_agree_with_check_separ
 
 def test_the_field_repairs_a_conflict_and_the_repaired_swarm_is_verified():
     cfg = PlanConfig(origin=ORIGIN)
-    # two slots on one line whose ground homes are swapped: the legs cross head-on
+    trajs = _drawing_trajs(cfg)
     offsets = np.array([[-4.0, 0.0, 0.0], [4.0, 0.0, 0.0]])
-    homes = np.array([[4.0, 20.0, 0.0], [-4.0, 20.0, 0.0]])
-    sw = _swarm(formation="custom", custom_offsets_enu_m=offsets)
-    plan = plan_show(_drawing_trajs(cfg), 2, homes, sw)
-    ref = check_separation(plan.trajectories(), 1.5)
-    assert ref.min_separation_m >= 1.5
-    assert plan.report.min_separation_m == pytest.approx(ref.min_separation_m, abs=1e-6)
+    start = trajs[0].pos_enu_m[0]
+    homes = np.column_stack([start[:2] + offsets[:, :2] + [0.0, 10.0], np.zeros(2)])
+    # a sphere on vehicle 1's straight leg from above its home to its slot
+    ball = Sphere(np.array([start[0] - 4.0, start[1] + 5.0, start[2]]), 1.0)
+    sw = _swarm(formation="custom", custom_offsets_enu_m=offsets, obstacles=(ball,))
+    plan = plan_show(trajs, 2, homes, sw)
+    assert plan.extra["deviated"] >= 1 and plan.extra["verification"] == "grid"
+    ref = check_separation(plan.trajectories(), 1.5, (ball,), sw.clearance_m)
+    assert ref.min_obstacle_clearance_m >= sw.clearance_m
+    assert plan.report.min_obstacle_clearance_m >= sw.clearance_m
 
 
 def test_layout_is_checked_first_and_names_the_slots():
