@@ -408,13 +408,27 @@ async def _check_battery(v: _Vehicle, opts: FlyOptions) -> None:
         raise
 
 
+#: offboard: what PX4 does when the setpoint stream stops. Its default (0, position mode)
+#: needs RC; without RC this PX4 falls back to return-home, flying straight home across the
+#: formation (measured on PX4 SITL, tests/px4/test_px4_faults.py). 5 = hold where it is: the
+#: held positions are on the verified trajectories. Set before arming, restored after.
+OFFBOARD_LOSS_PARAMS = {"COM_OBL_RC_ACT": 5.0}
+
+
 async def _tune(v: _Vehicle, opts: FlyOptions) -> None:
-    """Set the stroke's PX4 parameters; the vehicle's own values are saved first (to
-    `opts.params_dir` when given, restoring what an interrupted run left: param_store)."""
+    """Set the stroke's PX4 parameters (mission mode)."""
     from mission.px4_tuning import px4_params_for
 
     wp = waypoint_plan_from_items(v.plan.items, v.origin, v.origin, v.plan.cruise_speed_m_s)
     params = px4_params_for(wp)
+    await _set_params(v, opts, params)
+    v.stroke_params = params
+
+
+async def _set_params(v: _Vehicle, opts: FlyOptions, params: dict[str, float]) -> None:
+    """Set PX4 parameters for this flight; the vehicle's own values are saved first (to
+    `opts.params_dir` when given, restoring what an interrupted run left: param_store) and put
+    back by the wrap-up on every exit path."""
     if opts.params_dir is not None:
         from gcs_plugin.param_store import prepare_tuning
 
@@ -426,7 +440,6 @@ async def _tune(v: _Vehicle, opts: FlyOptions) -> None:
     else:
         v.previous_params = await apply_params(v.link, params)
         v.params_restored = False
-    v.stroke_params = params
 
 
 async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
@@ -604,6 +617,10 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
     # What will be streamed is what is verified: the re-timed schedules, each from its offset.
     verify_streamed_separation({n: (vs[n].origin, schedules[n], offsets[n]) for n in names},
                                {n: vs[n].plan.vehicle_id for n in names}, opts.min_separation_m)
+    for name, res in (await swarm.each(
+            lambda link: _set_params(vs[link.name], opts, OFFBOARD_LOSS_PARAMS), names)).items():
+        _fail(vs[name], "set PX4 offboard-loss action", res)
+    names = [n for n in names if vs[n].ok]
     for n in names:
         vs[n].armed_by_us = True
     for name, res in (await swarm.arm_all(names)).items():

@@ -130,9 +130,11 @@ _NOISE_BATCH = 256
 
 # PX4 failsafe parameter values -> action
 _DLL_ACT = MappingProxyType({0: "none", 1: "hold", 2: "rtl", 3: "land", 5: "disarm", 6: "disarm"})
-# COM_OBL_RC_ACT: position/altitude/manual need RC, which the sim has not -> hold
+# COM_OBL_RC_ACT: position/altitude/manual need RC, which the sim has not. Real PX4 SITL (main
+# of 2026-03, no RC) then falls back to return-home: measured, the offboard stream stopped ->
+# failsafe after 1.0-1.1 s -> AUTO.RTL at the current altitude (tests/px4/test_px4_faults.py)
 _OBL_ACT = MappingProxyType(
-    {0: "hold", 1: "hold", 2: "hold", 3: "rtl", 4: "land", 5: "hold", 6: "disarm", 7: "disarm"}
+    {0: "rtl", 1: "rtl", 2: "rtl", 3: "rtl", 4: "land", 5: "hold", 6: "disarm", 7: "disarm"}
 )
 _GF_ACT = MappingProxyType({0: "none", 1: "warn", 2: "hold", 3: "rtl", 4: "disarm", 5: "land"})
 

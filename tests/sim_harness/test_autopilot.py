@@ -216,7 +216,10 @@ def test_offboard_setpoints_are_used_as_sent():
 
 
 @pytest.mark.parametrize(
-    ("action", "mode"), [(0, PX4Mode.AUTO_LOITER), (4, PX4Mode.AUTO_LAND), (3, PX4Mode.AUTO_RTL)]
+    ("action", "mode"),
+    # 0 (position mode) needs RC: without it real PX4 SITL returns home (measured, px4 tier)
+    [(0, PX4Mode.AUTO_RTL), (5, PX4Mode.AUTO_LOITER), (4, PX4Mode.AUTO_LAND),
+     (3, PX4Mode.AUTO_RTL)],
 )
 def test_offboard_stream_loss_triggers_failsafe(action, mode):
     ap, run = _airborne({"COM_OBL_RC_ACT": action, "COM_OF_LOSS_T": 0.5})
