@@ -162,7 +162,7 @@ PLAN_OPTIONS = ["--heading", "--canvas-width", "--base-alt", "--speed", "--spaci
 
 @FUZZ
 @given(raw=drawing_file, opts=options(PLAN_OPTIONS, max_size=2),
-       vehicles=st.sampled_from(["1", "1", "1", "2", "0", "-1", "nan", "251", "x"]))
+       vehicles=st.sampled_from(["1", "1", "1", "2", "0", "-1", "nan", "100000", "x"]))
 def test_fuzz_plan(raw, opts, vehicles, capsys):
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "drawing.json"
