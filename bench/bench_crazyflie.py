@@ -121,9 +121,9 @@ async def _flight(start_mode: str) -> dict:
             bc.open()
             await asyncio.sleep(t0 - time.time())
             bc.start_trajectory(1)
-            bc.close()
             for k in links:
                 k.mark_started(t0)
+            await bc.aclose()  # cflib's UDP driver takes up to 1 s to close: not on the loop
         else:
             await asyncio.gather(*(k.start_mission(t0) for k in links))
         await asyncio.gather(*(k.wait_finished(60) for k in links))

@@ -1,10 +1,11 @@
-"""`dronepaint sim --crazyflies N [--base-port P]`: simulated Crazyflies on UDP until stopped.
+"""`dronepaint sim --crazyflies N [--base-port P] [--cf-host ADDR]`: simulated Crazyflies on UDP.
 
-Crazyflie i (0-based) listens on 127.0.0.1:P+i (URI `udp://127.0.0.1:P+i`, P default 19850;
-the PX4 default 14540 of `--base-port` is replaced by 19850), the broadcast socket on P-1
-(`--cf-broadcast udp://127.0.0.1:P-1` for `dronepaint fly`). They start on the floor 0.5 m apart
-along x. SIGINT / SIGTERM or `--duration` seconds stop them. Prints one line on start and one on
-stop to stderr.
+Crazyflie i (0-based) listens on ADDR:P+i (URI `udp://ADDR:P+i`; ADDR default 127.0.0.1, P
+default 19850 as CrazySim; the PX4 default 14540 of `--base-port` is replaced by 19850), so stock
+cflib's scan (`cflib.crtp.scan_interfaces()`, ports 19850…19859 of $SCAN_ADDRESS) lists the first
+ten. The broadcast socket is on P-1 (`--cf-broadcast udp://ADDR:P-1` for `dronepaint fly`): outside
+the scanned range, never answering. They start on the floor 0.5 m apart along x. SIGINT / SIGTERM
+or `--duration` seconds stop them. Prints one line on start and one on stop to stderr.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def run_crazyflie_sim(args) -> int:
     old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         srv = CrazyflieSimServer([base + i for i in range(n)], broadcast_port=base - 1,
+                                 host=getattr(args, "cf_host", "127.0.0.1"),
                                  seed=getattr(args, "seed", 0))  # fmt: skip
         try:
             srv.start()

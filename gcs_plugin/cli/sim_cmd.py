@@ -97,6 +97,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--crazyflies", type=int_in(0, 100), default=0, metavar="N",
                    help="run N simulated Crazyflies (CRTP over UDP, udp://127.0.0.1:P+i, "
                         "P default 19850) instead of PX4 vehicles")
+    p.add_argument("--cf-host", default="127.0.0.1", metavar="ADDR",
+                   help="address the simulated Crazyflies bind (default 127.0.0.1; cflib's scan "
+                        "looks at $SCAN_ADDRESS, default 127.0.0.1)")
     p.set_defaults(func=run)
 
 

@@ -1,7 +1,8 @@
 """Crazyflies through cflib: `CrazyflieLink` implements `VehicleLink` for the indoor setup.
 
-URIs: `radio://0/80/2M/E7E7E7E7E7` (Crazyradio) and `udp://HOST:PORT` (the simulated Crazyflies of
-`sim_harness.crazyflie`, served by `crazyflie_udp.CrtpUdpDriver`). cflib is threaded: its
+URIs: `radio://0/80/2M/E7E7E7E7E7` (Crazyradio) and `udp://HOST:PORT` (CrazySim or the simulated
+Crazyflies of `sim_harness.crazyflie`), both served by stock cflib's own drivers (≥ 0.1.34: its UDP
+driver speaks raw CRTP, one packet per datagram). cflib is threaded: its
 callbacks are posted to the asyncio loop, blocking calls run in the default executor, and every
 wait has a timeout raising `LinkTimeout` (other failures `LinkError`/`CommandDenied`) naming the
 vehicle (`name`, "cf:<uri tail>") and the step.
@@ -29,17 +30,19 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import threading
 import time
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
 
+import cflib.crtp
 from cflib.crazyflie import Crazyflie
+from cflib.crazyflie.high_level_commander import HighLevelCommander
 from cflib.crazyflie.log import LogConfig
 from cflib.crazyflie.mem import MemoryElement
 from cflib.crazyflie.mem.trajectory_memory import Poly4D
 
 from gcs_plugin.errors import CommandDenied, LinkError, LinkTimeout
-from gcs_plugin.links import crazyflie_udp
 from gcs_plugin.links.base import (
     BatterySample,
     MissionProgress,
@@ -69,6 +72,25 @@ class LinkQualitySample:
     t_s: float
     latency_ms: float | None
     quality_percent: float | None
+
+
+_drivers_lock = threading.Lock()
+
+
+def init_cflib_drivers() -> None:
+    """cflib's link drivers, once per process (`cflib.crtp.init_drivers` appends on every call)."""
+    with _drivers_lock:
+        if not cflib.crtp.CLASSES:
+            cflib.crtp.init_drivers()
+
+
+def _link_error_summary(msg: str) -> str:
+    """cflib's multi-line link error (message, exception, traceback) as one line."""
+    lines = [ln.strip() for ln in msg.splitlines() if ln.strip()]
+    if not lines:
+        return "failed"
+    exc = next((ln for ln in lines[1:] if ln.startswith("Exception")), None)
+    return lines[0] if exc is None else f"{lines[0]}: {exc.split(':', 1)[-1].strip()}"
 
 
 def _uri_name(uri: str) -> str:
@@ -117,7 +139,7 @@ class CrazyflieLink:
 
     # ----- connection -----
     async def connect(self, timeout_s: float = 20.0) -> None:
-        crazyflie_udp.register()
+        init_cflib_drivers()
         loop = self._loop = asyncio.get_running_loop()
         self.position_hub: Broadcast[PositionSample] = Broadcast(loop)
         self.velocity_hub: Broadcast[VelocitySample] = Broadcast(loop)
@@ -149,7 +171,7 @@ class CrazyflieLink:
             raise LinkTimeout(self.name, "connect", timeout_s) from None
         if not ok:
             await self._abort_open()
-            raise LinkError(self.name, "connect", msg.splitlines()[0] if msg else "failed")
+            raise LinkError(self.name, "connect", _link_error_summary(msg))
         self._connected = True
         cf.mem.mem_write_cb.add_callback(
             lambda mem, addr: _post(loop, self._on_mem_written, addr, True)
@@ -239,6 +261,11 @@ class CrazyflieLink:
     def is_connected(self) -> bool:
         return self._connected
 
+    @property
+    def protocol_version(self) -> int:
+        """The CRTP protocol version the drone reported when connecting (-1 before)."""
+        return -1 if self.cf is None else int(self.cf.platform.get_protocol_version())
+
     def _require(self, step: str) -> Crazyflie:
         if self.cf is None or not self._connected:
             raise LinkError(self.name, step, "not connected")
@@ -308,7 +335,7 @@ class CrazyflieLink:
 
     # ----- commands -----
     async def arm(self, timeout_s: float = 10.0) -> None:
-        self._require("arm").platform.send_arming_request(True)
+        self._require("arm").supervisor.send_arming_request(True)
 
     def send_extpose(self, pos_m: Sequence[float], quat_xyzw: Sequence[float]) -> None:
         """External pose (mocap frame; quaternion x, y, z, w) for the drone's estimator."""
@@ -319,7 +346,7 @@ class CrazyflieLink:
         """Cut the motors now (the drone falls; the firmware stays locked until rebooted)."""
         cf = self._require("emergency_stop")
         self._cancel_runner()
-        cf.loc.send_emergency_stop()
+        cf.supervisor.send_emergency_stop()  # protocol ≥ 12; cflib falls back below that
         self._mode = "EMERGENCY"
         self._publish_status()
 
@@ -424,7 +451,7 @@ class CrazyflieLink:
         fut: asyncio.Future = asyncio.get_running_loop().create_future()
         self._mem_waiters[offset] = fut
         # Not TrajectoryMemory.write_data: its done-callback is cleared *after* it is called, so a
-        # next write started from that callback loses its own callback (a race in cflib 0.1.28).
+        # next write started from that callback loses its own callback (a race, still in 0.1.34).
         cf.mem.write(mem, offset, data, flush_queue=True)
         try:
             ok = await asyncio.wait_for(fut, timeout_s)
@@ -547,42 +574,66 @@ class CrazyflieLink:
         await self.start_mission()
 
 
+class _BroadcastTarget:
+    """What cflib's `HighLevelCommander` needs of a Crazyflie: `send_packet` and the protocol
+    version (it picks the v1 or v2 packet of a command by it)."""
+
+    def __init__(self, link, protocol_version: int) -> None:
+        self._link = link
+        self.platform = self
+        self._version = protocol_version
+
+    def get_protocol_version(self) -> int:
+        return self._version
+
+    def send_packet(self, pk) -> None:
+        self._link.send_packet(pk)
+
+
 class CrazyflieBroadcaster:
     """Unanswered high-level commands to all Crazyflies at once (the radio's broadcast address,
     or the simulator's broadcast port for `udp://`): a synchronized start costs one packet.
 
-    For `radio://` URIs cflib 0.1.28 has no broadcast sender; use per-link starts then.
+    The packets are cflib's own (`HighLevelCommander` on cflib's `udp://` link driver), in the
+    version of `protocol_version`: give the lowest version the drones reported
+    (`CrazyflieLink.protocol_version`); 12 (current firmware) by default. Nothing answers, so
+    there is no connection setup. For `radio://` URIs cflib has no broadcast sender; use
+    per-link starts then.
     """
 
-    def __init__(self, uri: str) -> None:
+    def __init__(self, uri: str, protocol_version: int = 12) -> None:
         if not uri.startswith("udp://"):
             raise CommandDenied("cf:broadcast", "open", f"broadcast needs a udp:// URI, got {uri}")
         self.uri = uri
-        self._driver: crazyflie_udp.CrtpUdpDriver | None = None
+        self.protocol_version = protocol_version
+        self._link = None
+        self._hlc: HighLevelCommander | None = None
+        self.link_errors: list[str] = []
 
     def open(self) -> None:
-        crazyflie_udp.register()
-        d = crazyflie_udp.CrtpUdpDriver()
+        init_cflib_drivers()
         try:
-            d.connect(self.uri, None, None)
+            link = cflib.crtp.get_link_driver(self.uri, None, self.link_errors.append)
         except OSError as exc:
             raise LinkError("cf:broadcast", "open", str(exc)) from exc
-        self._driver = d
+        if link is None:
+            raise LinkError("cf:broadcast", "open", f"no cflib driver for {self.uri}")
+        self._link = link
+        self._hlc = HighLevelCommander(_BroadcastTarget(link, self.protocol_version))
 
     def start_trajectory(self, trajectory_id: int, group_mask: int = 0, time_scale: float = 1.0,
                          relative: bool = False) -> None:  # fmt: skip
-        from cflib.crtp.crtpstack import CRTPPacket, CRTPPort
-
-        if self._driver is None:
+        if self._hlc is None:
             raise LinkError("cf:broadcast", "start_trajectory", "not open")
-        import struct
-
-        pk = CRTPPacket()
-        pk.port = CRTPPort.SETPOINT_HL
-        pk.data = struct.pack("<BBBBBf", 5, group_mask, relative, False, trajectory_id, time_scale)
-        self._driver.send_packet(pk)
+        self._hlc.start_trajectory(trajectory_id, time_scale, relative_position=relative,
+                                   group_mask=group_mask)
 
     def close(self) -> None:
-        if self._driver is not None:
-            self._driver.close()
-            self._driver = None
+        """Blocks up to 1 s: cflib's driver joins its receive thread (1 s socket timeout)."""
+        link, self._link, self._hlc = self._link, None, None
+        if link is not None:
+            link.close()
+
+    async def aclose(self) -> None:
+        """`close` off the event loop, so that nothing scheduled right after a start waits."""
+        await asyncio.get_running_loop().run_in_executor(None, self.close)

@@ -1,10 +1,11 @@
-"""CRTP framing on the UDP link of the simulated Crazyflies.
+"""CRTP framing on the UDP link of the simulated Crazyflies, as stock cflib's `udp://` driver
+and CrazySim speak it.
 
-One datagram is one CRTP packet: the header byte (port << 4 | 0b1100 | channel, as on the radio),
-the payload (≤ 30 bytes) and a checksum byte (sum of all previous bytes modulo 256). A client opens
-the link with the 4 bytes FF 01 01 01 and closes it with FF 01 02 02 — the control bytes of cflib's
-`udp://` driver. The simulator also accepts these two control messages in the UTF-8 form that
-cflib 0.1.28's driver actually puts on the wire (it encodes a `str`, so 0xFF becomes C3 BF).
+One datagram is one CRTP packet: the header byte (port << 4 | 0b1100 | channel, as on the radio)
+followed by the payload (≤ 30 bytes); no checksum, no connect/disconnect messages (cflib ≥ 0.1.34,
+`cflib/crtp/udpdriver.py`). A client is whoever sent the last packet. cflib's scan sends the single
+byte 0xFF (port 15, channel 3, empty: the null packet) to ports 19850…19859 and takes any answer as
+a Crazyflie being there.
 """
 
 from __future__ import annotations
@@ -21,13 +22,11 @@ PORT_LOGGING = 0x5
 PORT_LOCALIZATION = 0x6
 PORT_COMMANDER_GENERIC = 0x7
 PORT_SETPOINT_HL = 0x8
+PORT_SUPERVISOR = 0x9
 PORT_PLATFORM = 0xD
 PORT_LINKCTRL = 0xF
 
-CONNECT = b"\xff\x01\x01\x01"
-DISCONNECT = b"\xff\x01\x02\x02"
-_CONNECT_UTF8 = b"\xc3\xbf\x01\x01\x01"
-_DISCONNECT_UTF8 = b"\xc3\xbf\x01\x02\x02"
+NULL_PACKET = b"\xff"  # cflib's scan probe; the simulator answers it with the same byte
 
 
 @dataclass(frozen=True)
@@ -37,29 +36,20 @@ class Packet:
     data: bytes
 
 
-def checksum(raw: bytes) -> int:
-    return sum(raw) % 256
-
-
 def encode(pk: Packet) -> bytes:
     if len(pk.data) > MAX_PAYLOAD:
         raise ValueError(f"CRTP payload of {len(pk.data)} bytes exceeds {MAX_PAYLOAD}")
-    raw = bytes([((pk.port & 0xF) << 4) | 0x0C | (pk.channel & 0x3)]) + bytes(pk.data)
-    return raw + bytes([checksum(raw)])
+    return bytes([((pk.port & 0xF) << 4) | 0x0C | (pk.channel & 0x3)]) + bytes(pk.data)
 
 
-def control_message(datagram: bytes) -> str | None:
-    """ "connect" / "disconnect" for the link control datagrams, else None."""
-    if datagram in (CONNECT, _CONNECT_UTF8):
-        return "connect"
-    if datagram in (DISCONNECT, _DISCONNECT_UTF8):
-        return "disconnect"
-    return None
+def is_probe(datagram: bytes) -> bool:
+    """The null packet cflib's `scan_interface` sends to find simulated Crazyflies."""
+    return datagram == NULL_PACKET
 
 
 def decode(datagram: bytes) -> Packet | None:
-    """The packet in `datagram`, or None when it is too short or its checksum is wrong."""
-    if len(datagram) < 2 or checksum(datagram[:-1]) != datagram[-1]:
+    """The packet in `datagram`, or None when it is empty or its payload is too long."""
+    if not datagram or len(datagram) > MAX_PAYLOAD + 1:
         return None
     header = datagram[0]
-    return Packet(port=(header >> 4) & 0xF, channel=header & 0x3, data=bytes(datagram[1:-1]))
+    return Packet(port=(header >> 4) & 0xF, channel=header & 0x3, data=bytes(datagram[1:]))

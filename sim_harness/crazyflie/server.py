@@ -1,8 +1,11 @@
 """Simulated Crazyflies on UDP: one socket per drone plus an optional broadcast socket.
 
-Drone i listens on `ports[i]` (the CLI uses base_port + i) at `host`; a client reaches it with the
-URI `udp://HOST:PORT`. The broadcast socket (if any) plays the role of the radio's broadcast
-address: every packet it receives goes to all drones, unanswered (group masks select who acts).
+Drone i listens on `ports[i]` (the CLI uses base_port + i, CrazySim's 19850 + i by default) at
+`host`; stock cflib reaches it with the URI `udp://HOST:PORT` and finds it with its scan (the
+0xFF probe, answered without changing who the drone's client is). Framing: `crtp.py`. Replies and
+log packets go to the address that sent the drone's last packet. The broadcast socket (if any)
+plays the role of the radio's broadcast address: every packet it receives goes to all drones,
+unanswered (group masks select who acts); it is never answered, so a scan does not list it.
 One worker thread runs a selector over the sockets and steps all drones' physics every `dt_s` of
 the injected clock (catching up at most `max_lag_s`; simulated time then lags wall time).
 `lock` guards the drones' state: hold it when reading them from another thread, or use
@@ -160,23 +163,18 @@ class CrazyflieSimServer:
                 return
             except OSError:  # e.g. ICMP port unreachable from a closed client
                 continue
-            ctl = crtp.control_message(data)
-            if index < 0:  # broadcast: no replies, no link state
-                pk = crtp.decode(data) if ctl is None else None
-                if pk is not None:
-                    with self.lock:
-                        for v in self.vehicles:
-                            v.handle(pk)
-                continue
-            if ctl == "connect":
-                self._clients[index] = addr
-                continue
-            if ctl == "disconnect":
-                if self._clients[index] == addr:
-                    self._clients[index] = None
+            if crtp.is_probe(data):  # cflib's scan: answer the prober, keep the client
+                if index >= 0:
+                    with contextlib.suppress(OSError):
+                        sock.sendto(crtp.NULL_PACKET, addr)
                 continue
             pk = crtp.decode(data)
             if pk is None:
+                continue
+            if index < 0:  # broadcast: no replies, no link state
+                with self.lock:
+                    for v in self.vehicles:
+                        v.handle(pk)
                 continue
             self._clients[index] = addr
             with self.lock:

@@ -5,14 +5,17 @@ advances physics and returns due log packets. The UDP server (server.py) drives 
 
 Services (port/channel as in the firmware):
 - link control (15): echo (ch 0, cflib's latency ping), source (ch 1, "Bitcraze Crazyflie").
-- platform (13): protocol version (ch 1), arming / crash recovery requests (ch 0).
+- platform (13): protocol version 12 (ch 1), legacy arming / crash recovery requests (ch 0).
+- supervisor (9): state bitfield (ch 0), arm, crash recovery, emergency stop and its watchdog
+  (ch 1): what cflib ≥ 0.1.34 uses at protocol ≥ 12.
 - parameters (2): TOC v1/v2 (ch 0), read (ch 1), write (ch 2), set-by-name (ch 3, misc).
 - logging (5): TOC v1/v2 (ch 0), create/append (v1 and v2 ids)/delete/start/stop/reset blocks
   (ch 1), data (ch 2) with a 24-bit millisecond timestamp; period in 10 ms units.
 - memory (4): one trajectory memory (type 0x12, 4096 bytes): info (ch 0), read (1), write (2).
 - high-level commander (8): group mask, takeoff/land (v1 and v2), stop, go_to (v1 and v2),
-  define trajectory (poly4d in memory), start trajectory (relative, reversed, time scale).
-- localization (6): external position (ch 0), external pose, emergency stop, emergency-stop
+  define trajectory (poly4d in memory), start trajectory v1 and v2 (relative position, relative
+  yaw, reversed, time scale).
+- localization (6): external position (ch 0), external pose, legacy emergency stop and its
   watchdog (ch 1, generic).
 - commander (3): a legacy setpoint with zero thrust stops the motors (cflib sends one when it
   closes the link — as on the real drone, closing the link in flight drops it); generic
@@ -35,17 +38,25 @@ from sim_harness.crazyflie.body import Battery, PointMassBody
 from sim_harness.crazyflie.planner import Hover, PiecewisePoly, Smooth, in_group, parse_poly4d
 from sim_harness.crazyflie.toc import LOG_TYPES, LOGS, PARAM_TYPES, PARAMS, Toc
 
-PROTOCOL_VERSION = 7
+# CRTP protocol 12: cflib ≥ 0.1.34 then uses the supervisor port for arming and emergency stops
+# (and start_trajectory v2, go_to v2), as current firmware does.
+PROTOCOL_VERSION = 12
 TRAJ_MEMORY_BYTES = 4096
 MEM_TYPE_TRAJ = 0x12
 LOG_MAX_BLOCKS = 16
 LOG_MAX_PAYLOAD = 26
 SOLID_EFFECT = 7  # ring.effect value of the solid-colour effect
 
-# supervisor.info bits
+# supervisor bits (supervisor.info log variable and the supervisor port's state bitfield)
+SUP_CAN_BE_ARMED = 1 << 0
+SUP_IS_ARMED = 1 << 1
+SUP_IS_AUTO_ARMED = 1 << 2
 SUP_CAN_FLY = 1 << 3
 SUP_IS_FLYING = 1 << 4
 SUP_IS_LOCKED = 1 << 6
+SUP_HL_CONTROL_ACTIVE = 1 << 8
+SUP_HL_TRAJ_FINISHED = 1 << 9
+SUPERVISOR_GET_STATE = 0x0C
 
 
 @dataclass(frozen=True)
@@ -117,6 +128,7 @@ class SimCrazyflie:
             crtp.PORT_LOCALIZATION: self._localization,
             crtp.PORT_COMMANDER: self._commander,
             crtp.PORT_COMMANDER_GENERIC: self._commander_generic,
+            crtp.PORT_SUPERVISOR: self._supervisor,
         }
 
     # ----- state -----
@@ -332,11 +344,20 @@ class SimCrazyflie:
             "pm.state": 3 if self.battery.voltage_v < self.params["pm.lowVoltage"] else 0,
         }  # fmt: skip
         if name == "supervisor.info":
-            info = 0 if self.locked else SUP_CAN_FLY
-            info |= SUP_IS_FLYING if self.flying else 0
-            info |= SUP_IS_LOCKED if self.locked else 0
-            return info
+            return self.supervisor_bits()
         return float(values[name])
+
+    def supervisor_bits(self) -> int:
+        """The supervisor's state bitfield (auto-armed, as a Crazyflie 2.1 by default)."""
+        bits = SUP_IS_AUTO_ARMED
+        if self.locked:
+            return bits | SUP_IS_LOCKED
+        bits |= SUP_CAN_BE_ARMED | SUP_CAN_FLY | SUP_IS_ARMED
+        bits |= SUP_IS_FLYING if self.flying else 0
+        if self.motors_on and self.plan is not None:
+            done = self.plan.finished(self.t_s)
+            bits |= SUP_HL_TRAJ_FINISHED if done else SUP_HL_CONTROL_ACTIVE
+        return bits
 
     def _due_logs(self) -> list[crtp.Packet]:
         out = []
@@ -407,60 +428,75 @@ class SimCrazyflie:
         if self.locked:
             self._event("ignored", command=cmd, reason="emergency stopped")
             return []
-        if cmd in (1, 2, 7, 8):  # takeoff/land (v1: height, duration; v2: height, yaw, use, dur)
-            if cmd in (1, 2):
-                height, duration = struct.unpack_from("<ff", d, 2)
-                yaw, use_current = 0.0, True
-            else:
-                height, yaw, use_current, duration = struct.unpack_from("<ff?f", d, 2)
-            yaw = self.body.yaw_rad if use_current else yaw
-            takeoff = cmd in (1, 7)
-            if takeoff and self.flying and not self._landing:
-                self._event("ignored", command="takeoff", reason="already flying")
-                return []
-            if not takeoff and not self.motors_on:
-                return []
-            start = self._current_setpoint_pos()
-            goal = np.array([start[0], start[1], height])
-            self.motors_on = True
-            self._landing = not takeoff
-            self.plan = Smooth(self.t_s, start, goal, self.body.yaw_rad, yaw, duration)
-            self._event("takeoff" if takeoff else "land", height_m=height, duration_s=duration)
-            return []
-        if cmd == 3:  # stop
+        if cmd in (1, 2, 7, 8):
+            self._hlc_takeoff_land(cmd, d)
+        elif cmd == 3:  # stop
             self.motors_on = False
             self.plan = None
             self._landing = False
             self._event("stop")
-            return []
-        if not self.flying or self._landing:
+        elif not self.flying or self._landing:
             self._event("ignored", command=cmd, reason="not flying")
-            return []
-        if cmd in (4, 12):  # go_to
-            if cmd == 4:
-                relative, x, y, z, yaw, duration = struct.unpack_from("<Bfffff", d, 2)
-            else:
-                relative, _linear, x, y, z, yaw, duration = struct.unpack_from("<BBfffff", d, 2)
-            start = self._current_setpoint_pos()
-            goal = np.array([x, y, z]) + (start if relative else 0.0)
-            self.plan = Smooth(self.t_s, start, goal, self.body.yaw_rad, yaw, duration)
-            self._event("go_to", goal_m=tuple(float(v) for v in goal), duration_s=duration)
-            return []
-        if cmd == 5:  # start trajectory
-            relative, reversed_, traj_id, time_scale = struct.unpack_from("<BBBf", d, 2)
-            tdef = self.trajectories.get(traj_id)
-            if tdef is None:
-                why = f"no trajectory {traj_id}"
-                self._event("ignored", command="start_trajectory", reason=why)
-                return []
-            pieces = parse_poly4d(bytes(self.memory), tdef.offset, tdef.n_pieces)
-            plan = PiecewisePoly(self.t_s, pieces, time_scale=time_scale, reversed_=bool(reversed_))
-            if relative:
-                plan.shift_m = self._current_setpoint_pos() - plan.start_position()
-            self.plan = plan
-            self._event("start_trajectory", id=traj_id, group=group, duration_s=plan.total_s)
-            return []
+        elif cmd in (4, 12):
+            self._hlc_go_to(cmd, d)
+        elif cmd in (5, 13):
+            self._hlc_start_trajectory(cmd, d)
+        else:
+            self._event("ignored", command=cmd, reason="not simulated")
         return []
+
+    def _hlc_takeoff_land(self, cmd: int, d: bytes) -> None:
+        """Takeoff/land v1 (height, duration) or v2 (height, yaw, use current yaw, duration)."""
+        if cmd in (1, 2):
+            height, duration = struct.unpack_from("<ff", d, 2)
+            yaw, use_current = 0.0, True
+        else:
+            height, yaw, use_current, duration = struct.unpack_from("<ff?f", d, 2)
+        yaw = self.body.yaw_rad if use_current else yaw
+        takeoff = cmd in (1, 7)
+        if takeoff and self.flying and not self._landing:
+            self._event("ignored", command="takeoff", reason="already flying")
+            return
+        if not takeoff and not self.motors_on:
+            return
+        start = self._current_setpoint_pos()
+        goal = np.array([start[0], start[1], height])
+        self.motors_on = True
+        self._landing = not takeoff
+        self.plan = Smooth(self.t_s, start, goal, self.body.yaw_rad, yaw, duration)
+        self._event("takeoff" if takeoff else "land", height_m=height, duration_s=duration)
+
+    def _hlc_go_to(self, cmd: int, d: bytes) -> None:
+        """go_to v1 (relative, x, y, z, yaw, duration) or v2 (relative, linear, ...)."""
+        if cmd == 4:
+            relative, x, y, z, yaw, duration = struct.unpack_from("<Bfffff", d, 2)
+        else:
+            relative, _linear, x, y, z, yaw, duration = struct.unpack_from("<BBfffff", d, 2)
+        start = self._current_setpoint_pos()
+        goal = np.array([x, y, z]) + (start if relative else 0.0)
+        self.plan = Smooth(self.t_s, start, goal, self.body.yaw_rad, yaw, duration)
+        self._event("go_to", goal_m=tuple(float(v) for v in goal), duration_s=duration)
+
+    def _hlc_start_trajectory(self, cmd: int, d: bytes) -> None:
+        """Start trajectory v1 (relative, reversed, id, time scale) or v2 (protocol ≥ 10:
+        relative position, relative yaw, reversed, id, time scale); the yaw is not simulated."""
+        if cmd == 5:
+            relative, reversed_, traj_id, time_scale = struct.unpack_from("<BBBf", d, 2)
+            relative_yaw = 0
+        else:
+            relative, relative_yaw, reversed_, traj_id, time_scale = struct.unpack_from(
+                "<BBBBf", d, 2)
+        tdef = self.trajectories.get(traj_id)
+        if tdef is None:
+            self._event("ignored", command="start_trajectory", reason=f"no trajectory {traj_id}")
+            return
+        pieces = parse_poly4d(bytes(self.memory), tdef.offset, tdef.n_pieces)
+        plan = PiecewisePoly(self.t_s, pieces, time_scale=time_scale, reversed_=bool(reversed_))
+        if relative:
+            plan.shift_m = self._current_setpoint_pos() - plan.start_position()
+        self.plan = plan
+        self._event("start_trajectory", id=traj_id, group=d[1], duration_s=plan.total_s,
+                    relative_yaw=bool(relative_yaw))
 
     # ----- localization / low-level commander -----
     def _emergency_stop(self, why: str) -> None:
@@ -470,6 +506,29 @@ class SimCrazyflie:
         self.locked = True
         self._watchdog_s = None
         self._event("emergency_stop", reason=why)
+
+    def _supervisor(self, pk):
+        """Port 9: ch 0 state bitfield request; ch 1 arm / recover / emergency stop / watchdog.
+        Answers carry the command with its high bit set."""
+        cmd = pk.data[0]
+        if pk.channel == 0 and cmd == SUPERVISOR_GET_STATE:
+            body = bytes([cmd | 0x80]) + struct.pack("<H", self.supervisor_bits())
+            return [crtp.Packet(crtp.PORT_SUPERVISOR, 0, body)]
+        if pk.channel != 1:
+            return []
+        if cmd == 1 and len(pk.data) > 1:
+            self.armed = bool(pk.data[1])
+            self._event("arming", armed=self.armed)
+            return [crtp.Packet(crtp.PORT_SUPERVISOR, 1, bytes([0x81, 1, int(self.armed)]))]
+        if cmd == 2:
+            self.locked = False
+            self._event("crash_recovery")
+            return [crtp.Packet(crtp.PORT_SUPERVISOR, 1, bytes([0x82, 1, 1]))]
+        if cmd == 3:
+            self._emergency_stop("command")
+        elif cmd == 4:
+            self._watchdog_s = self.t_s + 1.0
+        return []
 
     def _localization(self, pk):
         d = pk.data

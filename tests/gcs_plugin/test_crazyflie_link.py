@@ -1,12 +1,13 @@
 """CrazyflieLink (real cflib) against simulated Crazyflies over UDP on free ports."""
 
 import asyncio
+import socket
 import time
 
 import numpy as np
 import pytest
 
-from gcs_plugin.errors import CommandDenied, LinkTimeout
+from gcs_plugin.errors import CommandDenied, LinkError, LinkTimeout
 from gcs_plugin.links.base import VehicleLink
 from gcs_plugin.links.crazyflie import CrazyflieBroadcaster, CrazyflieLink
 from mission.crazyflie_trajectory import plan_crazyflie_trajectory
@@ -55,9 +56,9 @@ def test_synchronized_flight_follows_stroke_with_led_ring():
             t0 = time.time() + 0.2
             await asyncio.sleep(t0 - time.time())
             bc.start_trajectory(1)  # one packet starts both
-            bc.close()
             for link in links:
                 link.mark_started(t0)
+            await bc.aclose()
             await asyncio.gather(*(link.wait_finished(20) for link in links))
             lq = links[0].link_quality_hub.latest
             assert lq is not None and lq.latency_ms is not None and lq.latency_ms < 100
@@ -97,8 +98,13 @@ def test_link_refusals_and_connect_timeout():
     async def run():
         link = CrazyflieLink(f"udp://127.0.0.1:{port}", name="cf:dead")
         assert isinstance(link, VehicleLink)
-        with pytest.raises(LinkTimeout, match="cf:dead"):
+        # nothing on the port: the kernel's "port unreachable" reaches cflib's udp driver at once
+        with pytest.raises(LinkError, match=r"cf:dead.*connect.*Connection refused"):
             await link.connect(timeout_s=1.0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as mute:  # there, never answers
+            mute.bind(("127.0.0.1", port))
+            with pytest.raises(LinkTimeout, match="cf:dead"):
+                await CrazyflieLink(f"udp://127.0.0.1:{port}", name="cf:dead").connect(1.0)
         with CrazyflieSimServer([port]) as srv:
             link = CrazyflieLink(srv.uris[0])
             await link.connect(10)

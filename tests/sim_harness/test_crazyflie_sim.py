@@ -1,4 +1,4 @@
-"""Real cflib against the simulated Crazyflies over UDP (free ports)."""
+"""Stock cflib (≥ 0.1.34, its own `udp://` driver) against the simulated Crazyflies (free ports)."""
 
 import errno
 import itertools
@@ -6,13 +6,13 @@ import struct
 import threading
 import time
 
+import cflib.crtp
 import pytest
 from cflib.crazyflie import Crazyflie
 from cflib.crazyflie.log import LogConfig
 from cflib.crazyflie.mem import MemoryElement
 from cflib.crazyflie.mem.trajectory_memory import Poly4D
 
-from gcs_plugin.links import crazyflie_udp
 from sim_harness.crazyflie import crtp
 from sim_harness.crazyflie.server import CrazyflieSimServer
 from sim_harness.crazyflie.vehicle import SimCrazyflie
@@ -28,7 +28,8 @@ def server():
 
 
 def open_cf(uri: str) -> Crazyflie:
-    crazyflie_udp.register()
+    if not cflib.crtp.CLASSES:
+        cflib.crtp.init_drivers()
     cf = Crazyflie(rw_cache=None)
     ready = threading.Event()
     cf.fully_connected.add_callback(lambda _uri: ready.set())
@@ -40,7 +41,7 @@ def open_cf(uri: str) -> Crazyflie:
 def test_connect_params_and_ring(server):
     cf = open_cf(server.uris[0])
     try:
-        assert cf.platform.get_protocol_version() == 7
+        assert cf.platform.get_protocol_version() == 12
         assert cf.param.get_value("ring.effect") == "0"
         assert cf.param.get_value("deck.bcLedRing") == "1"
         with pytest.raises(AttributeError):
@@ -107,9 +108,11 @@ def test_trajectory_memory_and_high_level_flight(server):
         hlc.define_trajectory(3, 132, 1)
         hlc.start_trajectory(3)  # on the ground: ignored
         assert server.wait_until(lambda: any(e.kind == "ignored" for e in v.events), 5)
+        assert not cf.supervisor.is_flying and cf.supervisor.can_fly
         hlc.takeoff(0.5, 1.0)
         assert server.wait_until(lambda: abs(v.pos_m[2] - 0.5) < 0.01 and v.flying, 5)
-        hlc.start_trajectory(3)
+        assert cf.supervisor.is_flying  # the supervisor port (protocol 12), not a log block
+        hlc.start_trajectory(3)  # protocol ≥ 10: START_TRAJECTORY_2
         assert server.wait_until(lambda: v.pos_m[0] > 0.49, 5)
         assert v.pos_m[2] == pytest.approx(0.5, abs=0.02)
         hlc.go_to(0.0, 0.0, 0.8, 0.0, 1.0)
@@ -119,6 +122,11 @@ def test_trajectory_memory_and_high_level_flight(server):
         assert [e.kind for e in v.events if e.kind in ("takeoff", "start_trajectory", "go_to",
                                                        "land", "landed")] == [
             "takeoff", "start_trajectory", "go_to", "land", "landed"]  # fmt: skip
+        hlc.takeoff(0.5, 1.0)
+        assert server.wait_until(lambda: v.flying, 5)
+        cf.supervisor.send_emergency_stop()  # no deprecation fallback: the sim speaks 12
+        assert server.wait_until(lambda: v.locked and not v.motors_on, 5)
+        assert cf.supervisor.is_locked
     finally:
         cf.close_link()
 
@@ -139,6 +147,24 @@ def test_group_mask_and_emergency_stop():
     assert v.locked and not v.motors_on and v.pos_m[2] == 0.0
     v.handle(crtp.Packet(hl, 0, struct.pack("<BBff?f", 7, 0, 1.0, 0.0, True, 1.0)))
     assert not v.motors_on  # locked until rebooted
+    (state,) = v.handle(crtp.Packet(crtp.PORT_SUPERVISOR, 0, bytes([0x0C])))
+    assert state.data[0] == 0x8C and struct.unpack("<H", state.data[1:])[0] & (1 << 6)
+
+
+def test_supervisor_port_arms_and_stops():
+    v = SimCrazyflie("cf3")
+    sup, hl = crtp.PORT_SUPERVISOR, crtp.PORT_SETPOINT_HL
+    (reply,) = v.handle(crtp.Packet(sup, 1, bytes([0x01, 1])))
+    assert reply.data == bytes([0x81, 1, 1]) and v.armed
+    v.handle(crtp.Packet(hl, 0, struct.pack("<BBff?f", 7, 0, 0.5, 0.0, True, 0.5)))
+    for _ in range(100):
+        v.step(0.01)
+    (state,) = v.handle(crtp.Packet(sup, 0, bytes([0x0C])))
+    bits = struct.unpack("<H", state.data[1:])[0]
+    assert bits & (1 << 4) and bits & (1 << 3) and not bits & (1 << 6)  # flying, can fly
+    v.handle(crtp.Packet(sup, 1, bytes([0x03])))  # emergency stop
+    assert v.locked and not v.motors_on
+    assert [e.kind for e in v.events][-1] == "emergency_stop"
 
 
 def test_v1_toc_and_framing():
@@ -149,9 +175,10 @@ def test_v1_toc_and_framing():
     (item,) = v.handle(crtp.Packet(crtp.PORT_LOGGING, 0, bytes([0, 0])))
     assert item.data[1] == 0 and item.data[3:].split(b"\0")[:2] == [b"stateEstimate", b"x"]
     raw = crtp.encode(crtp.Packet(2, 1, b"\x05\x00"))
-    assert raw[0] == 0x2D and crtp.decode(raw) == crtp.Packet(2, 1, b"\x05\x00")
-    assert crtp.decode(raw[:-1] + bytes([(raw[-1] + 1) % 256])) is None
-    assert crtp.control_message(b"\xc3\xbf\x01\x01\x01") == "connect"
+    assert raw == b"\x2d\x05\x00"  # header + payload, no checksum (cflib's udp driver)
+    assert crtp.decode(raw) == crtp.Packet(2, 1, b"\x05\x00")
+    assert crtp.decode(b"") is None and crtp.decode(bytes(32)) is None
+    assert crtp.is_probe(b"\xff") and not crtp.is_probe(b"\xff\x00")
 
 
 def test_server_rejects_duplicate_ports():
