@@ -22,7 +22,7 @@ Models (`GnssReceiver(model=...)`):
   reference-station message (1005/1006) and observations (MSM 1071-1137 or legacy 1001-1012)
   both younger than `max_age_s`; when they age beyond it the receiver falls back to a 3-D fix
   and the error grows back to metres. A real F9P keeps RTK up to 60 s (CFG-NAVHPG-DGNSSTIMEOUT);
-  the sim's default 5 s makes the fall-back visible in a short test.
+  the sim waits 10 s (a short test can still see the fall-back).
 On a change of fix the error is rescaled to the new level at once (a receiver jumps too).
 """
 
@@ -179,7 +179,7 @@ class GnssReceiver:
 
     def __init__(self, model: str = "rtk-fixed", *, rng: np.random.Generator | None = None,
                  float_after_s: float = 3.0, fixed_after_s: float = 10.0,
-                 max_age_s: float = 5.0) -> None:
+                 max_age_s: float = 10.0) -> None:
         if model not in GNSS_MODELS:
             raise ValueError(f"GNSS model must be one of {GNSS_MODELS}, not {model!r}")
         self.model = model

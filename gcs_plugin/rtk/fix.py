@@ -67,7 +67,7 @@ async def require_fix(links: Sequence, level_name: str, wait_s: float,
     fixes = {x.name: f for x, f in zip(checked, got, strict=True)}
     low = [n for n, f in fixes.items() if not _meets(f, level)]
     if low:
-        who = "; ".join(f"vehicle {ids[n] if ids else n} ({n}): {fix_name(fixes[n])}"
+        who = "; ".join((f"vehicle {ids[n]} ({n})" if ids else n) + f": {fix_name(fixes[n])}"
                         for n in low)
         raise FixTooLow(f"GPS fix below the required {level_name} after {wait_s:g} s: {who}; "
                         f"nothing armed (give corrections with --rtk, or --require-fix "

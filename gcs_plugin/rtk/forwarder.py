@@ -58,7 +58,8 @@ class RtcmForwarder:
                  clock: Callable[[], float] = time.time) -> None:
         self.links = list(links)
         self._clock = clock
-        self.stats = {x.name: _LinkStats() for x in self.links}
+        # by link identity: a link's name becomes final only once it is connected
+        self._stats = {id(x): _LinkStats() for x in self.links}
         self.rate = _Rate(window_s)
         self.types: collections.Counter[int] = collections.Counter()
         self.frames = 0
@@ -82,22 +83,25 @@ class RtcmForwarder:
             up = [x for x in group if getattr(x, "is_connected", False)]
             for x in group:
                 if x not in up:
-                    self.stats[x.name].missed += 1
+                    self._stats[id(x)].missed += 1
             if not up:
                 continue
             try:
                 up[0].send_rtcm(frame.raw)
             except DRONEPAINT_ERRORS as exc:
                 for x in up:
-                    st = self.stats[x.name]
+                    st = self._stats[id(x)]
                     st.errors += 1
                     st.last_error = str(exc)
                 continue
             for x in up:
-                st = self.stats[x.name]
+                st = self._stats[id(x)]
                 st.frames += 1
                 st.bytes += len(frame.raw)
                 st.last_unix_s = now
+
+    def stats(self, link) -> _LinkStats:
+        return self._stats[id(link)]
 
     async def run(self, frames: AsyncIterator[RtcmFrame]) -> None:
         """Forward until the source ends or the task is cancelled."""
@@ -114,7 +118,7 @@ class RtcmForwarder:
             "vehicles": {n: {"frames": s.frames, "bytes": s.bytes, "missed": s.missed,
                              "errors": s.errors, "last_error": s.last_error,
                              "bytes_per_s_avg": round(s.bytes / elapsed, 1) if elapsed else None}
-                         for n, s in self.stats.items()},
+                         for n, s in ((x.name, self._stats[id(x)]) for x in self.links)},
         }
 
     def line(self) -> str:

@@ -107,16 +107,22 @@ class NtripSource:
         target: asyncio.Queue = asyncio.Queue()
         client = self._client()
         client.run(**self._run_kwargs("", False, _LoopQueue(asyncio.get_running_loop(), target)))
+        deadline = self._clock() + timeout_s
+        raw = None
         try:
-            async with asyncio.timeout(timeout_s):
-                while True:
-                    raw, _ = await target.get()
-                    if isinstance(raw, list):
-                        break
-        except TimeoutError:
-            return False
+            while raw is None and self._clock() < deadline:
+                try:
+                    item, _ = await asyncio.wait_for(target.get(), 0.2)
+                except TimeoutError:
+                    if not client.connected:      # refused, 401, closed: no table
+                        self.status.last_error = _status_text(client)
+                        return False
+                    continue
+                raw = item if isinstance(item, list) else None
         finally:
             client.stop()
+        if raw is None:
+            return False
         for row in raw:
             if row and row[0] == self.spec.mountpoint and len(row) > 10:
                 return row[10].strip() == "1"
@@ -151,17 +157,15 @@ class NtripSource:
         """Frames from one client until it stops or stalls."""
         last = self._clock()
         while True:
+            if not client.connected:
+                self.status.last_error = _status_text(client)
+                return
+            if self._clock() - last > self.stall_s:
+                self.status.last_error = f"no frame for {self.stall_s:g} s"
+                return
             try:
                 raw, _parsed = await asyncio.wait_for(target.get(), 0.2)
             except TimeoutError:
-                if not client.connected:
-                    st = client.status or {}
-                    self.status.last_error = (f"{st.get('code')} {st.get('description')}"
-                                              if st else "connection failed")
-                    return
-                if self._clock() - last > self.stall_s:
-                    self.status.last_error = f"no data for {self.stall_s:g} s"
-                    return
                 continue
             if not isinstance(raw, bytes | bytearray) or not raw or raw[0] != 0xD3:
                 continue   # GGA echoes, source tables
@@ -173,6 +177,11 @@ class NtripSource:
             self.status.frames += 1
             self.status.bytes += len(raw)
             yield RtcmFrame(last, message_number(raw), bytes(raw))
+
+
+def _status_text(client) -> str:
+    st = client.status or {}
+    return f"{st.get('code')} {st.get('description')}" if st else "connection failed"
 
 
 class _FullReads:
