@@ -131,7 +131,7 @@ class FlyOptions:
     # FixTooLow (exit 2); live, a vehicle below it for fix_grace_s holds the swarm
     require_fix: str | None = flight_defaults.REQUIRE_FIX
     fix_wait_s: float = flight_defaults.FIX_WAIT_S
-    fix_grace_s: float = 1.0
+    fix_grace_s: float = 0.5
 
 
 class VehicleAirborne(UsageError):
@@ -411,8 +411,10 @@ async def _check_battery(v: _Vehicle, opts: FlyOptions) -> None:
 #: offboard: what PX4 does when the setpoint stream stops. Its default (0, position mode)
 #: needs RC; without RC this PX4 falls back to return-home, flying straight home across the
 #: formation (measured on PX4 SITL, tests/px4/test_px4_faults.py). 5 = hold where it is: the
-#: held positions are on the verified trajectories. Set before arming, restored after.
-OFFBOARD_LOSS_PARAMS = {"COM_OBL_RC_ACT": 5.0}
+#: held positions are on the verified trajectories; after 0.5 s without setpoints (PX4's
+#: default COM_OF_LOSS_T 1 s let it drift 1.4 m at 1 m/s on PX4 SITL). Set before arming,
+#: restored after.
+OFFBOARD_LOSS_PARAMS = {"COM_OBL_RC_ACT": 5.0, "COM_OF_LOSS_T": 0.5}
 
 
 async def _tune(v: _Vehicle, opts: FlyOptions) -> None:

@@ -192,6 +192,7 @@ class Fleet:
         system_ids: Sequence[int] | None = None,
         accept_servo: bool = False,
         gnss: str = "rtk-fixed",
+        gps_noise_m: float = 0.0,
         wall_clock_s: Callable[[], float] = time.monotonic,
         unix_time_s: Callable[[], float] = time.time,
     ) -> None:
@@ -252,6 +253,7 @@ class Fleet:
                 system_id=sysid, home_lat_deg=home[0], home_lon_deg=home[1],
                 home_alt_amsl_m=home[2], dynamics=dyn_names[i], params=dict(base_params),
                 rng=np.random.default_rng(seeds[2 * i]), accept_servo=accept_servo,
+                gps_noise_m=gps_noise_m,
                 gnss=GnssReceiver(gnss, rng=np.random.default_rng(seeds[2 * n_vehicles + i])),
             )
             vf = faults_for(spec, sysid)

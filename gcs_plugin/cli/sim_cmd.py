@@ -89,6 +89,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="rtk-fixed (default): RTK fixed from the start; corrections: a 3-D fix "
                         "with metre-level error until RTCM3 corrections (GPS_RTCM_DATA) bring "
                         "RTK float, then fixed (sim_harness.gnss; fault corrections_lost=T)")
+    p.add_argument("--noise", type=_noise, default=0.0, metavar="none|rtk|M",
+                   help="position-estimate noise the vehicles fly on, 1-sigma horizontal metres "
+                        "(vertical 1.5x): none (default), rtk = 0.02 as PX4 SITL's --noise rtk "
+                        "(GPS 2 cm), or a number up to 5")
     p.add_argument("--seed", type=SEED, default=0, help="seed of all randomness (default 0)")
     p.add_argument("--telemetry-hz", type=float_in(0, 500, unit="Hz", lo_open=True), default=10.0,
                    help="position/attitude stream rate, Hz of vehicle time (default 10)")
@@ -170,6 +174,21 @@ def _validate(args: argparse.Namespace) -> None:
         raise UsageError(f"--faults names vehicles {unknown}, the fleet has system ids {ids}")
 
 
+def _noise(text: str) -> float:
+    """--noise none|rtk|M → 1-sigma metres (argparse type)."""
+    named = {"none": 0.0, "rtk": 0.02}
+    if text in named:
+        return named[text]
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not none, rtk or a number of metres"
+                                         ) from None
+    if not 0.0 <= v <= 5.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not in [0, 5] m")
+    return v
+
+
 async def _serve(args: argparse.Namespace) -> int:
     from sim_harness.fleet import Fleet
 
@@ -179,7 +198,7 @@ async def _serve(args: argparse.Namespace) -> int:
         faults=args.faults or None, log_dir=args.log, seed=args.seed,
         telemetry_hz=args.telemetry_hz, homes=args.homes, system_ids=args.system_ids,
         params=args.params, accept_servo=args.accept_servo,
-        gnss=getattr(args, "gnss", "rtk-fixed"),
+        gnss=getattr(args, "gnss", "rtk-fixed"), gps_noise_m=args.noise,
     )
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()

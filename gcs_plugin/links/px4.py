@@ -80,6 +80,10 @@ MODE_NAMES: dict[FlightMode, str] = {
     FlightMode.RATTITUDE: "RATTITUDE",
 }
 
+# a float call on an int parameter: MAVSDK says WRONG_TYPE for the sim's PARAM_VALUE and
+# TYPE_MISMATCH for PX4's own answer (measured on PX4 SITL with COM_OBL_RC_ACT, an INT32)
+_WRONG_TYPE = frozenset({ParamResult.WRONG_TYPE, ParamResult.TYPE_MISMATCH})
+
 _DENIED_ACTION = {
     ActionResult.COMMAND_DENIED,
     ActionResult.COMMAND_DENIED_LANDED_STATE_UNKNOWN,
@@ -266,6 +270,7 @@ class PX4Link:
         self._light_on = False
         self._connected = False
         self.last_heard_s: float | None = None
+        self._param_types: dict[str, str] = {}   # "float" | "int", learnt by reading
         self.upload_attempts = 3        # whole-transfer attempts on a MAVSDK transfer timeout
         self.transfer_retries = 0       # how many whole transfers were started again
 
@@ -730,23 +735,37 @@ class PX4Link:
         await self._param_call("set_param", name, value, timeout_s)
 
     async def _param_call(self, step: str, name: str, value: float | None, timeout_s: float):
-        """MAVSDK's param plugin has no async variant: run it in a thread, with a timeout."""
-        p = self._param
+        """MAVSDK's param plugin has no async variant: run it in a thread, with a timeout.
+
+        A parameter's type (float or int) is learnt by reading it (a read of the wrong type is
+        refused by MAVSDK locally) and kept, and a value is always set with that type: a set
+        of the wrong type reaches PX4, which answers PARAM_ERROR ("param types mismatch"), and
+        MAVSDK's parameter queue then mis-attributed the next answers (seen on PX4 SITL: the
+        MIS_TAKEOFF_ALT set after it was lost, PX4 took off to its 2.5 m default)."""
+        p, types = self._param, self._param_types
+
+        def read() -> float:
+            if types.get(name) != "int":
+                try:
+                    v = float(p.get_param_float(name))
+                    types[name] = "float"
+                    return v
+                except ParamError as exc:
+                    if exc.result not in _WRONG_TYPE:
+                        raise
+            v = float(p.get_param_int(name))
+            types[name] = "int"
+            return v
 
         def work():
-            if value is None:
-                try:
-                    return float(p.get_param_float(name))
-                except ParamError as exc:
-                    if exc.result != ParamResult.WRONG_TYPE:
-                        raise
-                    return float(p.get_param_int(name))
-            try:
-                p.set_param_float(name, float(value))
-            except ParamError as exc:
-                if exc.result != ParamResult.WRONG_TYPE:
-                    raise
+            if value is None or name not in types:
+                got = read()
+                if value is None:
+                    return got
+            if types[name] == "int":
                 p.set_param_int(name, round(value))
+            else:
+                p.set_param_float(name, float(value))
             return None
 
         try:

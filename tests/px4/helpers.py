@@ -211,7 +211,9 @@ class SimVehicles:
         self.log = log
         self.args = ["sim", "--plan", str(plan_dir), "--base-port", str(self.ports[0]),
                      "--log", str(log), "--speedup", "1", "--param", "PWM_MAIN_FUNC9=301",
-                     *extra]
+                     # the same sensor noise as the PX4 it is compared with (run.sh --noise rtk:
+                     # GPS 2 cm): a noiseless sim is kinder than PX4 by construction
+                     "--noise", "rtk", *extra]
         self.stderr: list[str] = []
         self._up = threading.Event()
         self.proc: subprocess.Popen | None = None
