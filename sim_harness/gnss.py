@@ -23,7 +23,9 @@ Models (`GnssReceiver(model=...)`):
   both younger than `max_age_s`; when they age beyond it the receiver falls back to a 3-D fix
   and the error grows back to metres. A real F9P keeps RTK up to 60 s (CFG-NAVHPG-DGNSSTIMEOUT);
   the sim waits 10 s (a short test can still see the fall-back).
-On a change of fix the error is rescaled to the new level at once (a receiver jumps too).
+On a better fix the error is rescaled to the new level at once (a receiver jumps to its RTK
+solution); on a fall-back it grows from where it was (about 0.2 m in the first second, back to
+metres within a minute), so a ground station has a moment to react.
 """
 
 from __future__ import annotations
@@ -244,8 +246,10 @@ class GnssReceiver:
         fix = (FIX_RTK_FIXED if held >= self.fixed_after_s else
                FIX_RTK_FLOAT if held >= self.float_after_s else FIX_3D)
         if fix != self.fix_type:
-            self._err *= _LEVELS[fix].sigma_h_m / _LEVELS[self.fix_type].sigma_h_m
-            self.fix_type = fix
+            ratio = _LEVELS[fix].sigma_h_m / _LEVELS[self.fix_type].sigma_h_m
+            if ratio < 1.0:      # a better solution: the receiver jumps to it
+                self._err *= ratio
+            self.fix_type = fix  # a worse one: the error grows from here at its new level
         lv = _LEVELS[self.fix_type]
         a = math.exp(-h_s / lv.tau_s)
         b = math.sqrt(max(1.0 - a * a, 0.0)) * lv.sigma_h_m

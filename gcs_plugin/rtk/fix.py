@@ -82,7 +82,7 @@ class FixGuard:
     """See the module doc. `links`: name → link; `vehicle_ids`: name → plan id."""
 
     def __init__(self, links: Mapping[str, object], vehicle_ids: Mapping[str, int],
-                 level_name: str, trip: Trip, *, grace_s: float = 1.0,
+                 level_name: str, trip: Trip, *, grace_s: float = 0.5,
                  clock: Callable[[], float] = time.time) -> None:
         self.links = {n: x for n, x in links.items() if hasattr(x, "gps")}
         self.ids, self.level_name = dict(vehicle_ids), level_name

@@ -181,7 +181,11 @@ class NtripSource:
 
 def _status_text(client) -> str:
     st = client.status or {}
-    return f"{st.get('code')} {st.get('description')}" if st else "connection failed"
+    if not st:
+        return "connection failed"
+    if st.get("code") == 200:
+        return "stream ended (no data)"
+    return f"{st.get('code')} {st.get('description')}"
 
 
 class _FullReads:

@@ -163,3 +163,87 @@ def test_fly_without_corrections_is_refused_nothing_armed(tmp_path):
     for vid in (1, 2, 3):
         assert f"px4:{vid}: 3-D fix" in err
         assert all(r["armed"] == "0" for r in read_rows(simlog / f"vehicle_{vid}.csv"))
+
+
+def _summary(flylog: Path) -> dict | None:
+    try:
+        return json.loads((flylog / "fly_summary.json").read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+
+
+def _painting(flylog: Path) -> bool:
+    """fly's streamed flight_1.csv has a light-on sample."""
+    try:
+        with (flylog / "flight_1.csv").open() as fh:
+            return any(r.get("light_on") in ("1", "True", "true") for r in csv.DictReader(fh))
+    except FileNotFoundError:
+        return False
+
+
+def _poll(flylog: Path, pred, timeout_s: float, what: str) -> dict:
+    """Wait for an event: fly's periodic fly_summary.json satisfying pred (timeout fails)."""
+    deadline = time.monotonic() + timeout_s
+    s = None
+    while time.monotonic() < deadline:
+        s = _summary(flylog)
+        if s and pred(s):
+            return s
+        time.sleep(0.2)
+    raise AssertionError(f"timed out waiting for {what}: {s}")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(400)
+def test_caster_drop_is_reconnected_and_corrections_that_stop_hold_the_swarm(tmp_path):
+    """Mid-show the caster goes down for 2 s and comes back: fly reconnects and the vehicles
+    keep RTK fixed. Then the base station stops sending: every vehicle falls back to a 3-D
+    fix, the live fix guard holds the whole swarm (sim log: AUTO_LOITER, then landed)."""
+    plan = _plan(tmp_path, speed="0.5")
+    caster = Caster(version="2.0")
+    caster.start()
+    simlog, flylog = tmp_path / "simlog", tmp_path / "fly"
+    pusher = Pusher(caster)
+    try:
+        with pusher, sim(plan, simlog) as port:
+            proc = fly(plan, port, flylog, "--rtk", caster.url())
+            _poll(flylog, lambda s: _painting(flylog), 150, "vehicle 1 painting")
+            caster.stop()
+            time.sleep(2.0)                    # the outage itself
+            caster.start()
+            s = _poll(flylog, lambda s: s["rtk"]["source_status"]["reconnects"] >= 1
+                      and s["rtk"]["source_status"]["connected"], 60, "the reconnect")
+            back_unix = time.time()
+            frames_back = s["rtk"]["frames"]
+            _poll(flylog, lambda s: s["rtk"]["frames"] > frames_back + 8, 30, "frames after it")
+            pusher.__exit__()                  # the base station stops for good
+            stopped_unix = time.time()
+            out, err = proc.communicate(timeout=200)
+    finally:
+        caster.stop()
+    summary = json.loads((flylog / "fly_summary.json").read_text())
+    guard = summary["guards"]["gps_fix"]
+    assert guard["tripped"] and "lost its GPS fix" in guard["tripped"], (guard, err[-2000:])
+    assert proc.returncode == 1, out[-1500:] + err[-1500:]
+    assert summary["rtk"]["source_status"]["reconnects"] >= 1
+    for vid in (1, 2, 3):
+        rows = _gnss_rows(simlog, vid)
+        frames = list(csv.DictReader((simlog / f"vehicle_{vid}.rtcm.csv").open()))
+        arrivals = [float(r["unix_s"]) for r in frames]
+        # corrections arrived again after the caster came back, and stopped with the base
+        assert any(back_unix <= t < stopped_unix for t in arrivals)
+        assert max(arrivals) < stopped_unix + 1.0
+        # the vehicle kept RTK fixed through the 2 s outage (its receiver waits 10 s) ...
+        flight = read_rows(simlog / f"vehicle_{vid}.csv")
+        fixes = [int(r["fix_type"]) for r in rows]
+        first6 = fixes.index(6)
+        fell = [i for i in range(first6, len(fixes)) if fixes[i] == 3]
+        assert fell, fixes
+        assert all(f == 6 for f in fixes[first6:fell[0]])   # no drop before the base stopped
+        # ... and after the fall-back the swarm was held (PX4's HOLD), then landed
+        t_fell = float(rows[fell[0] - 1]["t_s"])        # last sample still fixed
+        modes = [r["mode"] for r in flight if float(r["t_s"]) >= t_fell]
+        assert "OFFBOARD" in modes and "AUTO_LOITER" in modes, (vid, sorted(set(modes)))
+        held = modes.index("AUTO_LOITER")
+        assert "OFFBOARD" not in modes[held:], vid      # painting ended with the hold
+        assert flight[-1]["armed"] == "0", vid           # then --land-at-end landed it
