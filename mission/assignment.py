@@ -18,7 +18,8 @@ N ≤ a few thousand drones (`max_assignment_n`); beyond that `optimal_assignmen
 than silently falling back to a heuristic. At drone-show scale `sparse_assignment` solves the
 same problem exactly on a sparse graph (each drone's k nearest targets, found with a k-d tree,
 plus those nearest to it shifted by the centroid displacement) with scipy's LAPJVsp
-(`min_weight_full_bipartite_matching`): O(N·k) memory. With k = 32, on 1,500 random drones it
+(`min_weight_full_bipartite_matching`) after a greedy full matching seeds the graph: O(N·k)
+memory. With k = 32, on 1,500 random drones it
 is within 0.02 % of the dense optimum (k = 8: 2 %); a translated layout is matched exactly.
 `assign` picks dense up to `DENSE_ASSIGNMENT_N` drones, sparse beyond.
 """
@@ -67,7 +68,7 @@ def optimal_assignment(
 
 
 #: Above this many drones `assign` uses the sparse matching (`sparse_assignment`).
-DENSE_ASSIGNMENT_N = 2000
+DENSE_ASSIGNMENT_N = 1000
 SPARSE_NEIGHBOURS = 32
 
 
@@ -76,12 +77,13 @@ def sparse_assignment(from_enu_m: np.ndarray, to_enu_m: np.ndarray,
     """For each source row i, the index of its target: minimal total Euclidean distance over a
     sparse candidate graph, in O(N·k) memory.
 
-    Candidates of source i: its `neighbours` nearest targets and the `neighbours` targets nearest
+    Candidates of source i: its `neighbours` nearest targets, the `neighbours` targets nearest
     to i shifted by the centroid displacement (so a translated layout, e.g. a ground grid under
-    its sky grid, always contains the pure translation). The matching is scipy's exact
-    `min_weight_full_bipartite_matching` (LAPJVsp) on that graph: optimal among assignments that
-    send each drone to one of its candidates. When the graph has no full matching `neighbours`
-    doubles until it has one (up to all targets). Deterministic.
+    its sky grid, always contains the pure translation), and its partner in a greedy full
+    matching (`_greedy_matching`), so the graph always has a full matching. The matching is
+    scipy's exact `min_weight_full_bipartite_matching` (LAPJVsp) on that graph: optimal among
+    assignments that send each drone to one of its candidates, never worse than the greedy one.
+    Deterministic.
     """
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import min_weight_full_bipartite_matching
@@ -91,27 +93,46 @@ def sparse_assignment(from_enu_m: np.ndarray, to_enu_m: np.ndarray,
     n, m = len(a), len(b)
     tree = cKDTree(b)
     shift = b.mean(axis=0) - a.mean(axis=0)
-    k = max(1, int(neighbours))
-    while True:
-        kk = min(k, m)
-        cols = np.concatenate([tree.query(a, k=kk)[1].reshape(n, kk),
-                               tree.query(a + shift, k=kk)[1].reshape(n, kk)], axis=1)
-        rows = np.repeat(np.arange(n), cols.shape[1])
-        cols = cols.ravel()
-        key = np.unique(rows.astype(np.int64) * m + cols)
-        rows, cols = key // m, key % m
-        # + 1e-9: an exact zero would be an absent edge of the sparse matrix
-        w = np.linalg.norm(a[rows] - b[cols], axis=1) + 1e-9
-        try:
-            r, c = min_weight_full_bipartite_matching(csr_matrix((w, (rows, cols)), shape=(n, m)))
-        except ValueError:
-            if kk >= m:
-                raise InfeasibleError("assignment: no full matching") from None
-            k *= 2
-            continue
-        out = np.empty(n, dtype=int)
-        out[r] = c
-        return out
+    kk = min(max(1, int(neighbours)), m)
+    d0, c0 = tree.query(a, k=kk)
+    c1 = tree.query(a + shift, k=kk)[1]
+    seed = _greedy_matching(a, b, np.asarray(d0).reshape(n, kk), np.asarray(c0).reshape(n, kk))
+    cols = np.concatenate([np.asarray(c0).reshape(n, kk), np.asarray(c1).reshape(n, kk),
+                           seed[:, None]], axis=1)
+    rows = np.repeat(np.arange(n), cols.shape[1])
+    key = np.unique(rows.astype(np.int64) * m + cols.ravel())
+    rows, cols = key // m, key % m
+    # + 1e-9: an exact zero would be an absent edge of the sparse matrix
+    w = np.linalg.norm(a[rows] - b[cols], axis=1) + 1e-9
+    r, c = min_weight_full_bipartite_matching(csr_matrix((w, (rows, cols)), shape=(n, m)))
+    out = np.empty(n, dtype=int)
+    out[r] = c
+    return out
+
+
+def _greedy_matching(a: np.ndarray, b: np.ndarray, d: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """A full matching: candidate edges (i, c[i, j]) shortest first while both ends are free,
+    then rounds of each free source to its nearest free target (closest claim wins)."""
+    from scipy.spatial import cKDTree
+
+    n = len(a)
+    out = np.full(n, -1)
+    taken = np.zeros(len(b), dtype=bool)
+    order = np.argsort(d, axis=None, kind="stable")
+    for i, t in zip((order // d.shape[1]).tolist(), c.ravel()[order].tolist(), strict=True):
+        if out[i] < 0 and not taken[t]:
+            out[i] = t
+            taken[t] = True
+    while np.any(out < 0):
+        src = np.flatnonzero(out < 0)
+        free = np.flatnonzero(~taken)
+        dist, j = cKDTree(b[free]).query(a[src])
+        for k in np.argsort(dist, kind="stable").tolist():
+            t = int(free[int(j[k])])
+            if not taken[t]:
+                out[src[k]] = t
+                taken[t] = True
+    return out
 
 
 def assign(from_enu_m: np.ndarray, to_enu_m: np.ndarray) -> np.ndarray:

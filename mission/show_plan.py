@@ -11,7 +11,7 @@ per family, not per vehicle:
 1. cheap layout checks first (`check_layout`): slots, take-off columns and landing columns at
    least the minimum separation apart (k-d tree, O(N log N));
 2. assignment homes → slot starts and slot ends → landing spots with `mission.assignment.assign`
-   (dense Hungarian up to 2,000 vehicles, sparse LAPJVsp beyond);
+   (dense Hungarian up to 1,000 vehicles, sparse LAPJVsp beyond);
 3. families, each with one template trajectory (`swarm._with_transit`), the common start time
    being the slowest family's arrival;
 4. verification, independent of the planner, on the full flight:
