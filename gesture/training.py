@@ -36,8 +36,10 @@ Relaxed hands and hard negatives (issue 16): HaGRIDv2's `no_gesture` rows (2-D) 
 negatives of `gesture.hard_negatives` (hands in transition between two gestures of one person,
 partial hands cut by an image border) are made from the training rows only and weighed
 `transition_weight` / `partial_weight` (0.5) of a cell, so the reject class learns "no gesture"
-without eating `one` and `five`. These negatives turn freely in the plane (an odd hand is odd at any
-angle); only the thumbs-down copies and the real negatives stay upright. After training, the
+without eating `one` and `five`. Like every `none` row they are turned in-plane by at most
+`small_rot_deg`: turned freely (`free_rotation_sources`) the relaxed hands took Kazuhito's
+downward and sideways fives and pointers with them (held out by person: 71.5 % of his rows right,
+2131 rotated webcam hands 70.4 %). After training, the
 temperature and then the per-class reject thresholds (`gesture.reject`) are fitted on the
 validation rows; every reported accuracy is of the decision after the reject rule.
 
@@ -100,8 +102,9 @@ class TrainConfig:
     partial_weight: float = 0.5
     transitions_per_person: int = 300
     partials: int = 600
-    free_rotation_sources: tuple[str, ...] = (RELAXED_FILE, TRANSITION_SOURCE, PARTIAL_SOURCE)
-    false_accept_cost: float = 3.0   # reject thresholds (gesture.reject)
+    free_rotation_sources: tuple[str, ...] = ()  # sources whose `none` rows turn freely
+    false_accept_cost: float = 2.0   # reject thresholds (gesture.reject)
+    threshold_ceiling: float = 0.97  # ... never above this
     relaxed_val_share: float = 0.25  # of the no_gesture users, validated on
 
     @classmethod
@@ -297,7 +300,8 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig, log=None,
         logits = clf.logits_from_features(features_from_points(va.points))
         clf.temperature = fit_temperature(logits, va.label_idx())
         probs = clf.probs_from_points(va.points)
-        clf.reject = fit_thresholds(probs, va.label_idx(), cfg.false_accept_cost)
+        clf.reject = fit_thresholds(probs, va.label_idx(), cfg.false_accept_cost,
+                                    ceiling=cfg.threshold_ceiling)
         metrics = evaluate_by_source(clf, va)
         metrics["reject_curve"] = fa_miss_curve(probs, va.label_idx(), clf.reject)
     metrics["train_rows"] = int(keep.sum())  # real rows, without the made negatives

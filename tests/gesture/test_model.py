@@ -43,7 +43,9 @@ def test_metadata_describes_the_model_and_its_data(clf):
 
 
 def _acc(probs, data, mask):
-    return float(np.mean(np.argmax(probs[mask], axis=1) == data.label_idx()[mask]))
+    """Accuracy of the model's decision (most probable class, then the reject thresholds)."""
+    rule = GestureClassifier.load_default().reject
+    return float(np.mean(rule.decide(probs[mask]) == data.label_idx()[mask]))
 
 
 def test_validation_accuracy_per_source(probs, data_val):
@@ -55,20 +57,23 @@ def test_validation_accuracy_per_source(probs, data_val):
     for author in ("0xSamantha", "CharlesCai7 (caiysh)", "Federico Ribaldi",
                    "Nikita Kiselov (kinivi)"):
         assert _acc(probs, data, val & (data.group == author)) >= 0.97, author
-    # Kazuhito's last 20 % per class: new poses and label noise (see README); measured 0.924
-    assert _acc(probs, data, val & (data.group == "Kazuhito Takahashi")) >= 0.91
+    # Kazuhito's last 20 % per class: new poses and label noise (see README); measured 0.827
+    # (0.924 before the relaxed-hand negatives and the reject thresholds: issue 16's price)
+    assert _acc(probs, data, val & (data.group == "Kazuhito Takahashi")) >= 0.82
+    # relaxed hands of the 35 no_gesture users validated on (not trained on): measured 0.887
+    assert _acc(probs, data, val & (data.source == "hagrid_no_gesture_train.csv")) >= 0.87
 
 
 def test_every_webcam_authors_rows_including_rotated_hands(probs, data_val):
-    """All rows of each author (80 % of them were trained on): measured 0.980 for Kazuhito,
+    """All rows of each author (80 % of them were trained on): measured 0.956 for Kazuhito,
     whose held-out 20 % holds pointers aimed at the camera that look like fists in 2-D, and
-    0.992-1.0 for the others. The honest per-author figure is the blocked cross-validation
+    0.985-1.0 for the others. The honest per-author figure is the held-out-by-person one
     below. Label smoothing does not memorize the
     odd training rows plain cross-entropy fitted (kazuhito_format_keypoints.csv line 5321,
     a 0xSamantha "Thumbs Up", is a scrambled track)."""
     data, _ = data_val
     for author in np.unique(data.group[data.source == KZ]):
-        need = 0.975 if author == "Kazuhito Takahashi" else 0.98
+        need = 0.95 if author == "Kazuhito Takahashi" else 0.98
         assert _acc(probs, data, data.group == author) >= need, author
 
 
@@ -100,49 +105,52 @@ def test_model_file_errors(tmp_path):
         GestureClassifier.load(tmp_path / "m.pt")
 
 
-def test_metadata_records_leave_one_author_out(clf):
-    """Trained with --report-loso: every webcam author (and the hagrid_landmarks_train file)
-    left out once, measured on its rows. The recomputation is the slow test in test_training."""
-    loo = clf.metadata["metrics_leave_one_out"]
-    assert set(loo) == {"author:0xSamantha", "author:CharlesCai7 (caiysh)",
-                        "author:Federico Ribaldi", "author:Kazuhito Takahashi",
-                        "author:Nikita Kiselov (kinivi)", "source:hagrid_landmarks_train.csv"}
-    for unit in loo.values():
-        wrong = sum(unit["errors"].values())
-        assert wrong == round((1 - unit["accuracy"]) * unit["n"])
-        assert sum(c["n"] for c in unit["per_source_label"].values()) == unit["n"]
-
-
-def test_hagrid_file_left_out_whole_is_read_right_on_the_gestures_seen_elsewhere(clf):
-    """Without all 3106 rows of hagrid_landmarks_train (other people than HaGRID's val split,
-    MediaPipe 0.10.10): its eight-gesture rows measured 0.983 (1551 rows). Its `call`, `mute`,
-    `stop` and `stop_inverted` negatives exist in no other file, so the whole unit reads 0.655."""
-    per = clf.metadata["metrics_leave_one_out"]["source:hagrid_landmarks_train.csv"][
-        "per_source_label"]
-    ours = ("like", "ok", "one", "palm", "peace", "rock")
-    n = sum(per[lab]["n"] for lab in ours)
-    assert n == 1551
-    assert sum(per[lab]["accuracy"] * per[lab]["n"] for lab in ours) / n >= 0.975
-    assert per["fist"]["accuracy"] >= 0.98
-
-
-def test_metadata_records_blocked_cross_validation_of_every_webcam_row(clf, data_val):
-    """Trained with --report-cv: each author's every row scored by a model that never saw its
-    stretch of the recording. Measured: 0xSamantha 0.987, Charles 0.991, Federico 1.0, kinivi 1.0,
-    Kazuhito 0.962 (0.967 on undisputed rows; 0.919 on the last fifth). The recomputation of a
-    fold is the slow test in test_training."""
+def test_metadata_records_the_held_out_figures_by_person(clf, data_val):
+    """Trained with --report-holdout: five trainings, each without one fold of people (a webcam
+    author; a fifth of HaGRID's val and relaxed-hand users), scored on that fold. The figures
+    below are the measured ones (README); the recomputation of a fold is the slow test."""
     data, _ = data_val
-    cv = clf.metadata["metrics_blocked_cv"]
-    assert set(cv) == set(np.unique(data.group[data.source == KZ]))
-    for author, unit in cv.items():
-        assert unit["n"] == int(np.sum(data.group == author))
-        assert sum(unit["errors"].values()) == round((1 - unit["accuracy"]) * unit["n"])
-        assert len(unit["per_fold"]) == 5
-        assert unit["accuracy_undisputed"] >= unit["accuracy"]
-        need = 0.96 if author == "Kazuhito Takahashi" else 0.98
-        assert unit["accuracy"] >= need, author
+    h = clf.metadata["metrics_holdout_by_person"]
+    assert set(h["per_fold"]) == {"0", "1", "2", "3", "4"}
+    assert sum(f["test_rows"] for f in h["per_fold"].values()) == int(np.sum(
+        (data.source == KZ) | (data.source == "hagrid_no_gesture_train.csv")
+        | ((data.source == "hagrid512_landmarks_trainval.csv") & (data.split == "val"))))
+    for key in ("hagrid_people", "hagrid_people_gestures", "relaxed_rejected", "thumbs_up_kept",
+                "webcam_rotated"):
+        cell = h[key]
+        assert cell["wrong"] == round((1 - cell["accuracy"]) * cell["n"]), key
+    assert h["hagrid_people"]["n"] == 84 + 229 and h["relaxed_rejected"]["n"] == 229
+    assert set(h["webcam"]) == set(np.unique(data.group[data.source == KZ]))
+    for kind in ("streams_relaxed", "streams_spliced"):
+        s = h[kind]
+        assert s["minutes"] > 30
+        assert s["n_false"] == sum(s["false_commands"].values())
+        assert s["false_per_min"] == pytest.approx(s["n_false"] / s["minutes"], abs=1e-3)
+    assert h["streams_spliced"]["intended_commands"] > 100
+
+
+def test_held_out_people_figures_issue_16(clf):
+    """The "Done when" lines of issue 16, as measured by person (README table): which are met
+    and which are not is recorded here so that a retrained model cannot silently fall back."""
+    h = clf.metadata["metrics_holdout_by_person"]
+    assert h["hagrid_people"]["accuracy"] >= 0.95          # 0.955 (goal 0.9975: not met)
+    assert h["hagrid_people_gestures"]["wrong"] <= 1       # 83 / 84
+    assert h["relaxed_rejected"]["accuracy"] >= 0.94       # 0.943 (goal 0.95: not met)
+    assert h["thumbs_up_kept"]["accuracy"] >= 0.98         # 0.983 (goal 0.99: not met)
+    # false commands < 1 per 10 min of relaxed-hand streams (goal met: 3 in 40 min)
+    assert 10 * h["streams_relaxed"]["false_per_relaxed_min"] < 1.0
+    sp = h["streams_spliced"]
+    assert sp["right_commands"] >= 0.95 * sp["intended_commands"]  # 176 / 185
+    assert h["webcam_rotated"]["accuracy"] >= 0.70          # 0.721 (goal 0.98: not met)
 
 
 def test_disputed_rows_were_not_trained_on(clf):
     assert clf.metadata["config"]["drop_disputed"] is True
     assert 0 < clf.metadata["metrics_validation"]["disputed_rows_left_out"] < 60
+
+
+def test_reject_thresholds_are_the_models_own(clf):
+    t = clf.metadata["reject_thresholds"]
+    assert set(t) == set(CLASSES) and t["none"] == 0.0
+    assert all(0.5 <= t[c] <= 0.97 for c in CLASSES if c != "none")
+    assert clf.reject.to_json() == t

@@ -93,21 +93,25 @@ def test_hagrid512_validation_is_hagrids_own_user_disjoint_val_split():
 
 
 @pytest.mark.slow
-def test_leave_kazuhito_out_recomputes_the_recorded_figure():
-    """One full training (about a minute on one core) without Kazuhito's 4450 webcam rows; his
-    rotated and downward-pointing hands are then all new. The committed configuration reached
-    0.825 (plain cross-entropy, 20 degree tilt, z dropped 30 %, no turned negatives: 0.731)."""
+def test_a_person_fold_recomputes_the_recorded_figures():
+    """One training (1-3 min on one core) without person fold 4 (a webcam author and a fifth of
+    HaGRID's val and relaxed-hand users), then its relaxed-hand streams: the committed model's
+    metrics_holdout_by_person record for that fold comes back (seeded end to end)."""
     from gesture.classifier import GestureClassifier
     from gesture.datasets import read_shared_data
+    from gesture.holdout import holdout_by_person
 
     data, _ = read_shared_data(GESTURE_DATA)
     meta = GestureClassifier.load_default().metadata
     cfg = TrainConfig.from_json(meta["config"])
-    unit = "author:Kazuhito Takahashi"
-    out = leave_one_out(data, cfg, units=[(unit, data.group == "Kazuhito Takahashi")])[unit]
-    assert out["accuracy"] >= 0.80
-    recorded = meta["metrics_leave_one_out"][unit]
-    assert out["accuracy"] == pytest.approx(recorded["accuracy"], abs=0.01)
+    got = holdout_by_person(data, cfg, folds=[4])["per_fold"]["4"]
+    rec = meta["metrics_holdout_by_person"]["per_fold"]["4"]
+    assert got["test_rows"] == rec["test_rows"]
+    assert got["thresholds"] == rec["thresholds"]
+    for kind in ("relaxed", "spliced"):
+        assert got["streams"][kind]["n_false"] == rec["streams"][kind]["n_false"]
+        assert got["streams"][kind]["right_commands"] == pytest.approx(
+            rec["streams"][kind]["right_commands"], abs=2)
 
 
 def test_inverted_rows_are_turned_upside_down_and_small_rot_rows_stay_upright():
@@ -167,22 +171,3 @@ def test_training_leaves_the_disputed_rows_out(webcam):
     assert m["train_rows"] == int((~val).sum()) - m["disputed_rows_left_out"]
     _, m = train(data, val, TrainConfig(epochs=1, drop_disputed=False))
     assert m["disputed_rows_left_out"] == 0
-
-
-@pytest.mark.slow
-def test_last_blocked_fold_recomputes_the_recorded_figure():
-    """One training (about 30 s) without the last fifth of every webcam recording (plus a
-    15-row buffer): Kazuhito's hardest stretch, recorded in metrics_blocked_cv."""
-    from gesture.classifier import GestureClassifier
-    from gesture.datasets import read_shared_data
-
-    data, _ = read_shared_data(GESTURE_DATA)
-    meta = GestureClassifier.load_default().metadata
-    cfg = TrainConfig.from_json(meta["config"])
-    test, out = webcam_blocks(data)[4]
-    clf, _ = train(data, out, cfg)
-    m = test & (data.group == "Kazuhito Takahashi")
-    acc = float(np.mean(np.argmax(clf.probs_from_points(data.points[m]), axis=1)
-                        == data.label_idx()[m]))
-    assert acc == pytest.approx(meta["metrics_blocked_cv"]["Kazuhito Takahashi"]["per_fold"][4],
-                                abs=0.01)
