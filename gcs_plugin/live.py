@@ -118,6 +118,9 @@ class LiveConfig:
         and before each painting (module docstring); endurance_s None = no battery checks.
         Climb and descent speeds come from `plan.limits`. Defaults as `dronepaint fly`'s.
     battery_timeout_s: how long to wait for a vehicle's first battery report.
+    require_fix: the GPS fix ("rtk-fixed" | "rtk-float" | "3d") every vehicle must keep while
+        painting; one below it for 0.5 s holds the swarm (gcs_plugin.rtk.fix.FixGuard). None:
+        not watched (`dronepaint run` checks it before the session and sets it).
     """
 
     plan: PlanConfig
@@ -137,6 +140,7 @@ class LiveConfig:
     endurance_s: float | None = 900.0
     battery_reserve_frac: float = 0.25
     battery_timeout_s: float = 10.0
+    require_fix: str | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("offboard", "mission"):
@@ -577,13 +581,24 @@ class SwarmExecutor:
                                 self.cfg.swarm.min_separation_m,
                                 flight_defaults.SEPARATION_BUFFER_M,
                                 lambda why: self._hold_swarm(stop, why))
-        task = asyncio.create_task(guard.run())
+        tasks = [asyncio.create_task(guard.run())]
+        fix_guard = None
+        if self.cfg.require_fix is not None:
+            from gcs_plugin.rtk.fix import FixGuard
+
+            fix_guard = FixGuard({x.name: x for x in self.links},
+                                 {x.name: k + 1 for k, x in enumerate(self.links)},
+                                 self.cfg.require_fix, lambda why: self._hold_swarm(stop, why))
+            tasks.append(asyncio.create_task(fix_guard.run()))
         try:
             return await body
         finally:
-            task.cancel()
-            await asyncio.gather(task, return_exceptions=True)
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
             rec.summary["separation_guard"] = guard.to_json()
+            if fix_guard is not None:
+                rec.summary["gps_fix_guard"] = fix_guard.to_json()
 
     async def _missions(self, trajs: list[Trajectory]):
         """Checked PX4 missions (from the hover: no take-off item, hold at the end)."""

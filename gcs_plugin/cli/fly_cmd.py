@@ -150,15 +150,15 @@ async def wait_for_fix(args, links, ids, console) -> dict:
         raise
 
 
-def rtk_session(args, links, gga_position, console):
-    """The RtkSession for --rtk (None without it); progress lines every 5 s on the console."""
+def rtk_session(args, links, gga_position, report, every_s: float = 5.0):
+    """The RtkSession for --rtk (None without it); `report(line)` every `every_s` seconds."""
     if not getattr(args, "rtk", None):
         return None
     from gcs_plugin.rtk.session import RtkSession
     from gcs_plugin.rtk.spec import parse_rtk_spec
 
     return RtkSession(parse_rtk_spec(args.rtk), links, gga_position=gga_position,
-                      report_every_s=5.0, report=console.print)
+                      report_every_s=every_s, report=report)
 
 
 def add_battery_check_arguments(p: argparse.ArgumentParser, what: str) -> None:
@@ -302,7 +302,7 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
         else:
             links, _ = px4_links(urls, mavsdk="per_vehicle", **light_kw)
         first_home = next((p.home for p in plans.values() if p.home is not None), None)
-        rtk = rtk_session(args, links, first_home, console)
+        rtk = rtk_session(args, links, first_home, console.print)
         async with rtk or contextlib.nullcontext():
             summary = await _fly_links(args, links, plans, log_dir, console, rtk)
         return summary

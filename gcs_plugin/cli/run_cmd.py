@@ -32,7 +32,11 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from gcs_plugin.cli.fly_cmd import add_battery_check_arguments, battery_check_options
+from gcs_plugin.cli.fly_cmd import (
+    add_battery_check_arguments,
+    add_rtk_arguments,
+    battery_check_options,
+)
 from gcs_plugin.cli.indoor_args import add_indoor_arguments
 from gcs_plugin.errors import UsageError
 
@@ -73,6 +77,7 @@ def register(subparsers) -> None:
     p.add_argument("--mode", choices=("mission", "offboard"), default="mission",
                    help="mission (default: PX4 missions, survive link loss) or offboard "
                         "(streamed setpoints, most precise, needs the link)")
+    add_rtk_arguments(p)
     add_battery_check_arguments(
         p, "PX4 vehicles: take-off is refused unless every charge covers a take-off and a "
            "landing plus the reserve, a painting unless it covers the painting's flight")
@@ -97,6 +102,12 @@ def run(args) -> int:
     from gcs_plugin.cli.fly_cmd import parse_urls
 
     battery_check_options(args)
+    if args.rtk:
+        from gcs_plugin.rtk.spec import parse_rtk_spec
+
+        parse_rtk_spec(args.rtk)      # a bad --rtk is exit 2 before anything starts
+    if not 0 <= args.fix_wait <= 3600:
+        raise UsageError(f"--fix-wait must be in [0, 3600] s, got {args.fix_wait}")
 
     if args.sim is not None and not 1 <= args.sim <= 50:
         raise UsageError(f"--sim must be 1..50, got {args.sim}")
@@ -123,6 +134,23 @@ def run(args) -> int:
             urls = [f"udpin://0.0.0.0:{p}" for p in ports]
             return asyncio.run(_run(args, urls, origin, journal))
     return asyncio.run(_run(args, urls, origin, journal))
+
+
+def _rtk(args, links, origin, log):
+    """The RTK corrections session for --rtk (None without it), reporting every 10 s."""
+    from gcs_plugin.cli.fly_cmd import rtk_session
+
+    return rtk_session(args, links, origin, log, every_s=10.0)
+
+
+async def _check_fix(args, links, log) -> None:
+    """Before the session starts: every vehicle at --require-fix within --fix-wait, else
+    FixTooLow (exit 2; nothing has been armed yet)."""
+    from gcs_plugin.rtk.fix import fix_name, require_fix
+
+    log(f"waiting up to {args.fix_wait:g} s for GPS fix {args.require_fix}…")
+    fixes = await require_fix(links, args.require_fix, args.fix_wait)
+    log("GPS fix: " + ", ".join(f"{n} {fix_name(f)}" for n, f in fixes.items()))
 
 
 def _frames(args):
@@ -225,7 +253,8 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
                              swarm=SwarmConfig(formation="line", spacing_m=7.0,
                                                transit_speed_m_s=1.0), drag_coeff=1.0,
                              mode=args.mode, endurance_s=endurance_s,
-                             battery_reserve_frac=args.battery_reserve)
+                             battery_reserve_frac=args.battery_reserve,
+                             require_fix=args.require_fix)
             executor = SwarmExecutor(links, cfg, session, model=model, now=lambda: clock[0],
                                      log=log)
         if origin is None and not indoor:
@@ -240,8 +269,13 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
                                 CommandRecognizer(CommandConfig.from_toml()))
         loop = LiveLoop(session, executor, perception, model)
         server = None
+        rtk = None if indoor else _rtk(args, links, executor.cfg.plan.origin, log)
         try:
+            if rtk is not None:
+                await rtk.__aenter__()
             await executor.connect(30.0)
+            if not indoor:
+                await _check_fix(args, links, log)
             loop.start()
             if args.console_port:
                 server = ConsoleServer(model, host=args.console_host, port=args.console_port,
@@ -288,6 +322,8 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
                 await server.stop()
             await loop.stop()
             await executor.close()
+            if rtk is not None:
+                await rtk.__aexit__(None, None, None)
     log(f"session {session.state}; journal {journal_path}; "
         f"{len(session.flown)} painting(s) flown")
     return 0 if not loop.errors else 1

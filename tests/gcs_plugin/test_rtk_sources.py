@@ -203,3 +203,15 @@ def test_a_caster_that_goes_down_is_reconnected_with_back_off():
     assert st["reconnects"] >= 1 and st["connected"], st
     gap = max(b - a for a, b in itertools.pairwise(times))
     assert 2.0 <= gap < 10.0, (gap, st)
+
+
+def test_bad_rtk_option_is_exit_2_before_anything_starts(tmp_path, capsys):
+    from gcs_plugin.cli.main import main
+
+    assert main(["fly", str(tmp_path / "none"), "--ports", "14540-14541",
+                 "--rtk", "http://caster/MOUNT"]) == 2
+    assert "--rtk" in capsys.readouterr().err
+    assert main(["run", "--recording", str(tmp_path / "none.jsonl"), "--sim", "1",
+                 "--rtk", "serial:"]) == 2
+    assert main(["fly", str(tmp_path / "none"), "--ports", "14540-14541",
+                 "--require-fix", "dgps"]) == 2
