@@ -550,13 +550,14 @@ async def guarded(swarm: SwarmController, vs: dict[str, _Vehicle], names: Sequen
         guards["gps_fix"] = FixGuard(links, ids, opts.require_fix, trip,
                                      grace_s=opts.fix_grace_s)
     if planned_s is not None and start_unix_s is not None:
-        # vehicles the drop-out / battery policies handle (silent for over a second, dropped,
+        # vehicles the drop-out / battery policies handle (silent, dropped,
         # returning, …) are theirs: the schedule guard compares those flying or finished
         def active(name: str) -> bool:
             tr = swarm.tracks.get(name)
             if tr is None:
                 return True
-            fresh = tr.last_heard_s is None or time.time() - tr.last_heard_s <= 1.0
+            # not heard for 0.3 s (3 samples at 10 Hz): its progress is unknown, not behind
+            fresh = tr.last_heard_s is None or time.time() - tr.last_heard_s <= 0.3
             return fresh and tr.state in (FlightState.FLYING, FlightState.FINISHED)
 
         guards["schedule"] = ScheduleGuard(links, ids, planned_s, opts.timing_tolerance_s,

@@ -118,16 +118,19 @@ class SeparationGuard:
 
 class ScheduleGuard:
     """Mission mode: `planned_s` name → {mission item seq: planned time (s from the start)} of
-    each waypoint. Each vehicle's lag (actual − planned) is measured at every waypoint it
-    reaches, and bounded from below while it has not reached the next one yet. The mission was
-    verified for vehicles whose timings differ by at most `lag_s` (`mission.lagged_separation`
-    compares points whose model times are within the lag), so the guard trips when the lags of
-    two vehicles still flying differ by more than that. A lag the whole swarm shares (PX4 flying
-    every mission 10 % faster, a sped-up simulator) keeps their relative timing and is no risk."""
+    each waypoint. The mission was verified for vehicles whose timings differ by at most `lag_s`
+    (`mission.lagged_separation` compares points whose model times are within the lag). From
+    MAVSDK's mission progress alone, a vehicle that has reached waypoint k is at model time
+    >= plan(k), and one that has not reached waypoint j yet is at model time < plan(j); so the
+    guard trips when some vehicle has reached a waypoint planned more than `lag_s` after the
+    next waypoint another one has not reached: provably out of the verified timing, whatever
+    the clocks (a lag the whole swarm shares, PX4 flying 10 % faster or a sped-up simulator,
+    keeps their relative timing) and without false alarms between waypoints. A vehicle that
+    has not reached any waypoint is at model time >= 0; a finished one holds where verified."""
 
     def __init__(self, links: Mapping[str, VehicleLink], vehicle_ids: Mapping[str, int],
                  planned_s: Mapping[str, Mapping[int, float]], lag_s: float, trip: Trip, *,
-                 start_unix_s: float, clock: Callable[[], float] = time.time,
+                 start_unix_s: float | None = None, clock: Callable[[], float] = time.time,
                  poll_s: float = 0.2, is_active: Callable[[str], bool] | None = None) -> None:
         self.links, self.ids, self.lag_s = dict(links), dict(vehicle_ids), float(lag_s)
         # which vehicles count (e.g. not one the drop-out policy already handles)
@@ -136,7 +139,6 @@ class ScheduleGuard:
         self.start, self._clock, self.poll_s = start_unix_s, clock, poll_s
         self._trip = _Once(trip)
         self._reached: dict[str, int] = {n: -1 for n in self.planned}
-        self._measured: dict[str, float] = {}
         self.worst_spread_s = 0.0
 
     @property
@@ -146,66 +148,42 @@ class ScheduleGuard:
     async def _watch(self, name: str) -> None:
         async for pr in self.links[name].mission_progress():
             done = [s for s in self.planned.get(name, {}) if s < pr.current]
-            if not done or done[-1] <= self._reached[name]:
-                continue
-            seq = done[-1]
-            self._reached[name] = seq
-            self._measured[name] = (self._clock() - self.start) - self.planned[name][seq]
-            await self.check()
+            if done and done[-1] > self._reached[name]:
+                self._reached[name] = done[-1]
+                await self.check()
 
-    def lags_s(self) -> tuple[dict[str, float], dict[str, float]]:
-        """({vehicle still flying its mission: its lag, s; > 0 behind the model},
-        {vehicle past its last waypoint: that waypoint's planned time})."""
-        t = self._clock() - self.start
-        flying, finished = {}, {}
+    def bounds_s(self) -> dict[str, tuple[float, float]]:
+        """Each active vehicle's model time bounds (s): (>= the planned time of the last
+        waypoint reached, < the planned time of the next one; inf when finished)."""
+        out = {}
         for name, plan in self.planned.items():
-            if not self.is_active(name):
+            if not self.is_active(name) or not plan:
                 continue
-            nxt = [s for s in plan if s > self._reached[name]]
-            if not nxt:
-                finished[name] = plan[max(plan)] if plan else 0.0
-                continue
-            lag = max(self._measured.get(name, -math.inf), t - plan[nxt[0]])
-            if math.isfinite(lag):
-                flying[name] = lag
-        return flying, finished
+            seq = self._reached[name]
+            lo = plan.get(seq, 0.0)
+            nxt = [plan[s] for s in plan if s > seq]
+            out[name] = (lo, nxt[0] if nxt else math.inf)
+        return out
 
     async def check(self) -> None:
-        """Trip when two flying vehicles' lags differ by more than the tolerance, or a flying
-        one is further behind than the tolerance from where a finished one holds (a vehicle
-        past its end holds at a point verified for every later time)."""
-        lags, finished = self.lags_s()
-        t = self._clock() - self.start
-        if len(lags) >= 2:
-            late, early = max(lags, key=lags.get), min(lags, key=lags.get)
-            spread = lags[late] - lags[early]
-            self.worst_spread_s = max(self.worst_spread_s, spread)
-            if spread > self.lag_s:
-                await self._trip(
-                    f"vehicle {self.ids[late]} is {spread:.1f} s behind vehicle "
-                    f"{self.ids[early]} on the timing their missions were verified on "
-                    f"(tolerance {self.lag_s:g} s)")
-        for a, lag in lags.items():
-            for b, end in finished.items():
-                behind = lag - (t - end)         # a's model time short of b's end
-                self.worst_spread_s = max(self.worst_spread_s, behind)
-                if behind > self.lag_s:
-                    await self._trip(
-                        f"vehicle {self.ids[a]} is {behind:.1f} s behind vehicle {self.ids[b]} "
-                        f"(finished) on the timing their missions were verified on "
-                        f"(tolerance {self.lag_s:g} s)")
-
-    async def _poll(self) -> None:
-        while True:
-            await self.check()
-            await asyncio.sleep(self.poll_s)
+        b = self.bounds_s()
+        if len(b) < 2:
+            return
+        ahead = max(b, key=lambda n: b[n][0])
+        behind = min((n for n in b if n != ahead), key=lambda n: b[n][1])
+        spread = b[ahead][0] - b[behind][1]
+        self.worst_spread_s = max(self.worst_spread_s, spread)
+        if spread > self.lag_s:
+            await self._trip(
+                f"vehicle {self.ids[behind]} is more than {spread:.1f} s behind vehicle "
+                f"{self.ids[ahead]} on the timing their missions were verified on (it has not "
+                f"reached what it should have by then; tolerance {self.lag_s:g} s)")
 
     async def run(self) -> None:
         async with asyncio.TaskGroup() as tg:
             for name in self.planned:
                 tg.create_task(self._watch(name))
-            tg.create_task(self._poll())
 
     def to_json(self) -> dict:
-        return {"lag_s": self.lag_s, "worst_spread_s": round(self.worst_spread_s, 3),
+        return {"lag_s": self.lag_s, "worst_spread_s": round(max(self.worst_spread_s, 0.0), 3),
                 "tripped": self.tripped}

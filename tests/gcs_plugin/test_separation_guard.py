@@ -64,8 +64,7 @@ class _Progress:
 
 
 @async_test
-async def test_schedule_guard_trips_on_relative_lag_not_on_a_shared_one():
-    now = [100.0]
+async def test_schedule_guard_trips_only_when_provably_out_of_the_verified_timing():
     a, b = _Progress("a"), _Progress("b")
     planned = {"a": {2: 10.0, 4: 20.0, 6: 30.0}, "b": {2: 10.0, 4: 20.0, 6: 30.0}}
     trips: list[str] = []
@@ -73,26 +72,39 @@ async def test_schedule_guard_trips_on_relative_lag_not_on_a_shared_one():
     async def trip(why: str) -> None:
         trips.append(why)
 
-    g = ScheduleGuard({"a": a, "b": b}, {"a": 1, "b": 2}, planned, 3.0, trip,
-                      start_unix_s=100.0, clock=lambda: now[0], poll_s=0.01)
+    g = ScheduleGuard({"a": a, "b": b}, {"a": 1, "b": 2}, planned, 3.0, trip)
     task = asyncio.create_task(g.run())
     try:
-        # both reach item 2 five seconds early (a shared lag, e.g. a sped-up fleet): no trip
-        now[0] = 105.0
-        a.q.put_nowait(MissionProgress(0.0, 3, 8))
+        # b reaches item 4 (planned 20 s) while a has not reached item 2 (planned 10 s) yet:
+        # a's model time < 10, b's >= 20: 10 s apart at least, whatever the clocks
         b.q.put_nowait(MissionProgress(0.0, 3, 8))
-        await asyncio.sleep(0.05)
-        # b reaches item 4 early too (t = 15 s); a has not at t = 17 s: a >= 2 s behind b
-        now[0] = 115.0
+        await asyncio.sleep(0.02)
+        assert trips == []                       # b past item 2 (10 s) vs a < 10 s: 0 s
         b.q.put_nowait(MissionProgress(0.0, 5, 8))
-        await asyncio.sleep(0.05)
-        now[0] = 117.0
-        await asyncio.sleep(0.05)
-        assert trips == [] and g.worst_spread_s == pytest.approx(2.0)
-        # at t = 18.5 s a is >= 3.5 s behind b: more than the 3 s the plan was verified for
-        now[0] = 118.5
-        await asyncio.sleep(0.05)
-        assert len(trips) == 1 and "vehicle 1 is 3.5 s behind vehicle 2" in trips[0]
+        await asyncio.sleep(0.02)
+        assert len(trips) == 1 and "vehicle 1 is more than 10.0 s behind vehicle 2" in trips[0]
+    finally:
+        task.cancel()
+        await asyncio.gather(task, return_exceptions=True)
+
+
+@async_test
+async def test_schedule_guard_is_quiet_for_vehicles_in_step_between_waypoints():
+    a, b = _Progress("a"), _Progress("b")
+    planned = {"a": {2: 10.0, 4: 20.0}, "b": {2: 10.0, 4: 20.0}}
+    trips: list[str] = []
+
+    async def trip(why: str) -> None:
+        trips.append(why)
+
+    g = ScheduleGuard({"a": a, "b": b}, {"a": 1, "b": 2}, planned, 3.0, trip)
+    task = asyncio.create_task(g.run())
+    try:
+        a.q.put_nowait(MissionProgress(0.0, 3, 6))   # both past item 2, neither at item 4
+        b.q.put_nowait(MissionProgress(0.0, 3, 6))
+        b.q.put_nowait(MissionProgress(0.0, 5, 6))   # b finishes: a has not reached 20 yet,
+        await asyncio.sleep(0.02)                    # b is >= 20: at least 0 s apart
+        assert trips == [] and g.worst_spread_s == pytest.approx(0.0)
     finally:
         task.cancel()
         await asyncio.gather(task, return_exceptions=True)
