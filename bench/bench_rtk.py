@@ -39,6 +39,70 @@ from tests.gcs_plugin.rtk_testkit import Caster, epoch_frames
 DRONEPAINT = str(REPO / ".venv" / "bin" / "dronepaint")
 
 
+class _LightVehicles:
+    """N minimal MAVLink autopilots (pymavlink, one UDP socket each, one thread): heartbeats
+    to the ground station's port, GPS_RTCM_DATA reassembled (sim_harness.gnss) and timed at
+    arrival. Without physics they keep up at any N, so what they time is the ground station."""
+
+    def __init__(self, port0: int, n: int) -> None:
+        import socket
+
+        from pymavlink.dialects.v20 import common as mav
+
+        from sim_harness.gnss import RtcmFragmentAssembler
+
+        self.socks, self.mavs, self.asm = [], [], []
+        for i in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            s.setblocking(False)
+            self.socks.append(s)
+            m = mav.MAVLink(None, srcSystem=i + 1, srcComponent=1)
+            m.robust_parsing = True
+            self.mavs.append(m)
+            self.asm.append(RtcmFragmentAssembler())
+        self.port0, self.mav = port0, mav
+        self.arrivals: list[list[tuple[float, bytes]]] = [[] for _ in range(n)]
+        self.wire_bytes = [0] * n
+        self._stop = threading.Event()
+        self._th = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        import selectors
+
+        sel = selectors.DefaultSelector()
+        for i, s in enumerate(self.socks):
+            sel.register(s, selectors.EVENT_READ, i)
+        next_hb = 0.0
+        while not self._stop.is_set():
+            now = time.time()
+            if now >= next_hb:
+                next_hb = now + 0.5
+                for i, (s, m) in enumerate(zip(self.socks, self.mavs, strict=True)):
+                    hb = m.heartbeat_encode(self.mav.MAV_TYPE_QUADROTOR,
+                                            self.mav.MAV_AUTOPILOT_PX4, 0, 0, 3)
+                    s.sendto(hb.pack(m), ("127.0.0.1", self.port0 + i))
+            for key, _ in sel.select(0.05):
+                i = key.data
+                data = key.fileobj.recv(65535)
+                t = time.time()
+                for msg in self.mavs[i].parse_buffer(data) or []:
+                    if msg.get_type() == "GPS_RTCM_DATA":
+                        self.wire_bytes[i] += len(msg.get_msgbuf())
+                        for whole in self.asm[i].feed(msg.flags, bytes(msg.data[: msg.len])):
+                            self.arrivals[i].append((t, whole))
+
+    def __enter__(self):
+        self._th.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._th.join(timeout=5)
+        for s in self.socks:
+            s.close()
+
+
 def _push(caster: Caster, stop: threading.Event, pushed: list) -> None:
     rng, k = np.random.default_rng(5), 0
     while not stop.is_set():
@@ -89,19 +153,46 @@ def _vehicle_side(log: Path, vid: int, push_t: dict[bytes, list[float]]) -> dict
         if sent:
             lat.append(float(r["unix_s"]) - max(sent))
     t = [float(r["unix_s"]) for r in rows]
-    span = (t[-1] - t[0]) if len(t) > 1 else float("nan")
+    span = (t[-1] - t[0] + 1.0) if len(t) > 1 else float("nan")   # + one epoch period
     n_frag = sum(-(-int(r["bytes"]) // 180) for r in rows)   # fragments, ≤ 720 B per call
     return {"rtcm_bytes": len(data), "span_s": span, "latency_s": lat,
             "mavlink_bytes": len(data) + 14 * n_frag}
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--vehicles", type=int, default=50)
-    ap.add_argument("--seconds", type=float, default=30.0)
-    args = ap.parse_args()
-    route_mavsdk_log("ERROR")
-    n = args.vehicles
+def _light(n: int, seconds: float) -> dict:
+    """The ground station's side alone: N light vehicles (see _LightVehicles)."""
+    port = consecutive_free_udp_ports(n)
+    caster = Caster()
+    caster.start()
+    stop, pushed = threading.Event(), []
+    with _LightVehicles(port, n) as veh:
+        th = threading.Thread(target=_push, args=(caster, stop, pushed), daemon=True)
+        th.start()
+        try:
+            res = asyncio.run(_forward(n, port, seconds, caster))
+        finally:
+            stop.set()
+            caster.stop()
+    push_t: dict[bytes, list[float]] = {}
+    for t, f in pushed:
+        push_t.setdefault(f, []).append(t)
+    lat, bps, wire = [], [], []
+    for i in range(n):
+        arr = veh.arrivals[i]
+        for t, msg in arr:
+            sent = [x for x in push_t.get(msg, []) if x <= t + 1e-3]
+            if sent:
+                lat.append(t - max(sent))
+        if len(arr) > 1:
+            span = arr[-1][0] - arr[0][0] + 1.0      # + one 1 s epoch period
+            bps.append(sum(len(m) for _, m in arr) / span)
+            wire.append(veh.wire_bytes[i] / span)
+    return {"res": res, "lat": np.array(lat), "bps": np.array(bps), "wire": np.array(wire),
+            "sim": "light vehicles (pymavlink, no physics)", "pushed": pushed}
+
+
+def _with_sim(n: int, seconds: float) -> dict:
+    """Against `dronepaint sim --gnss corrections` (its logs judge)."""
     port = consecutive_free_udp_ports(n)
     caster = Caster()
     caster.start()
@@ -115,7 +206,7 @@ def main() -> int:
             assert "vehicle(s)" in sim.stderr.readline()
             th = threading.Thread(target=_push, args=(caster, stop, pushed), daemon=True)
             th.start()
-            res = asyncio.run(_forward(n, port, args.seconds, caster))
+            res = asyncio.run(_forward(n, port, seconds, caster))
         finally:
             stop.set()
             sim.terminate()
@@ -125,31 +216,42 @@ def main() -> int:
         for t, f in pushed:
             push_t.setdefault(f, []).append(t)
         side = [_vehicle_side(log, v, push_t) for v in range(1, n + 1)]
-    lat = np.array([x for s in side for x in s["latency_s"]])
-    to_gcs, in_gcs = [], []
-    for t_recv, t_sent, raw in res["gcs"]:
-        sent = [t for t in push_t.get(raw, []) if t <= t_recv + 1e-3]
-        if sent:
-            to_gcs.append(t_recv - max(sent))
-        in_gcs.append(t_sent - t_recv)
-    rtcm_bps = np.array([s["rtcm_bytes"] / s["span_s"] for s in side])
-    mav_bps = np.array([s["mavlink_bytes"] / s["span_s"] for s in side])
+    return {"res": res, "lat": np.array([x for s in side for x in s["latency_s"]]),
+            "bps": np.array([s["rtcm_bytes"] / s["span_s"] for s in side]),
+            "wire": np.array([s["mavlink_bytes"] / s["span_s"] for s in side]),
+            "sim": sim_tail[0] if sim_tail else "", "pushed": pushed}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicles", type=int, default=50)
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--receivers", choices=("light", "sim"), default="light",
+                    help="light: minimal MAVLink vehicles that keep up at any N (default); "
+                         "sim: dronepaint sim --gnss corrections (needs a machine that runs N "
+                         "vehicles in real time)")
+    args = ap.parse_args()
+    route_mavsdk_log("ERROR")
+    n = args.vehicles
+    m = _light(n, args.seconds) if args.receivers == "light" else _with_sim(n, args.seconds)
+    res, lat = m["res"], m["lat"]
+    in_gcs = [t_sent - t_recv for t_recv, t_sent, _raw in res["gcs"]]
     fixed = sum(1 for f in res["fixes"].values() if f == 6)
-    out = {"vehicles": n, "mavsdk": res["mavsdk"], "caster_bytes_per_s":
-           res["stats"]["bytes_per_s"], "rtcm_bytes_per_s_per_vehicle_median":
-           round(float(np.median(rtcm_bps)), 1), "mavlink_bytes_per_s_per_vehicle_median":
-           round(float(np.median(mav_bps)), 1), "mavlink_bytes_per_s_all_vehicles":
-           round(float(mav_bps.sum()), 1), "latency_ms_p50": round(1e3 * float(
-               np.percentile(lat, 50)), 1), "latency_ms_p95": round(1e3 * float(
-               np.percentile(lat, 95)), 1), "latency_ms_max": round(1e3 * float(lat.max()), 1),
+    out = {"vehicles": n, "receivers": args.receivers, "mavsdk": res["mavsdk"],
+           "caster_bytes_per_s": round(sum(len(f) for _, f in m["pushed"]) / (
+               m["pushed"][-1][0] - m["pushed"][0][0] + 1.0), 1),
+           "rtcm_bytes_per_s_per_vehicle_median": round(float(np.median(m["bps"])), 1),
+           "mavlink_bytes_per_s_per_vehicle_median": round(float(np.median(m["wire"])), 1),
+           "mavlink_bytes_per_s_all_vehicles": round(float(m["wire"].sum()), 1),
+           "latency_ms_p50": round(1e3 * float(np.percentile(lat, 50)), 1),
+           "latency_ms_p95": round(1e3 * float(np.percentile(lat, 95)), 1),
+           "latency_ms_max": round(1e3 * float(lat.max()), 1),
            "frames_latency_measured": len(lat),
-           "caster_to_gcs_ms_p50": round(1e3 * float(np.percentile(to_gcs, 50)), 1),
-           "caster_to_gcs_ms_max": round(1e3 * float(np.max(to_gcs)), 1),
            "gcs_forwarding_ms_max": round(1e3 * float(np.max(in_gcs)), 2),
-           "rtk_fixed": f"{fixed}/{n}",
+           "rtk_fixed": f"{fixed}/{n}" if args.receivers == "sim" else None,
            "missed_frames": sum(v["missed"] for v in res["stats"]["vehicles"].values()),
            "send_errors": sum(v["errors"] for v in res["stats"]["vehicles"].values()),
-           "sim": sim_tail[0] if sim_tail else ""}
+           "sim": m["sim"]}
     for k, v in out.items():
         print(f"{k:40s} {v}")
     print(json.dumps(out))

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 
 from gcs_plugin.errors import DRONEPAINT_ERRORS
 
-SUBCOMMANDS = ("plan", "sim", "fly", "gesture", "run", "demo", "eval", "replay")
+SUBCOMMANDS = ("plan", "sim", "fly", "gesture", "run", "demo", "eval", "replay", "rtk")
 MAVSDK_COMMANDS = frozenset({"fly", "run", "demo", "replay"})
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2

@@ -215,3 +215,29 @@ def test_bad_rtk_option_is_exit_2_before_anything_starts(tmp_path, capsys):
                  "--rtk", "serial:"]) == 2
     assert main(["fly", str(tmp_path / "none"), "--ports", "14540-14541",
                  "--require-fix", "dgps"]) == 2
+
+
+@pytest.mark.timeout(60)
+def test_rtk_status_reads_a_caster_as_a_user_does(tmp_path):
+    import json
+    import subprocess
+
+    from tests.conftest import REPO
+
+    caster = Caster(version="2.0")
+    caster.start()
+    stop = threading.Event()
+    _pushing(caster, stop)
+    try:
+        ok = subprocess.run([str(REPO / ".venv/bin/dronepaint"), "rtk", "status", caster.url(),
+                             "--seconds", "3"], capture_output=True, text=True, timeout=40)
+        bad = subprocess.run([str(REPO / ".venv/bin/dronepaint"), "rtk", "status",
+                              caster.url(password="nope"), "--seconds", "2"],
+                             capture_output=True, text=True, timeout=40)
+    finally:
+        stop.set()
+        caster.stop()
+    assert ok.returncode == 0, ok.stderr[-2000:]
+    out = json.loads(ok.stdout.strip().splitlines()[-1])
+    assert out["frames"] >= 8 and set(out["message_types"]) == {"1005", "1077", "1087", "1097"}
+    assert bad.returncode == 1 and "401" in bad.stderr, bad.stderr[-1000:]
