@@ -316,10 +316,18 @@ async def _fly_links(args, links, plans: dict, log_dir: Path, console, rtk) -> d
 
     from gcs_plugin.flight import FlyOptions, fly_swarm
     from gcs_plugin.home_check import pair_by_position
+    from gcs_plugin.rtk.fix import FixTooLow
     from gcs_plugin.trajectory_files import plan_separation_limit_m
 
     console.print(f"connecting to {len(links)} vehicle(s)…")
-    await wait_for_fix(args, links, None, console)
+    try:
+        await wait_for_fix(args, links, None, console)
+    except FixTooLow as exc:
+        if rtk is None:
+            raise
+        st = rtk.source.status
+        state = "connected" if st.connected else f"down: {st.last_error}"
+        raise FixTooLow(f"{exc} [RTK source {st.source}: {st.frames} frames, {state}]") from None
     pairs, slots = await pair_by_position(
         links, plans, tolerance_m=args.home_tolerance, skip=_skip_slots(args.skip_slots),
         connect_timeout_s=args.connect_timeout)

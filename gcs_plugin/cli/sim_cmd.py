@@ -4,6 +4,7 @@
                    [--base-port P] [--gcs-port G] [--speedup K] [--dynamics pointmass|jsbsim]
                    [--faults SPEC] [--log DIR] [--seed S] [--telemetry-hz HZ] [--duration S]
                    [--light-output N] [--param NAME=VALUE ...] [--accept-servo]
+                   [--gnss rtk-fixed|corrections]
 
 Vehicle i (0-based) has system id i+1 and sends to 127.0.0.1:P+i (P default 14540: connect with
 `udpin://0.0.0.0:1454i`) and to 127.0.0.1:G if --gcs-port is given. With --plan, one vehicle per
