@@ -10,8 +10,10 @@ per family, not per vehicle:
 
 1. cheap layout checks first (`check_layout`): slots, take-off columns and landing columns at
    least the minimum separation apart (k-d tree, O(N log N));
-2. assignment homes → slot starts and slot ends → landing spots with `mission.assignment.assign`
-   (dense Hungarian up to 1,000 vehicles, sparse LAPJVsp beyond);
+2. assignment homes → slot starts with `mission.assignment.assign` (dense Hungarian up to 1,000
+   vehicles, sparse LAPJVsp beyond); each vehicle lands on its own home (as on a show's pads:
+   the flights of a family stay translations), or, with `landing_enu_m`, slot ends → landing
+   spots are assigned the same way;
 3. families, each with one template trajectory (`swarm._with_transit`), the common start time
    being the slowest family's arrival;
 4. verification, independent of the planner, on the full flight:
@@ -45,7 +47,12 @@ from mission.deconflict import deconflict
 from mission.errors import PlanError, SeparationError
 from mission.formation import custom_offsets, formation_offsets
 from mission.model import Trajectory
-from mission.separation import SeparationReport, check_separation_grid, resample_on_grid
+from mission.separation import (
+    SeparationReport,
+    check_separation_grid,
+    raise_if_violated,
+    resample_on_grid,
+)
 from mission.swarm import SwarmConfig, _compose, _with_transit
 
 #: Progress callback: (stage, done, total).
@@ -169,7 +176,8 @@ def plan_show(trajectories: list[Trajectory], n_vehicles: int, homes_enu_m: np.n
     order = assign(homes, starts)
     progress("assignment", 1, 2)
     ends = whole.pos_enu_m[-1] + offsets[order]
-    land_of = assign(ends, lands)
+    # landing on its own home keeps a family's flights translations (and a show's pads)
+    land_of = np.arange(n) if cfg.landing_enu_m is None else assign(ends, lands)
     progress("assignment", 2, 2)
     lands_v = lands[land_of]
     above = np.column_stack([homes[:, :2], starts[order, 2]])
@@ -214,11 +222,96 @@ def verify_show(plan: ShowPlan, cfg: SwarmConfig, progress: Progress = _no_progr
                 f"flight (minimum {cfg.min_separation_m} m)", check="separation",
                 vehicle_id=pair[0], t_s=rep.worst_t_s, value=d, limit=cfg.min_separation_m)
         return rep, "translation"
-    pos = ChunkedPositions(plan, cfg.dt_s, progress)
-    rep = check_separation_grid(pos.t_s, pos.at, plan.n_vehicles, cfg.min_separation_m,
+    intra = min(((*_min_pair(f.offsets_enu_m), f) for f in plan.families), key=lambda r: r[0])
+    near, bound = (set(), (math.inf, None, None)) if cfg.obstacles else _close_families(
+        plan, cfg.min_separation_m, cfg.dt_s)
+    if not cfg.obstacles and not near:
+        d, i, j, f = intra
+        pair = None if i < 0 else (int(f.members[i]) + 1, int(f.members[j]) + 1)
+        t_pair = float(f.template.t_s[0]) if pair else None
+        if bound[0] < d:  # the boxes' lower bound is the smaller: report it
+            d, pair, t_pair = bound
+        rep = SeparationReport(d, pair, t_pair, math.inf, None, None, 0.0)
+        if raise_on_violation:
+            raise_if_violated(rep, cfg.min_separation_m, 0.0)
+        return rep, "families"
+    keep = set(range(len(plan.families))) if cfg.obstacles else near
+    sub = _subset(plan, keep)
+    pos = ChunkedPositions(sub, cfg.dt_s, progress)
+    ids = [int(v) + 1 for v in _vehicle_order(plan, keep)]
+    rep = check_separation_grid(pos.t_s, pos.at, sub.n_vehicles, cfg.min_separation_m,
                                 cfg.obstacles, cfg.clearance_m, resample_error_m=pos.error_m,
-                                raise_on_violation=raise_on_violation)
+                                vehicle_ids=ids, raise_on_violation=False)
+    if not cfg.obstacles and intra[0] < rep.min_separation_m:
+        d, i, j, f = intra
+        rep = replace(rep, min_separation_m=d, worst_t_s=float(f.template.t_s[0]),
+                      worst_pair=(int(f.members[i]) + 1, int(f.members[j]) + 1))
+    if bound[0] < rep.min_separation_m:
+        rep = replace(rep, min_separation_m=bound[0], worst_pair=bound[1], worst_t_s=bound[2])
+    if raise_on_violation:
+        raise_if_violated(rep, cfg.min_separation_m, cfg.clearance_m, cfg.obstacles)
     return rep, "grid"
+
+
+def _boxes(plan: ShowPlan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per family and grid time: the members' bounding box (lo, hi: (T, F, 3)) and the largest
+    gap (F,) between a template and its grid path."""
+    lo = np.empty((len(t), len(plan.families), 3))
+    hi = np.empty_like(lo)
+    err = np.empty(len(plan.families))
+    for g, f in enumerate(plan.families):
+        p, err[g] = resample_on_grid(f.template, t)
+        lo[:, g] = p + f.offsets_enu_m.min(axis=0)
+        hi[:, g] = p + f.offsets_enu_m.max(axis=0)
+    return lo, hi, err
+
+
+def _close_families(plan: ShowPlan, limit_m: float, dt_s: float
+                    ) -> tuple[set[int], tuple[float, tuple[int, int] | None, float | None]]:
+    """Families that may come within `limit_m` of another family at some time, and the smallest
+    lower bound (value, (vehicle id, vehicle id), t_s) over the other pairs: those are proven
+    apart by their bounding boxes (box distance at each grid step, less both boxes' travel over
+    the step and both grid gaps: a lower bound between the steps too)."""
+    best: tuple[float, tuple[int, int] | None, float | None] = (math.inf, None, None)
+    if len(plan.families) < 2:
+        return set(), best
+    t0 = min(float(f.template.t_s[0]) for f in plan.families)
+    t1 = max(float(f.template.t_s[-1]) for f in plan.families)
+    t = t0 + dt_s * np.arange(max(math.ceil((t1 - t0) / dt_s - 1e-9), 0) + 1)
+    lo, hi, err = _boxes(plan, t)
+    travel = np.zeros((len(t), len(plan.families)))
+    travel[:-1] = np.linalg.norm(np.diff(lo, axis=0), axis=2)
+    slack = err[:, None] + err[None, :]
+    close: set[int] = set()
+    for k in range(len(t)):
+        a_lo, a_hi = lo[k][:, None], hi[k][:, None]
+        gap = np.maximum(0.0, np.maximum(a_lo - hi[k][None], lo[k][None] - a_hi))
+        d = np.linalg.norm(gap, axis=2) - travel[k][:, None] - travel[k][None] - slack
+        np.fill_diagonal(d, np.inf)
+        a, b = np.nonzero(d < limit_m)
+        close.update(a.tolist())
+        close.update(b.tolist())
+        d[list(close), :] = np.inf
+        d[:, list(close)] = np.inf
+        g, h = np.unravel_index(int(np.argmin(d)), d.shape)
+        if d[g, h] < best[0]:
+            pair = (int(plan.families[g].members[0]) + 1, int(plan.families[h].members[0]) + 1)
+            best = (float(d[g, h]), tuple(sorted(pair)), float(t[k]))
+    return close, best
+
+
+def _vehicle_order(plan: ShowPlan, keep: set[int]) -> np.ndarray:
+    """The original indices of the vehicles of families `keep`, ascending (= `_subset`'s)."""
+    return np.sort(np.concatenate([plan.families[g].members for g in sorted(keep)]))
+
+
+def _subset(plan: ShowPlan, keep: set[int]) -> ShowPlan:
+    """The families `keep` only, members renumbered 0..M-1 (ascending original index)."""
+    fams = [plan.families[g] for g in sorted(keep)]
+    order = np.sort(np.concatenate([f.members for f in fams]))
+    new = {int(v): k for k, v in enumerate(order.tolist())}
+    fams = [replace(f, members=np.array([new[int(v)] for v in f.members])) for f in fams]
+    return replace(plan, families=tuple(fams), n_vehicles=len(order))
 
 
 class ChunkedPositions:

@@ -81,10 +81,23 @@ def test_several_families_use_the_streamed_grid_check_and_agree_with_check_separ
     n = 16
     homes = formation_offsets("grid", n, 5.0)  # a tighter ground grid: every leg differs
     plan = plan_show(_drawing_trajs(cfg), n, homes, _swarm())
-    assert len(plan.families) > 1 and plan.extra["verification"] == "grid"
+    assert len(plan.families) > 1 and plan.extra["verification"] in ("families", "grid")
     ref = check_separation(plan.trajectories(), 1.5)
-    assert plan.report.min_separation_m == pytest.approx(ref.min_separation_m, abs=1e-6)
-    assert plan.report.min_separation_m >= 1.5
+    # a proven lower bound (bounding boxes of families, conservative) that passes the limit
+    assert 1.5 <= plan.report.min_separation_m <= ref.min_separation_m + 2 * ref.resample_error_m
+
+
+def test_families_close_in_time_get_the_grid_check_on_their_members():
+    cfg = PlanConfig(origin=ORIGIN)
+    n = 16
+    homes = formation_offsets("grid", n, 3.0)  # legs converge: boxes cannot prove them apart
+    plan = plan_show(_drawing_trajs(cfg), n, homes, _swarm(spacing_m=1.6))
+    assert plan.extra["verification"] == "grid"
+    ref = check_separation(plan.trajectories(), 1.5)
+    assert ref.min_separation_m >= 1.5
+    # proven lower bound: the grid check of the close families or the boxes of the others
+    assert 1.5 <= plan.report.min_separation_m <= ref.min_separation_m + 2 * ref.resample_error_m
+    assert plan.report.worst_pair is not None
 
 
 def test_the_field_repairs_a_conflict_and_the_repaired_swarm_is_verified():
