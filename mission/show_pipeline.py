@@ -31,8 +31,8 @@ import numpy as np
 
 from mission.assignment import chain
 from mission.config import PlanConfig
-from mission.errors import SafetyError
-from mission.geo import enu_to_geodetic, to_e7
+from mission.errors import PlanError, SafetyError
+from mission.geo import enu_to_geodetic, geodetic_to_enu, to_e7
 from mission.items import NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT, fence_items
 from mission.model import Drawing, GeoPoint, MissionItem, Trajectory, VehicleMission
 from mission.pipeline import PlanResult, trajectories_for_drawing
@@ -68,19 +68,54 @@ def check_battery_bound(whole: Trajectory, offsets: np.ndarray, homes: np.ndarra
     return {"lower_bound_s": round(need, 3), "limit_s": round(usable, 3)}
 
 
+HOME_LAYOUTS = ("grid", "under", "layered")
+
+
+def pad_homes(layout: str, whole: Trajectory, offsets: np.ndarray, cfg: PlanConfig) -> np.ndarray:
+    """(n, 3) ENU pads, pad i for slot i, on the ground at the plan home's height.
+
+    under: straight below each slot's first point: every vehicle climbs vertically into its slot,
+    all at once (horizontal formations; the take-off columns are the slots' spacing apart).
+    layered: a vertical formation laid flat on the ground behind itself (away from the side the
+    drawing faces, `heading_deg`): a slot h metres above the lowest row has its pad h metres
+    behind the wall, so each row climbs to its own altitude and flies straight to the wall in
+    its own layer, one row's spacing above the rows below it.
+    """
+    h = cfg.home_point
+    ground = float(geodetic_to_enu(h.lat_deg, h.lon_deg, h.alt_amsl_m, cfg.origin)[0][2])
+    starts = whole.pos_enu_m[0] + offsets
+    pads = starts.copy()
+    if layout == "layered":
+        a = math.radians(cfg.heading_deg)
+        back = -np.array([math.sin(a), math.cos(a)])
+        pads[:, :2] += (starts[:, 2] - starts[:, 2].min())[:, None] * back[None, :]
+    elif layout != "under":
+        raise PlanError(f"home layout {layout!r} is not one of {HOME_LAYOUTS}")
+    pads[:, 2] = ground
+    return pads
+
+
 def plan_show_drawing(drawing: Drawing, cfg: PlanConfig, n_vehicles: int, swarm: SwarmConfig,
                       homes_enu_m: np.ndarray | None = None, home_spacing_m: float | None = None,
-                      progress: Progress = _no_progress) -> tuple[PlanResult, ShowPlan]:
-    """Plan `drawing` for `n_vehicles` copies (see the module docstring); ids 1..N."""
+                      progress: Progress = _no_progress,
+                      home_layout: str = "grid") -> tuple[PlanResult, ShowPlan]:
+    """Plan `drawing` for `n_vehicles` copies (see the module docstring); ids 1..N.
+    home_layout: "grid" (a ground grid around the plan home, `home_spacing_m`) or a pad
+    layout of `pad_homes` ("under", "layered"); ignored when `homes_enu_m` is given."""
     trajs = trajectories_for_drawing(drawing, cfg)
-    if homes_enu_m is None:
+    swarm = field_within_limits(swarm, cfg)
+    whole = chain(list(trajs), swarm.transit_speed_m_s, swarm.transit_acc_m_s2)
+    offsets = copy_offsets(swarm, n_vehicles)
+    given = homes_enu_m is not None
+    pads = not given and home_layout != "grid"
+    if pads:
+        homes_enu_m = pad_homes(home_layout, whole, offsets, cfg)
+    elif homes_enu_m is None:
         spacing = home_spacing_m or max(swarm.spacing_m, 2.0 * swarm.min_separation_m)
         homes_enu_m = default_homes_enu(n_vehicles, cfg, spacing)
     homes = np.asarray(homes_enu_m, dtype=float)
-    swarm = field_within_limits(swarm, cfg)
-    whole = chain(list(trajs), swarm.transit_speed_m_s, swarm.transit_acc_m_s2)
-    bound = check_battery_bound(whole, copy_offsets(swarm, n_vehicles), homes, cfg)
-    plan = plan_show(trajs, n_vehicles, homes, swarm, progress)
+    bound = check_battery_bound(whole, offsets, homes, cfg)
+    plan = plan_show(trajs, n_vehicles, homes, swarm, progress, home_of_slot=pads)
     lat, lon, alt = enu_to_geodetic(homes, cfg.origin)
     home_pts = [GeoPoint(float(a), float(b), float(c)) for a, b, c in zip(lat, lon, alt,
                                                                           strict=True)]
@@ -88,6 +123,7 @@ def plan_show_drawing(drawing: Drawing, cfg: PlanConfig, n_vehicles: int, swarm:
     s = result.summary
     s["battery_lower_bound"] = bound
     s.update(show_summary(plan, swarm))
+    s["home_layout"] = "custom" if given else home_layout
     return result, plan
 
 

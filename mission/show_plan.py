@@ -154,8 +154,10 @@ def _family_keys(starts: np.ndarray, ends: np.ndarray, homes: np.ndarray,
 
 
 def plan_show(trajectories: list[Trajectory], n_vehicles: int, homes_enu_m: np.ndarray,
-              cfg: SwarmConfig, progress: Progress = _no_progress) -> ShowPlan:
-    """Plan and verify a copy-shared swarm of `n_vehicles` (see the module docstring)."""
+              cfg: SwarmConfig, progress: Progress = _no_progress,
+              home_of_slot: bool = False) -> ShowPlan:
+    """Plan and verify a copy-shared swarm of `n_vehicles` (see the module docstring).
+    home_of_slot: homes_enu_m[i] is slot i's own pad (`show_pipeline.pad_homes`): no assignment."""
     n = int(n_vehicles)
     if cfg.share != "copy":
         raise PlanError("show-scale planning shares the drawing by copy only")
@@ -173,7 +175,7 @@ def plan_show(trajectories: list[Trajectory], n_vehicles: int, homes_enu_m: np.n
 
     progress("assignment", 0, 2)
     starts = whole.pos_enu_m[0] + offsets
-    order = assign(homes, starts)
+    order = np.arange(n) if home_of_slot else assign(homes, starts)
     progress("assignment", 1, 2)
     ends = whole.pos_enu_m[-1] + offsets[order]
     # landing on its own home keeps a family's flights translations (and a show's pads)
@@ -270,8 +272,8 @@ def _close_families(plan: ShowPlan, limit_m: float, dt_s: float
                     ) -> tuple[set[int], tuple[float, tuple[int, int] | None, float | None]]:
     """Families that may come within `limit_m` of another family at some time, and the smallest
     lower bound (value, (vehicle id, vehicle id), t_s) over the other pairs: those are proven
-    apart by their bounding boxes (box distance at each grid step, less both boxes' travel over
-    the step and both grid gaps: a lower bound between the steps too)."""
+    apart by their bounding boxes (box distance at each grid step, less their relative travel
+    over the step and both grid gaps: a lower bound between the steps too)."""
     best: tuple[float, tuple[int, int] | None, float | None] = (math.inf, None, None)
     if len(plan.families) < 2:
         return set(), best
@@ -279,14 +281,17 @@ def _close_families(plan: ShowPlan, limit_m: float, dt_s: float
     t1 = max(float(f.template.t_s[-1]) for f in plan.families)
     t = t0 + dt_s * np.arange(max(math.ceil((t1 - t0) / dt_s - 1e-9), 0) + 1)
     lo, hi, err = _boxes(plan, t)
-    travel = np.zeros((len(t), len(plan.families)))
-    travel[:-1] = np.linalg.norm(np.diff(lo, axis=0), axis=2)
+    step = np.zeros_like(lo)
+    step[:-1] = np.diff(lo, axis=0)
     slack = err[:, None] + err[None, :]
     close: set[int] = set()
     for k in range(len(t)):
         a_lo, a_hi = lo[k][:, None], hi[k][:, None]
         gap = np.maximum(0.0, np.maximum(a_lo - hi[k][None], lo[k][None] - a_hi))
-        d = np.linalg.norm(gap, axis=2) - travel[k][:, None] - travel[k][None] - slack
+        # the box distance depends on the two boxes' relative position only, which moves along
+        # a straight segment over the step: it drops by at most that segment's length
+        rel = np.linalg.norm(step[k][:, None] - step[k][None], axis=2)
+        d = np.linalg.norm(gap, axis=2) - rel - slack
         np.fill_diagonal(d, np.inf)
         a, b = np.nonzero(d < limit_m)
         close.update(a.tolist())

@@ -36,7 +36,7 @@ from mission.formation import FORMATION_ORDER
 from mission.model import GeoPoint, Trajectory
 from mission.obstacle_files import load_formation_file, load_obstacles
 from mission.pipeline import PlanResult, plan_missions, trajectories_for_drawing
-from mission.show_pipeline import plan_show_drawing
+from mission.show_pipeline import HOME_LAYOUTS, plan_show_drawing
 from mission.show_plan import ShowPlan
 from mission.swarm import SwarmConfig
 from mission.swarm_pipeline import plan_swarm_drawing
@@ -170,6 +170,12 @@ def add_swarm_arguments(p: argparse.ArgumentParser) -> None:
                    help="obstacles in ENU metres (spheres, cylinders, boxes, ground, geofence)")
     g.add_argument("--home-spacing", type=float_in(0, 1000, unit="m", lo_open=True), metavar="M",
                    help="spacing of the default home grid around --home")
+    g.add_argument("--home-layout", choices=HOME_LAYOUTS, default="grid",
+                   help="show-scale planner (--share copy, more than "
+                        f"{SHOW_MIN_VEHICLES - 1} vehicles): grid (default) = a ground grid "
+                        "around --home; under = a pad straight below each slot (simultaneous "
+                        "vertical take-off); layered = a vertical formation laid flat behind "
+                        "itself (each row flies to the wall in its own layer)")
 
 
 def parse_geopoint(text: str, what: str) -> GeoPoint:
@@ -281,7 +287,8 @@ def run(args: argparse.Namespace) -> int:
             with StageProgress() as progress:
                 result, show = plan_show_drawing(
                     drawing, cfg, args.vehicles, swarm_config_from_args(args, cfg),
-                    home_spacing_m=args.home_spacing, progress=progress)
+                    home_spacing_m=args.home_spacing, progress=progress,
+                    home_layout=args.home_layout)
                 s = result.summary
                 if s.get("min_separation_m") is not None:  # the files' micrometre rounding
                     s["min_separation_m"] = round(s["min_separation_m"] - 2 * ROUNDING_BOUND_M, 6)

@@ -90,8 +90,8 @@ def test_several_families_use_the_streamed_grid_check_and_agree_with_check_separ
 def test_families_close_in_time_get_the_grid_check_on_their_members():
     cfg = PlanConfig(origin=ORIGIN)
     n = 16
-    homes = formation_offsets("grid", n, 3.0)  # legs converge: boxes cannot prove them apart
-    plan = plan_show(_drawing_trajs(cfg), n, homes, _swarm(spacing_m=1.6))
+    homes = formation_offsets("grid", n, 3.0)  # legs converge to slots 1.52 m apart
+    plan = plan_show(_drawing_trajs(cfg), n, homes, _swarm(spacing_m=1.52))
     assert plan.extra["verification"] == "grid"
     ref = check_separation(plan.trajectories(), 1.5)
     assert ref.min_separation_m >= 1.5
@@ -154,4 +154,27 @@ def test_member_items_are_mission_items_of_the_moved_waypoints():
                [(i.command, i.x, i.y, i.z) for i in want]
         assert [i.param1 for i in got[j]] == [i.param1 for i in rep.items]
     assert result.summary["families"] == 1
+    assert result.summary["takeoff"]["min_column_separation_m"] == pytest.approx(8.0)
+
+
+def test_layered_pads_make_one_family_per_row_each_in_its_own_layer():
+    cfg = PlanConfig(origin=ORIGIN, canvas_width_m=1.5)
+    sw = _swarm(spacing_m=2.0, formation_plane="vertical")
+    n = 30  # 6 columns, 5 rows
+    result, plan = plan_show_drawing(read_drawing(EXAMPLE), cfg, n, sw, home_layout="layered")
+    assert len(plan.families) == 5 and result.summary["home_layout"] == "layered"
+    for f in plan.families:  # a row: one altitude, one leg
+        assert np.ptp(f.offsets_enu_m[:, 2]) == 0.0
+    ref = check_separation(plan.trajectories(), 1.5)
+    assert ref.min_separation_m >= 1.5
+    assert 1.5 <= plan.report.min_separation_m <= ref.min_separation_m + 2 * ref.resample_error_m
+    homes = np.array([m.home.alt_amsl_m for m in result.missions])
+    np.testing.assert_allclose(homes, homes[0])  # every pad on the ground
+
+
+def test_pads_under_a_horizontal_grid_are_one_family():
+    cfg = PlanConfig(origin=ORIGIN)
+    result, plan = plan_show_drawing(read_drawing(EXAMPLE), cfg, 20, _swarm(),
+                                     home_layout="under")
+    assert len(plan.families) == 1 and plan.extra["verification"] == "translation"
     assert result.summary["takeoff"]["min_column_separation_m"] == pytest.approx(8.0)
