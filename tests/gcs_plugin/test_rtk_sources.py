@@ -182,26 +182,27 @@ def test_a_caster_that_goes_down_is_reconnected_with_back_off():
     _pushing(caster, stop)
     src = NtripSource(parse_rtk_spec(caster.url()), stall_s=2.0)
     times: list[float] = []
+    before: list[int] = []
 
     async def body():
         async with asyncio.timeout(60):
             async for f in src.frames():
                 times.append(f.t_unix_s)
                 if len(times) == 8:
+                    before.append(src.status.reconnects)
                     await asyncio.to_thread(caster.stop)
                     await asyncio.sleep(2.0)
                     await asyncio.to_thread(caster.start)
-                if src.status.reconnects >= 1 and len(times) > 20:
-                    return
+                if before and src.status.reconnects > before[0] and len(times) > 20:
+                    return src.status.to_json()   # while still streaming
 
     try:
-        asyncio.run(body())
+        st = asyncio.run(body())
     finally:
         stop.set()
         caster.stop()
-    st = src.status.to_json()
-    assert st["reconnects"] >= 1 and st["connected"], st
-    gap = max(b - a for a, b in itertools.pairwise(times))
+    assert st is not None and st["connected"], st
+    gap = max(b - a for a, b in itertools.pairwise(times[7:]))
     assert 2.0 <= gap < 10.0, (gap, st)
 
 
