@@ -8,9 +8,11 @@ RUSAGE_CHILDREN).ru_maxrss` in the wrapper) is the command's alone:
 - copies: N copies of the example drawing on a horizontal 8 m grid, 1.5 m minimum (the issue's
   target: exit 0, < 180 s, < 4 GB, N plan files, verified minimum >= 1.5 m);
 - battery: the same N with a 40 s battery: must fail (exit 2) on the cheap check in < 10 s;
-- show: a show-like flight of --show-vehicles: a ground grid 2 m apart, a layered take-off into a
-  vertical wall of copies 2 m apart (each row of the wall flies its leg at its own altitude),
-  the drawing, the way back and a landing on the ground grid; target < 180 s, minimum >= 1.5 m.
+- show: a show-like flight of --show-vehicles: pads on the ground (`--home-layout layered`), a
+  layered take-off into a vertical wall of copies 2 m apart (each row of the wall climbs to its
+  own altitude and flies its leg in its own layer, 4 m/s), the drawing, the way back and a
+  landing on the pads (a 1200 s battery: the 254 m wall's climb and 0.7 m/s descent need it);
+  target < 180 s, minimum >= 1.5 m.
 
 Core, in this process, with real baselines measured in the same run:
 
@@ -50,7 +52,8 @@ EXAMPLE = str(REPO / "mission" / "examples" / "square_circle.json")
 ORIGIN = "47.397742,8.545594,488"
 COPIES = ["--formation", "grid", "--formation-plane", "horizontal", "--share", "copy"]
 SHOW = ["--formation", "grid", "--formation-plane", "vertical", "--formation-spacing", "2",
-        "--home-spacing", "2", "--canvas-width", "1.5", "--share", "copy"]
+        "--home-layout", "layered", "--canvas-width", "1.5", "--transition-speed", "4",
+        "--endurance-s", "1200", "--share", "copy"]
 
 
 def run_command(argv: list[str]) -> dict:

@@ -226,7 +226,7 @@ def verify_show(plan: ShowPlan, cfg: SwarmConfig, progress: Progress = _no_progr
         return rep, "translation"
     intra = min(((*_min_pair(f.offsets_enu_m), f) for f in plan.families), key=lambda r: r[0])
     near, bound = (set(), (math.inf, None, None)) if cfg.obstacles else _close_families(
-        plan, cfg.min_separation_m, cfg.dt_s)
+        plan, cfg.min_separation_m, cfg.dt_s, progress)
     if not cfg.obstacles and not near:
         d, i, j, f = intra
         pair = None if i < 0 else (int(f.members[i]) + 1, int(f.members[j]) + 1)
@@ -268,7 +268,8 @@ def _boxes(plan: ShowPlan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return lo, hi, err
 
 
-def _close_families(plan: ShowPlan, limit_m: float, dt_s: float
+def _close_families(plan: ShowPlan, limit_m: float, dt_s: float,
+                    progress: Progress = _no_progress
                     ) -> tuple[set[int], tuple[float, tuple[int, int] | None, float | None]]:
     """Families that may come within `limit_m` of another family at some time, and the smallest
     lower bound (value, (vehicle id, vehicle id), t_s) over the other pairs: those are proven
@@ -302,6 +303,8 @@ def _close_families(plan: ShowPlan, limit_m: float, dt_s: float
         if d[g, h] < best[0]:
             pair = (int(plan.families[g].members[0]) + 1, int(plan.families[h].members[0]) + 1)
             best = (float(d[g, h]), tuple(sorted(pair)), float(t[k]))
+        if k % 100 == 0 or k == len(t) - 1:
+            progress("verification", k + 1, len(t))
     return close, best
 
 
