@@ -83,7 +83,10 @@ def sparse_assignment(from_enu_m: np.ndarray, to_enu_m: np.ndarray,
     matching (`_greedy_matching`), so the graph always has a full matching. The matching is
     scipy's exact `min_weight_full_bipartite_matching` (LAPJVsp) on that graph: optimal among
     assignments that send each drone to one of its candidates, never worse than the greedy one.
-    Deterministic.
+    Deterministic. Limitation (measured): when the candidates of thousands of sources crowd onto
+    the same few targets (a vertical wall of 4,000 matched back onto its ground grid) LAPJVsp
+    needs long augmenting paths and took 128 s; the show planner lands each vehicle on its own
+    home instead, which keeps the flights translations.
     """
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import min_weight_full_bipartite_matching
