@@ -283,7 +283,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg = config_from_args(args)
         drawing = read_drawing(args.drawing)
-        if args.vehicles >= SHOW_MIN_VEHICLES and args.share == "copy":
+        show_scale = args.vehicles >= SHOW_MIN_VEHICLES and args.share == "copy"
+        if args.home_layout != "grid" and not show_scale:
+            raise UsageError(f"--home-layout {args.home_layout} needs the show-scale planner: "
+                             f"--share copy and more than {SHOW_MIN_VEHICLES - 1} vehicles")
+        if show_scale:
             with StageProgress() as progress:
                 result, show = plan_show_drawing(
                     drawing, cfg, args.vehicles, swarm_config_from_args(args, cfg),

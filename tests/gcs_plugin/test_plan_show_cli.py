@@ -93,3 +93,13 @@ def test_16000_copies_on_a_horizontal_grid_plan_and_verify(tmp_path):
     assert len(s["vehicles"]) == 16000 and s["min_separation_m"] >= 1.5
     assert len(list(out.glob("vehicle_*.plan"))) == 16000
     assert len(list(out.glob("vehicle_*.trajectory.csv"))) == 16000
+
+
+def test_home_layout_needs_the_show_scale_planner(tmp_path, capsys):
+    from gcs_plugin.cli.main import main
+
+    out = tmp_path / "small"
+    assert main(["plan", EXAMPLE, "--origin", ORIGIN, "--vehicles", "3", "--home-layout",
+                 "layered", "--out", str(out)]) == 2
+    assert "needs the show-scale planner" in capsys.readouterr().err
+    assert not out.exists()
