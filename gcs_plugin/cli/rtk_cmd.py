@@ -71,7 +71,8 @@ async def _listen(src, seconds: float) -> dict:
                       flush=True)
 
     with contextlib.suppress(TimeoutError):
-        await asyncio.wait_for(consume(), seconds)
+        async with asyncio.timeout(seconds):
+            await consume()
     return {"source": src.status.source, "seconds": seconds, "frames": sum(types.values()),
             "bytes": n_bytes, "bytes_per_s": round(n_bytes / seconds, 1),
             "message_types": {str(k): v for k, v in sorted(types.items())},

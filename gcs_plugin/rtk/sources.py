@@ -112,7 +112,7 @@ class NtripSource:
         try:
             while raw is None and self._clock() < deadline:
                 try:
-                    item, _ = await asyncio.wait_for(target.get(), 0.2)
+                    item, _ = await _get(target, 0.2)
                 except TimeoutError:
                     if not client.connected:      # refused, 401, closed: no table
                         self.status.last_error = _status_text(client)
@@ -164,7 +164,7 @@ class NtripSource:
                 self.status.last_error = f"no frame for {self.stall_s:g} s"
                 return
             try:
-                raw, _parsed = await asyncio.wait_for(target.get(), 0.2)
+                raw, _parsed = await _get(target, 0.2)
             except TimeoutError:
                 continue
             if not isinstance(raw, bytes | bytearray) or not raw or raw[0] != 0xD3:
@@ -177,6 +177,14 @@ class NtripSource:
             self.status.frames += 1
             self.status.bytes += len(raw)
             yield RtcmFrame(last, message_number(raw), bytes(raw))
+
+
+async def _get(q: asyncio.Queue, timeout_s: float):
+    """q.get() with a timeout. Not asyncio.wait_for: on Python 3.11 it can swallow a
+    cancellation that races with the item arriving (seen: fly never exited at its end, the
+    forwarder kept forwarding); asyncio.timeout tells its own expiry from a cancel."""
+    async with asyncio.timeout(timeout_s):
+        return await q.get()
 
 
 def _status_text(client) -> str:

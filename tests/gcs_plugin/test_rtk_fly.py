@@ -82,10 +82,18 @@ def sim(plan: Path, log: Path, *extra: str):
         proc.wait(timeout=30)
 
 
-def fly(plan: Path, port: int, log: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([DRONEPAINT, "fly", str(plan), "--ports", f"{port}-{port + 2}",
+@contextlib.contextmanager
+def fly(plan: Path, port: int, log: Path, *extra: str):
+    """`dronepaint fly` as a subprocess; killed if the test ends before it does."""
+    proc = subprocess.Popen([DRONEPAINT, "fly", str(plan), "--ports", f"{port}-{port + 2}",
                              "--mode", "offboard", "--land-at-end", "--log", str(log), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
 
 
 def _gnss_rows(log: Path, vid: int) -> list[dict]:
@@ -116,8 +124,8 @@ def test_fly_with_ntrip_forwards_every_frame_and_flies_the_stroke_rtk_fixed(tmp_
     simlog, flylog = tmp_path / "simlog", tmp_path / "fly"
     try:
         with Pusher(caster), sim(plan, simlog) as port:
-            proc = fly(plan, port, flylog, "--rtk", caster.url(), "--fix-wait", "60")
-            out, err = proc.communicate(timeout=300)
+            with fly(plan, port, flylog, "--rtk", caster.url(), "--fix-wait", "60") as proc:
+                out, err = proc.communicate(timeout=300)
             served = [f for _, f in caster.served]
     finally:
         caster.stop()
@@ -155,8 +163,7 @@ def test_fly_without_corrections_is_refused_nothing_armed(tmp_path):
     refuses with exit 2 naming each vehicle; the sim logs show none ever armed."""
     plan = _plan(tmp_path)
     simlog, flylog = tmp_path / "simlog", tmp_path / "fly"
-    with sim(plan, simlog) as port:
-        proc = fly(plan, port, flylog, "--fix-wait", "4")
+    with sim(plan, simlog) as port, fly(plan, port, flylog, "--fix-wait", "4") as proc:
         out, err = proc.communicate(timeout=150)
     assert proc.returncode == 2, out[-2000:] + err[-2000:]
     assert "GPS fix below the required rtk-fixed" in err
@@ -205,8 +212,8 @@ def test_caster_drop_is_reconnected_and_corrections_that_stop_hold_the_swarm(tmp
     simlog, flylog = tmp_path / "simlog", tmp_path / "fly"
     pusher = Pusher(caster)
     try:
-        with pusher, sim(plan, simlog) as port:
-            proc = fly(plan, port, flylog, "--rtk", caster.url())
+        with pusher, sim(plan, simlog) as port, \
+                fly(plan, port, flylog, "--rtk", caster.url()) as proc:
             _poll(flylog, lambda s: _painting(flylog), 150, "vehicle 1 painting")
             caster.stop()
             time.sleep(2.0)                    # the outage itself
