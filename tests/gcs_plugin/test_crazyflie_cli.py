@@ -1,7 +1,6 @@
 """`dronepaint sim --crazyflies` (subprocess) + `dronepaint fly PLAN_DIR --crazyflie …`."""
 
 import json
-import socket
 import subprocess
 import sys
 import time
@@ -18,26 +17,7 @@ from gcs_plugin.crazyflie_fly import (
 from mission.files import plan_from_text
 from mission.model import Trajectory
 from mission.timing import time_path
-from tests.conftest import free_udp_ports
-
-
-def consecutive_free_udp_ports(n: int) -> int:
-    """First of n consecutive UDP ports that were free a moment ago."""
-    for _ in range(100):
-        first = free_udp_ports(1)[0]
-        socks = []
-        try:
-            for p in range(first, first + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", p))
-            return first
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError(f"no {n} consecutive free UDP ports")
+from tests.conftest import consecutive_free_udp_ports
 
 
 def line(x0, z0, length=0.6, speed=0.5):
