@@ -18,7 +18,9 @@ pytestmark = pytest.mark.px4
 def test_missing_px4_package_fails_the_tier_with_a_clear_message(tmp_path):
     env = dict(os.environ, DRONEPAINT_PX4_SITL=str(tmp_path / "no_px4_here"))
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                        "tests/px4/test_px4_faults.py"], cwd=REPO, env=env,
+                        # a test without an xfail mark: an xfail would also swallow the error
+                        "tests/px4/test_px4_swarm.py::test_px4_away_from_plan_homes_is_refused"],
+                       cwd=REPO, env=env,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 1, r.stdout[-2000:]
     assert "real PX4 SITL missing" in r.stdout and str(tmp_path / "no_px4_here") in r.stdout
