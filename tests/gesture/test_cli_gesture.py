@@ -100,8 +100,8 @@ def test_record_a_video_then_replay(tmp_path, capsys):
 
 
 def test_record_missing_camera_exits_2(tmp_path, capsys):
-    assert main(["gesture", "record", "--camera", "97", "--out", str(tmp_path / "r.jsonl")]) == 2
-    assert "camera index 97" in capsys.readouterr().err
+    assert main(["gesture", "record", "--camera", "61", "--out", str(tmp_path / "r.jsonl")]) == 2
+    assert "camera index 61" in capsys.readouterr().err
 
 
 def test_eval_streams_prints_false_commands_per_minute_beside_accuracy(tmp_path):
