@@ -444,6 +444,15 @@ async def _set_params(v: _Vehicle, opts: FlyOptions, params: dict[str, float]) -
         v.params_restored = False
 
 
+async def _arm(swarm: SwarmController, vs: dict[str, _Vehicle], names: list[str]) -> list[str]:
+    """Arm the named vehicles (each then ours to bring down); the names still ok after it."""
+    for n in names:
+        vs[n].armed_by_us = True
+    for name, res in (await swarm.arm_all(names)).items():
+        _fail(vs[name], "arm", res)
+    return [n for n in names if vs[n].ok]
+
+
 async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: FlyOptions,
                        on_update) -> float:
     """Tune, upload, arm, start together, monitor. Parameters are restored and the vehicles
@@ -468,11 +477,7 @@ async def _fly_mission(swarm: SwarmController, vs: dict[str, _Vehicle], opts: Fl
         for name, res in (await swarm.upload_geofence_all(fences)).items():
             _fail(vs[name], "upload_geofence", res)
     names = [n for n in names if vs[n].ok]
-    for n in names:
-        vs[n].armed_by_us = True
-    for name, res in (await swarm.arm_all(names)).items():
-        _fail(vs[name], "arm", res)
-    names = [n for n in names if vs[n].ok]
+    names = await _arm(swarm, vs, names)
     if not names:
         return math.nan
     report = await swarm.start_all(names, lead_s=opts.start_lead_s)
@@ -624,11 +629,7 @@ async def _fly_offboard(swarm: SwarmController, vs: dict[str, _Vehicle], opts: F
             lambda link: _set_params(vs[link.name], opts, OFFBOARD_LOSS_PARAMS), names)).items():
         _fail(vs[name], "set PX4 offboard-loss action", res)
     names = [n for n in names if vs[n].ok]
-    for n in names:
-        vs[n].armed_by_us = True
-    for name, res in (await swarm.arm_all(names)).items():
-        _fail(vs[name], "arm", res)
-    names = [n for n in names if vs[n].ok]
+    names = await _arm(swarm, vs, names)
 
     async def takeoff(link: VehicleLink) -> None:
         v = vs[link.name]
