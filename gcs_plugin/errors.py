@@ -60,7 +60,7 @@ class BatteryRefused(LinkError):
     """Before arming: the vehicle's battery cannot cover the planned flight plus the reserve
     (or reports nothing); the vehicle is not armed, the others fly."""
 
-    #: the check's record (`gcs_plugin.battery.battery_verdict`), when a report was checked
+    #: the check's record (`preflight.battery.battery_verdict`), when a report was checked
     record: dict | None = None
 
 

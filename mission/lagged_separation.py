@@ -6,7 +6,7 @@ mission is verified for every timing within `lag_s` of the model: two vehicles m
 `min_separation_m` apart at every pair of points of their paths whose model times differ by at
 most `lag_s`. `lag_s = inf` is the distance between the swept paths (no timing at all); the live
 monitor holds the swarm when a vehicle drifts from the model by more than the lag it was verified
-with (`gcs_plugin.swarm`).
+with (`gcs_plugin.swarm.fleet`).
 
 Paths are piecewise linear in time: `(t_s (K,), pos (K, 3))`, ENU metres in one frame. Each is
 resampled every `spacing_m` of path and every `max_dt_s` of time (its vertices kept), so every

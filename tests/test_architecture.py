@@ -77,3 +77,74 @@ def test_library_code_does_not_exit(package: str) -> None:
                     isinstance(node.exc.func, ast.Name) and node.exc.func.id == "Exception":
                 bad.append(f"{path.relative_to(REPO)}:{node.lineno} raise Exception(...)")
     assert not bad, "\n".join(bad)
+
+
+# The rooms of gcs_plugin (each subpackage's docstring says what it owns): which room may import
+# which. A module at the top (errors, flight_defaults, sim_fleet) is a room of its own.
+ROOM_RULES = {
+    "errors": set(),
+    "flight_defaults": set(),
+    "links": {"errors"},
+    "plan_io": {"errors"},
+    "rtk": {"errors"},
+    "preflight": {"errors", "links"},
+    "sim_fleet": {"errors"},
+    "swarm": {"errors", "flight_defaults", "links", "preflight", "plan_io", "rtk"},
+    "operator": {"errors", "flight_defaults", "links", "preflight", "plan_io", "rtk", "swarm"},
+    "indoor": {"errors", "flight_defaults", "links", "preflight", "plan_io", "operator", "swarm"},
+    "demo": {"errors", "flight_defaults", "links", "preflight", "plan_io", "rtk", "swarm",
+             "operator", "indoor", "sim_fleet"},
+    "cli": {"errors", "flight_defaults", "links", "preflight", "plan_io", "rtk", "swarm",
+            "operator", "indoor", "demo", "sim_fleet"},
+}
+
+
+def _room_of(path: Path) -> str:
+    rel = path.relative_to(REPO / "gcs_plugin")
+    return rel.parts[0].removesuffix(".py")
+
+
+def _rooms_imported(path: Path) -> set[str]:
+    """The gcs_plugin rooms a module imports, lazy (function-level) imports included."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module]
+            if node.module == "gcs_plugin":
+                names = [f"gcs_plugin.{a.name}" for a in node.names]
+        out.update(n.split(".")[1] for n in names
+                   if n.startswith("gcs_plugin.") and n.count(".") >= 1)
+    return out
+
+
+def test_every_gcs_plugin_room_has_rules_and_a_docstring() -> None:
+    rooms = {_room_of(p) for p in _modules("gcs_plugin") if p.name != "__init__.py"
+             or p.parent != REPO / "gcs_plugin"}
+    assert rooms <= set(ROOM_RULES), f"rooms without import rules: {rooms - set(ROOM_RULES)}"
+    for room in rooms:
+        init = REPO / "gcs_plugin" / room / "__init__.py"
+        if init.exists():
+            doc = ast.get_docstring(ast.parse(init.read_text()))
+            assert doc and "import" in doc, f"gcs_plugin/{room}/__init__.py: say what it may import"
+
+
+def test_gcs_plugin_rooms_import_only_what_their_rules_allow() -> None:
+    bad = []
+    for path in _modules("gcs_plugin"):
+        if path.parent == REPO / "gcs_plugin" and path.name == "__init__.py":
+            continue  # the package's lazy export table names every room
+        room = _room_of(path)
+        for other in _rooms_imported(path) - {room}:
+            if other not in ROOM_RULES.get(room, set()):
+                bad.append(f"{path.relative_to(REPO)} ({room}) imports gcs_plugin.{other}")
+    assert not bad, "\n".join(sorted(bad))
+
+
+def test_nothing_but_the_command_line_imports_the_demo() -> None:
+    users = [p for p in _modules("gcs_plugin") if "demo" in _rooms_imported(p)
+             and _room_of(p) not in {"cli", "demo"}]
+    assert not users, users

@@ -47,7 +47,7 @@ def register(subparsers) -> None:
 
 def _strokes(args) -> list[tuple[str, object, tuple[int, int], dict]]:
     """(label, Stroke, image size, meta) for every stroke of the inputs."""
-    from gcs_plugin.journal import confirmed_drawings, read_journal, replay, session_meta
+    from gcs_plugin.operator.journal import confirmed_drawings, read_journal, replay, session_meta
     from mission.files import read_drawing
 
     if not args.journals and not args.strokes:
@@ -71,7 +71,7 @@ def _strokes(args) -> list[tuple[str, object, tuple[int, int], dict]]:
 
 def _target_px(args, stroke, meta: dict) -> np.ndarray | None:
     """The target polyline in pixels, or None when it must be fitted."""
-    from gcs_plugin.demo import shape_path_px
+    from gcs_plugin.demo.show import shape_path_px
     from mission.evaluation import SHAPES
 
     if args.target not in SHAPES:

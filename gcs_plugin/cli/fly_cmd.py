@@ -3,7 +3,7 @@
 
 Reads `PLAN_DIR/vehicle_<id>.plan`, connects to every URL, matches vehicles to plans by system id
 when every connected vehicle's id has a plan, otherwise in order (sorted plan ids ↔ URLs), flies
-(see `gcs_plugin.flight`), shows rich progress bars, and writes `DIR/flight_<id>.csv` and
+(see `gcs_plugin.swarm.flight`), shows rich progress bars, and writes `DIR/flight_<id>.csv` and
 `DIR/fly_summary.json` (DIR = --log, default PLAN_DIR). Exit 1 if any vehicle failed.
 
 Before uploading, when 2+ vehicles fly, the separation between them is re-checked on
@@ -32,8 +32,8 @@ from gcs_plugin.flight_defaults import (
     TIMING_TOLERANCE_S,
     corridor_for,
 )
-from gcs_plugin.home_check import DEFAULT_HOME_TOLERANCE_M
-from gcs_plugin.swarm import DropoutPolicy
+from gcs_plugin.preflight.home_check import DEFAULT_HOME_TOLERANCE_M
+from gcs_plugin.swarm.fleet import DropoutPolicy
 
 PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
 
@@ -50,7 +50,7 @@ def register(subparsers) -> None:
                    help="UDP ports to listen on (udpin://0.0.0.0:P), e.g. 14540-14542")
     g.add_argument("--crazyflie", metavar="URI[,URI...]",
                    help="fly Crazyflies instead (radio://0/80/2M/E7E7E7E7E7, udp://HOST:PORT); "
-                        "see gcs_plugin.crazyflie_fly")
+                        "see gcs_plugin.indoor.crazyflie_fly")
     add_indoor_arguments(p)
     p.add_argument("--cf-broadcast", metavar="URI",
                    help="Crazyflie: broadcast URI for the synchronized start (simulator: udp://)")
@@ -162,7 +162,7 @@ def rtk_session(args, links, gga_position, report, every_s: float = 5.0):
 
 
 def add_battery_check_arguments(p: argparse.ArgumentParser, what: str) -> None:
-    """--endurance-s / --battery-reserve of the fly-time battery checks (`gcs_plugin.battery`),
+    """--endurance-s / --battery-reserve of the fly-time battery checks (`preflight.battery`),
     shared by `dronepaint fly` and `dronepaint run`; `what`: when the check refuses."""
     p.add_argument("--endurance-s", type=float, default=900.0, metavar="S",
                    help=f"flight time of a full battery (default 900); {what} "
@@ -204,8 +204,8 @@ def parse_urls(connect: str | None, ports: str | None) -> list[str]:
 
 def load_plans(plan_dir: Path):
     """{vehicle id: VehiclePlan} from PLAN_DIR/vehicle_<id>.plan."""
-    from gcs_plugin.flight import VehiclePlan
-    from gcs_plugin.trajectory_files import plan_light, plan_origin
+    from gcs_plugin.plan_io.trajectory_files import plan_light, plan_origin
+    from gcs_plugin.swarm.flight import VehiclePlan
     from mission.files import read_plan
     from mission.items import fence_items
 
@@ -243,7 +243,7 @@ MAX_VEHICLES = 256
 
 def _trajectory_file(plan_dir: Path, vehicle_id: int):
     """The plan's verified trajectory for the vehicle, or None when the file is not there."""
-    from gcs_plugin.trajectory_files import read_trajectory_csv, trajectory_path
+    from gcs_plugin.plan_io.trajectory_files import read_trajectory_csv, trajectory_path
 
     f = trajectory_path(plan_dir, vehicle_id)
     return read_trajectory_csv(f) if f.is_file() else None
@@ -286,9 +286,9 @@ def match_plans(plans: dict, system_ids: list[int]) -> list[int]:
 async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
     from rich.console import Console
 
-    from gcs_plugin.lights import px4_light_kwargs
     from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
-    from gcs_plugin.trajectory_files import plan_light
+    from gcs_plugin.plan_io.trajectory_files import plan_light
+    from gcs_plugin.preflight.lights import px4_light_kwargs
 
     console = Console(stderr=True)
     pooled = args.mavsdk == "pooled" or (args.mavsdk == "auto" and len(urls) > PER_VEHICLE_LIMIT)
@@ -314,10 +314,10 @@ async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
 async def _fly_links(args, links, plans: dict, log_dir: Path, console, rtk) -> dict:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-    from gcs_plugin.flight import FlyOptions, fly_swarm
-    from gcs_plugin.home_check import pair_by_position
+    from gcs_plugin.plan_io.trajectory_files import plan_separation_limit_m
+    from gcs_plugin.preflight.home_check import pair_by_position
     from gcs_plugin.rtk.fix import FixTooLow
-    from gcs_plugin.trajectory_files import plan_separation_limit_m
+    from gcs_plugin.swarm.flight import FlyOptions, fly_swarm
 
     console.print(f"connecting to {len(links)} vehicle(s)…")
     try:
@@ -373,7 +373,7 @@ async def _recheck_separation(args, pairs, console) -> None:
     """Before anything is uploaded: the separation between the vehicles about to fly, on their
     `vehicle_<id>.trajectory.csv` files (when 2+ fly and the files are there). A violation
     closes the links and raises (exit 2)."""
-    from gcs_plugin.trajectory_files import recheck_separation
+    from gcs_plugin.plan_io.trajectory_files import recheck_separation
 
     ids = [plan.vehicle_id for plan, _ in pairs]
     try:
@@ -420,7 +420,7 @@ def check_numeric_options(args: argparse.Namespace) -> None:
 
 def _safety_options(args) -> dict:
     """FlyOptions for the end of the flight, mid-flight battery and saved parameters."""
-    from gcs_plugin.end_action import EndAction
+    from gcs_plugin.swarm.end_action import EndAction
 
     return {"on_abort": EndAction(args.on_abort), "abort_hold_s": args.abort_hold,
             "low_battery": {"rtl": "return", "land": "land"}[args.low_battery],
@@ -433,7 +433,7 @@ class FlightInterrupted(GcsError):
 
 async def _interruptible(coro):
     """Run `coro` with SIGTERM and SIGINT cancelling it once: fly_swarm's wrap-up then brings the
-    vehicles down (gcs_plugin.end_action) before the process exits. A second signal is left to
+    vehicles down (gcs_plugin.swarm.end_action) before the process exits. A second signal is left to
     its default (SIGINT: KeyboardInterrupt, SIGTERM: termination)."""
     import signal
 
@@ -466,7 +466,7 @@ async def _interruptible(coro):
 
 def run(args) -> int:
     if getattr(args, "crazyflie", None):
-        from gcs_plugin.crazyflie_fly import run_fly
+        from gcs_plugin.indoor.crazyflie_fly import run_fly
 
         return run_fly(args)
     urls = parse_urls(args.connect, args.ports)

@@ -1,5 +1,5 @@
 """`dronepaint plan`: a drawing JSON → per-vehicle QGC .plan and WPL files, the verified timed
-trajectories (`vehicle_<id>.trajectory.csv`, see `gcs_plugin.trajectory_files`; `dronepaint fly`
+trajectories (`vehicle_<id>.trajectory.csv`, see `plan_io.trajectory_files`; `dronepaint fly`
 re-checks the separation on them) + summary.json.
 
 Everything is built in a temporary directory next to DIR and renamed into place at the end, so
@@ -21,8 +21,8 @@ from pathlib import Path
 from gcs_plugin.cli.arg_types import float_in, int_in
 from gcs_plugin.cli.stage_progress import StageProgress
 from gcs_plugin.errors import UsageError
-from gcs_plugin.show_files import ROUNDING_BOUND_M, write_show_files
-from gcs_plugin.trajectory_files import trajectory_path, write_trajectory_csv
+from gcs_plugin.plan_io.show_files import ROUNDING_BOUND_M, write_show_files
+from gcs_plugin.plan_io.trajectory_files import trajectory_path, write_trajectory_csv
 from mission.config import (
     FRAME_GLOBAL_INT,
     FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -230,7 +230,7 @@ def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path,
                   show_plan: ShowPlan | None = None) -> None:
     """Write every file into a fresh temp dir beside `out`, then swap it into place.
     `trajectories[i]` (if given) belongs to `result.missions[i]`. A show-scale plan
-    (`show_plan`) writes its files per family (`gcs_plugin.show_files`, the same bytes) and
+    (`show_plan`) writes its files per family (`gcs_plugin.plan_io.show_files`, the same bytes) and
     summary.json without indentation (json's C encoder)."""
     out = out.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -43,7 +43,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from gcs_plugin.journal import confirmed_drawings, read_journal, replay
+    from gcs_plugin.operator.journal import confirmed_drawings, read_journal, replay
     from mission.files import write_drawing
 
     read = read_journal(args.journal)
@@ -101,15 +101,16 @@ def _same(a, b) -> bool:
 
 async def _refly(drawing, n: int, speed_m_s: float, mode: str) -> dict:
     """Take off, paint `drawing`, land on n simulated vehicles; flown-vs-processed errors."""
-    from gcs_plugin.demo import ThreadedFleet, free_udp_ports
-    from gcs_plugin.lights import px4_light_kwargs
     from gcs_plugin.links.px4 import PX4Link
-    from gcs_plugin.live import LiveConfig, SwarmExecutor
-    from gcs_plugin.session import OperatorCommand, PlanAndFly, Session
+    from gcs_plugin.operator.live import LiveConfig, SwarmExecutor
+    from gcs_plugin.operator.session import OperatorCommand, PlanAndFly, Session
+    from gcs_plugin.preflight.lights import px4_light_kwargs
+    from gcs_plugin.sim_fleet import ThreadedFleet
     from mission.config import PlanConfig
     from mission.evaluation import path_errors
     from mission.model import GeoPoint
     from mission.swarm import SwarmConfig
+    from sim_harness.fleet import free_udp_ports
 
     ports = free_udp_ports(n)
     with ThreadedFleet(n_vehicles=n, ports=ports, speedup=1.0, telemetry_hz=20.0) as fleet:

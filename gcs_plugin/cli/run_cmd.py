@@ -5,14 +5,14 @@ Frames (webcam, video file, or a recorded landmark stream) → MediaPipe hand tr
 gesture classifier → command recognizer → operator session → mission pipeline and swarm planner
 → vehicles (simulated with --sim N, or PX4 over MAVLink with --connect). Before take-off and before
 each painting the vehicles' batteries are checked (--endurance-s, --battery-reserve, as in
-`dronepaint fly`; `gcs_plugin.live`). The web console is
+`dronepaint fly`; `gcs_plugin.operator.live`). The web console is
 served on 127.0.0.1:P (default P 8765; 0 turns it off; --console-host 0.0.0.0 for every
 interface, --console-name for each further name it is reached by): open the URL printed once on
 stderr, with its token, which the console trades for a cookie (README, "Console security").
 Every event goes to the session journal (default
 `sessions/<UTC time>.jsonl`); `dronepaint replay` rebuilds it.
 
-With --crazyflie the drones are Crazyflies indoors (`gcs_plugin.live_crazyflie`): the canvas
+With --crazyflie the drones are Crazyflies indoors (`gcs_plugin.indoor.live_crazyflie`): the canvas
 (default 1 m wide, bottom 1 m up) is placed in the motion-capture frame, every painting passes
 the indoor check (--box, 0.3 m separation) and is flown as fitted poly7 trajectories from one
 agreed start; --mocap feeds the drones their poses (a lost body lands its drone).
@@ -119,14 +119,15 @@ def run(args) -> int:
         raise UsageError(f"--console-port must be 0..65535, got {args.console_port}")
     urls = parse_urls(args.connect, None) if args.connect else None
     if args.crazyflie:
-        from gcs_plugin.crazyflie_fly import parse_uris
+        from gcs_plugin.indoor.crazyflie_fly import parse_uris
 
         urls = parse_uris(args.crazyflie)
     origin = _parse_origin(args.origin)
     journal = args.journal or Path("sessions") / (
         datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + ".jsonl")
     if args.sim:
-        from gcs_plugin.demo import ThreadedFleet, free_udp_ports
+        from gcs_plugin.sim_fleet import ThreadedFleet
+        from sim_harness.fleet import free_udp_ports
 
         ports = free_udp_ports(args.sim)
         with ThreadedFleet(n_vehicles=args.sim, ports=ports, speedup=1.0,
@@ -171,11 +172,11 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
     import cv2
     import numpy as np
 
-    from gcs_plugin.console import ConsoleModel, ConsoleServer
-    from gcs_plugin.journal import Journal
     from gcs_plugin.links.px4 import PX4Link
-    from gcs_plugin.live import LiveConfig, LiveLoop, Perception, SwarmExecutor
-    from gcs_plugin.session import OperatorCommand, Session, SessionState
+    from gcs_plugin.operator.console import ConsoleModel, ConsoleServer
+    from gcs_plugin.operator.journal import Journal
+    from gcs_plugin.operator.live import LiveConfig, LiveLoop, Perception, SwarmExecutor
+    from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
     from gesture.classifier import GestureClassifier
     from gesture.commands import CommandConfig, CommandRecognizer
     from gesture.hand import HandLandmarks
@@ -189,11 +190,11 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
     indoor = bool(args.crazyflie)
     endurance_s = battery_check_options(args)[0]
     if indoor:
-        from gcs_plugin.live_crazyflie import crazyflie_links
+        from gcs_plugin.indoor.live_crazyflie import crazyflie_links
 
         links = crazyflie_links(urls)
     else:
-        from gcs_plugin.lights import px4_light_kwargs
+        from gcs_plugin.preflight.lights import px4_light_kwargs
         from mission.config import LightConfig
 
         links = [PX4Link(u, telemetry_rate_hz=20.0, **px4_light_kwargs(LightConfig()))
@@ -226,8 +227,8 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
         # connect first: the plan origin defaults to the first vehicle's home
         probe_origin = origin or GeoPoint(0.0, 0.0, 0.0)
         if indoor:  # mocap frame: the origin is a label; Crazyflies fly fitted trajectories
-            from gcs_plugin.crazyflie_fly import options_from_args
-            from gcs_plugin.live_crazyflie import CrazyflieExecutor
+            from gcs_plugin.indoor.crazyflie_fly import options_from_args
+            from gcs_plugin.indoor.live_crazyflie import CrazyflieExecutor
             from mission.separation import INDOOR_MIN_SEPARATION_M
 
             cfg = LiveConfig(plan=PlanConfig(origin=probe_origin, speed_m_s=args.speed,

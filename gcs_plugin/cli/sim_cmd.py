@@ -233,7 +233,7 @@ async def _serve(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     if getattr(args, "crazyflies", 0):
-        from gcs_plugin.crazyflie_sim import run_crazyflie_sim
+        from gcs_plugin.indoor.crazyflie_sim import run_crazyflie_sim
 
         return run_crazyflie_sim(args)
     _validate(args)

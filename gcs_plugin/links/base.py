@@ -12,7 +12,7 @@ from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from mission.model import GeoPoint, MissionItem, Trajectory
+from mission.model import GeoPoint, MissionItem
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,6 @@ class VehicleLink(Protocol):
     async def goto(
         self, target: GeoPoint, yaw_deg: float = 0.0, timeout_s: float = 10.0
     ) -> None: ...
-    async def fly_trajectory(self, trajectory: Trajectory, timeout_s: float = 30.0) -> None: ...
     async def set_position_setpoint(
         self,
         pos_enu_m: tuple[float, float, float],

@@ -59,7 +59,7 @@ from gcs_plugin.links.base import (
     VelocitySample,
 )
 from gcs_plugin.links.mavsdk_bridge import Broadcast, _post, call_native
-from mission.model import GeoPoint, MissionItem, Trajectory
+from mission.model import GeoPoint, MissionItem
 
 # PX4 flight-mode names as PX4/QGC spell them, from MAVSDK's FlightMode.
 MODE_NAMES: dict[FlightMode, str] = {
@@ -717,12 +717,6 @@ class PX4Link:
             lambda cb: self._act.goto_location_async(target.lat_deg, target.lon_deg,
                                                         target.alt_amsl_m, yaw_deg, cb),
             timeout_s)
-
-    async def fly_trajectory(self, trajectory: Trajectory, timeout_s: float = 30.0) -> None:
-        """Fly a timed ENU trajectory by offboard streaming (see gcs_plugin.execution)."""
-        from gcs_plugin.execution import OffboardStreamer  # execution imports links, not back
-
-        await OffboardStreamer(self).fly_trajectory(trajectory, start_timeout_s=timeout_s)
 
     # ----------------------------------------------------------------- parameters
     async def get_param(self, name: str, timeout_s: float = 10.0) -> float:

@@ -1,6 +1,8 @@
 """RTK corrections for the whole swarm: a correction source (NTRIP caster or serial base
 station) → RTCM3 frames → every vehicle as MAVLink GPS_RTCM_DATA, and the GPS fix a show needs
-(pre-flight check and live guard). See README "RTK corrections"."""
+(pre-flight check and live guard). See README "RTK corrections".
+
+May import: `gcs_plugin.errors` only; `swarm` and `cli` use it."""
 
 from gcs_plugin.rtk.fix import FIX_LEVELS, FixGuard, FixTooLow, fix_level, require_fix
 from gcs_plugin.rtk.forwarder import RtcmForwarder

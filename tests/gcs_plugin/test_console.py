@@ -13,9 +13,9 @@ import cv2
 import numpy as np
 import pytest
 
-from gcs_plugin.console import ConsoleModel, ConsoleServer, VehicleView
 from gcs_plugin.errors import UsageError
-from gcs_plugin.session import OperatorCommand, Session, SessionState
+from gcs_plugin.operator.console import ConsoleModel, ConsoleServer, VehicleView
+from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
 from gesture.classifier import GestureReading
 from gesture.synthetic_hands import HandSynthesizer
 from tests.conftest import REPO, SHARED_DATA

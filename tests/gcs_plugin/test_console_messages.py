@@ -13,19 +13,19 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gcs_plugin.console import ConsoleModel, ConsoleServer
-from gcs_plugin.console.inbox import CommandInbox
-from gcs_plugin.console.messages import (
+from gcs_plugin.operator.console import ConsoleModel, ConsoleServer
+from gcs_plugin.operator.console.inbox import CommandInbox
+from gcs_plugin.operator.console.messages import (
     BadMessage,
     ButtonPress,
     MouseEvent,
     TargetChoice,
     parse_message,
 )
-from gcs_plugin.journal import Journal, read_journal
-from gcs_plugin.live import LiveConfig, LiveLoop, SwarmExecutor
-from gcs_plugin.session import COMMAND_KINDS, OperatorCommand, Session, SessionState
-from gcs_plugin.supervisor import RestartPolicy, Supervisor
+from gcs_plugin.operator.journal import Journal, read_journal
+from gcs_plugin.operator.live import LiveConfig, LiveLoop, SwarmExecutor
+from gcs_plugin.operator.session import COMMAND_KINDS, OperatorCommand, Session, SessionState
+from gcs_plugin.operator.supervisor import RestartPolicy, Supervisor
 from mission.config import PlanConfig
 from mission.model import GeoPoint
 

@@ -9,9 +9,9 @@ import asyncio
 import aiohttp
 import pytest
 
-from gcs_plugin.console import ConsoleServer
-from gcs_plugin.console.access import allowed_hosts, host_name
 from gcs_plugin.errors import UsageError
+from gcs_plugin.operator.console import ConsoleServer
+from gcs_plugin.operator.console.access import allowed_hosts, host_name
 from tests.gcs_plugin.test_console import make_model
 
 PATHS = ("/", "/static/console.js", "/static/index.html", "/api/state")

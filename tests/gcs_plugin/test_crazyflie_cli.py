@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.crazyflie_fly import (
+from gcs_plugin.indoor.crazyflie_fly import (
     read_trajectory_csv,
     trajectory_from_plan,
     write_trajectory_csv,

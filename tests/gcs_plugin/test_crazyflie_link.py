@@ -178,7 +178,7 @@ def test_long_trajectory_flies_in_chunks_uploaded_during_flight():
 
 def test_swarm_controller_flies_crazyflies_like_px4():
     """The same SwarmController fan-out, agreed-instant start and monitor as for PX4."""
-    from gcs_plugin.swarm import FlightState, SwarmController
+    from gcs_plugin.swarm.fleet import FlightState, SwarmController
 
     ports = free_udp_ports(2)
     trajs = [square(0.0, [True] * 4), square(1.0, [True] * 4)]

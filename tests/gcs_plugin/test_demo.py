@@ -13,9 +13,9 @@ import json
 import numpy as np
 import pytest
 
-from gcs_plugin.demo import DemoConfig, run_demo, table_rows
-from gcs_plugin.journal import read_journal, replay
-from gcs_plugin.session import SessionState
+from gcs_plugin.demo.show import DemoConfig, run_demo, table_rows
+from gcs_plugin.operator.journal import read_journal, replay
+from gcs_plugin.operator.session import SessionState
 
 pytestmark = pytest.mark.timeout(200)
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.demo import points_along, shape_path_px
-from gcs_plugin.journal import read_journal, replay
-from gcs_plugin.session import SessionState
+from gcs_plugin.demo.show import points_along, shape_path_px
+from gcs_plugin.operator.journal import read_journal, replay
+from gcs_plugin.operator.session import SessionState
 from gesture.sources import RecordingWriter
 from gesture.synthetic_hands import HandSynthesizer
 from tests.conftest import SHARED_DATA

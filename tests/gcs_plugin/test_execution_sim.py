@@ -9,8 +9,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gcs_plugin.execution import Corridor, OffboardAbortedError, OffboardStreamer, Schedule
-from gcs_plugin.flight_record import FlightRecorder, deviation_stats
+from gcs_plugin.swarm.execution import Corridor, OffboardAbortedError, OffboardStreamer, Schedule
+from gcs_plugin.swarm.flight_record import FlightRecorder, deviation_stats
 from mission.model import Trajectory
 from mission.setpoints import offboard_setpoints
 from tests.gcs_plugin.sim_helpers import async_test, sim_links

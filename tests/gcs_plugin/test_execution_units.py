@@ -1,4 +1,4 @@
-"""Pure parts of gcs_plugin.execution / flight_record: corridor, path from items, schedule."""
+"""Pure parts of gcs_plugin.swarm.execution / flight_record: corridor, path from items, schedule."""
 
 from __future__ import annotations
 
@@ -10,15 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs_plugin.execution import (
-    Corridor,
-    Schedule,
-    path_from_items,
-    trajectory_from_path,
-    waypoint_plan_from_items,
-)
-from gcs_plugin.flight_record import deviation_stats, polyline_distance_m
 from gcs_plugin.links.base import PositionSample
+from gcs_plugin.swarm.execution import Corridor, Schedule
+from gcs_plugin.swarm.flight_record import deviation_stats, polyline_distance_m
+from mission.mission_paths import path_from_items, trajectory_from_path, waypoint_plan_from_items
 from mission.model import GeoPoint, MissionItem
 
 ORIGIN = GeoPoint(47.397742, 8.545594, 488.0)

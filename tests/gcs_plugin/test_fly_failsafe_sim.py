@@ -197,7 +197,7 @@ def test_kill_9_leaves_records_and_the_next_fly_restores_the_vehicles_own_params
 
 @async_test
 async def test_a_vehicle_already_in_the_air_is_refused_before_anything_is_sent():
-    from gcs_plugin.flight import FlyOptions, VehicleAirborne, VehiclePlan, fly_swarm
+    from gcs_plugin.swarm.flight import FlyOptions, VehicleAirborne, VehiclePlan, fly_swarm
     from mission.model import GeoPoint
 
     async with sim_links(1, speedup=SPEEDUP) as (fleet, (link,)):

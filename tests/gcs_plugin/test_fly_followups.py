@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import build_parser
-from gcs_plugin.flight import FlyOptions, transit_schedule
+from gcs_plugin.swarm.flight import FlyOptions, transit_schedule
 
 
 def test_drag_feed_forward_defaults_to_one_on_cli_and_options():
@@ -52,8 +52,8 @@ def _square_items(hold_s: float = 0.0, midpoint: bool = False):
 
 
 def _vehicle(home, items, params):
-    from gcs_plugin.execution import path_from_items
-    from gcs_plugin.flight import VehiclePlan, _Vehicle
+    from gcs_plugin.swarm.flight import VehiclePlan, _Vehicle
+    from mission.mission_paths import path_from_items
 
     v = _Vehicle(VehiclePlan(1, tuple(items), home, 1.0), link=None, origin=home,
                  path_enu_m=path_from_items(items, home, home))
@@ -62,7 +62,7 @@ def _vehicle(home, items, params):
 
 
 def test_waypoint_times_end_at_the_px4_stroke_time_and_share_runs_by_length():
-    from gcs_plugin.execution import acceptance_radius_m, waypoint_plan_from_items
+    from mission.mission_paths import acceptance_radius_m, waypoint_plan_from_items
     from mission.px4_tuning import px4_params_for, px4_stroke_time_s, px4_waypoint_times_s
 
     home, items = _square_items(midpoint=True)
@@ -77,8 +77,8 @@ def test_waypoint_times_end_at_the_px4_stroke_time_and_share_runs_by_length():
 
 
 def test_planned_duration_is_px4_time_with_the_stroke_params_and_holds():
-    from gcs_plugin.execution import waypoint_plan_from_items
-    from gcs_plugin.flight import _nominal_duration_s, _planned_duration_s
+    from gcs_plugin.swarm.flight import _nominal_duration_s, _planned_duration_s
+    from mission.mission_paths import waypoint_plan_from_items
     from mission.px4_tuning import px4_params_for
 
     home, items = _square_items()

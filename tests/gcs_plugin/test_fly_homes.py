@@ -1,4 +1,4 @@
-"""Nothing moves unless each vehicle stands where the plan expects it (`gcs_plugin.home_check`).
+"""Nothing moves unless each vehicle stands where the plan expects it (`preflight.home_check`).
 
 The end-to-end case runs the README's commands as a user does — `dronepaint plan`, `dronepaint
 sim` and `dronepaint fly` as subprocesses — and judges from the simulator's own flight logs that
@@ -16,7 +16,7 @@ import pymap3d
 import pytest
 
 from gcs_plugin.errors import WorldMismatch
-from gcs_plugin.home_check import assign_slots
+from gcs_plugin.preflight.home_check import assign_slots
 from mission.model import GeoPoint
 from sim_harness.flight_log import read_flight_log
 from tests.conftest import REPO, consecutive_free_udp_ports

@@ -1,5 +1,5 @@
 """fly_summary.json is valid JSON whatever the numbers (NaN/inf → null), and the saved-params
-file's reconciliation rules (gcs_plugin.param_store), on a parameter table in memory."""
+file's reconciliation rules (gcs_plugin.preflight.param_store), on a parameter table in memory."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from gcs_plugin.fly_summary import json_safe, write_json_atomic
-from gcs_plugin.param_store import prepare_tuning, read_saved, saved_params_path
+from gcs_plugin.preflight.param_store import prepare_tuning, read_saved, saved_params_path
+from gcs_plugin.swarm.fly_summary import json_safe, write_json_atomic
 from tests.gcs_plugin.sim_helpers import async_test
 
 

@@ -10,7 +10,7 @@ import pymap3d
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.trajectory_files import (
+from gcs_plugin.plan_io.trajectory_files import (
     read_trajectory_csv,
     recheck_separation,
     trajectory_path,

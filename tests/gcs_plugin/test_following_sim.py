@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from gcs_plugin.following import CanvasPoint, FenceENU, FollowConfig, LiveFollower
+from gcs_plugin.operator.following import CanvasPoint, FenceENU, FollowConfig, LiveFollower
 from tests.gcs_plugin.sim_helpers import async_test, sim_links
 
 pytestmark = pytest.mark.timeout(120)

@@ -11,14 +11,14 @@ import sys
 import numpy as np
 import pytest
 
-from gcs_plugin.journal import (
+from gcs_plugin.operator.journal import (
     Journal,
     JournalError,
     confirmed_drawings,
     read_journal,
     replay,
 )
-from gcs_plugin.session import OperatorCommand, Session, SessionState
+from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
 from tests.conftest import REPO
 
 
@@ -122,7 +122,7 @@ def test_unserialisable_event_is_refused_and_journal_stays_valid(tmp_path):
 
 WRITER = r"""
 import sys
-from gcs_plugin.journal import Journal
+from gcs_plugin.operator.journal import Journal
 j = Journal(sys.argv[1])
 i = 0
 while True:

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.demo import shape_path_px
-from gcs_plugin.journal import Journal
-from gcs_plugin.session import OperatorCommand, Session
+from gcs_plugin.demo.show import shape_path_px
+from gcs_plugin.operator.journal import Journal
+from gcs_plugin.operator.session import OperatorCommand, Session
 
 SIZE_PX = 160.0
 TARGETS = [("square", (160.0, 220.0)), ("circle", (480.0, 220.0))]

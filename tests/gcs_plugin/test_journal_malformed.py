@@ -9,7 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from gcs_plugin.journal import (
+from gcs_plugin.operator.journal import (
     JournalEvents,
     MalformedJournal,
     confirmed_drawings,

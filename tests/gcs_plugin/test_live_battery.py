@@ -1,4 +1,4 @@
-"""The live loop's battery checks (`gcs_plugin.live.SwarmExecutor`) against simulated PX4
+"""The live loop's battery checks (`gcs_plugin.operator.live.SwarmExecutor`) against simulated PX4
 vehicles over UDP: before arming (take-off + landing + reserve) and before each painting
 (transit + trajectory + landing + reserve, on the latest report)."""
 
@@ -10,12 +10,12 @@ from dataclasses import replace
 
 import pytest
 
-from gcs_plugin.battery import battery_verdict
 from gcs_plugin.errors import BatteryRefused, UsageError
 from gcs_plugin.links.base import BatterySample
 from gcs_plugin.links.px4 import PX4Link
-from gcs_plugin.live import LiveConfig, LiveLoop, SwarmExecutor
-from gcs_plugin.session import OperatorCommand, Session, SessionState
+from gcs_plugin.operator.live import LiveConfig, LiveLoop, SwarmExecutor
+from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
+from gcs_plugin.preflight.battery import battery_verdict
 from mission.config import PlanConfig, SafetyLimits
 from mission.model import GeoPoint
 from mission.safety import hover_flight_time_s

@@ -7,7 +7,7 @@ import pytest
 
 from gcs_plugin.errors import LinkError, LinkTimeout, UsageError
 from gcs_plugin.links.crazyflie import CrazyflieLink
-from gcs_plugin.mocap import MocapBridge, MocapReader, parse_mocap_spec
+from gcs_plugin.links.mocap import MocapBridge, MocapReader, parse_mocap_spec
 from sim_harness.crazyflie.server import CrazyflieSimServer
 from sim_harness.mocap_feed import SimMocapFeed
 from tests.conftest import free_udp_ports

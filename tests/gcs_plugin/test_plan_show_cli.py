@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs_plugin.show_files import ROUNDING_BOUND_M, write_show_files
-from gcs_plugin.trajectory_files import read_trajectory_csv, trajectory_path
+from gcs_plugin.plan_io.show_files import ROUNDING_BOUND_M, write_show_files
+from gcs_plugin.plan_io.trajectory_files import read_trajectory_csv, trajectory_path
 from mission.config import PlanConfig
 from mission.files import plan_to_text, read_drawing, read_plan, wpl_to_text
 from mission.formation import formation_offsets

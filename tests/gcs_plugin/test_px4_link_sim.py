@@ -9,7 +9,7 @@ import pytest
 from gcs_plugin.errors import LinkError, LinkTimeout, MissionRejected
 from gcs_plugin.links.base import VehicleLink
 from gcs_plugin.links.px4 import PX4Link, battery_remaining_frac
-from gcs_plugin.swarm import SwarmController
+from gcs_plugin.swarm.fleet import SwarmController
 from tests.conftest import free_udp_ports
 from tests.gcs_plugin.sim_helpers import async_test, sim_links, waypoint_items
 
@@ -89,7 +89,7 @@ async def test_rejected_mission_is_reported_for_that_vehicle_only():
 
 @async_test
 async def test_params_get_set_and_restore():
-    from gcs_plugin.execution import tuned_params
+    from gcs_plugin.swarm.execution import tuned_params
 
     async with sim_links(1) as (fleet, (link,)):
         before = await link.get_param("MPC_Z_V_AUTO_UP")

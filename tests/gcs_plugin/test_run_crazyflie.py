@@ -10,9 +10,9 @@ import sys
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.demo import points_along, shape_path_px
-from gcs_plugin.journal import read_journal, replay
-from gcs_plugin.session import SessionState
+from gcs_plugin.demo.show import points_along, shape_path_px
+from gcs_plugin.operator.journal import read_journal, replay
+from gcs_plugin.operator.session import SessionState
 from tests.conftest import consecutive_free_udp_ports
 from tests.gcs_plugin.test_demo_run import FPS, Script
 

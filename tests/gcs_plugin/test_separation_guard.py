@@ -1,4 +1,4 @@
-"""The swarm-wide live guards (`gcs_plugin.separation_guard`): real simulated vehicles over
+"""The swarm-wide live guards (`gcs_plugin.swarm.separation_guard`): real simulated vehicles over
 MAVLink for the separation guard (judged from the vehicles' own state), an injected clock for the
 schedule guard's arithmetic."""
 
@@ -9,8 +9,8 @@ import asyncio
 import pytest
 
 from gcs_plugin.links.base import MissionProgress
-from gcs_plugin.separation_guard import ScheduleGuard, SeparationGuard
-from gcs_plugin.swarm import FlightState, SwarmController, VehicleTrack
+from gcs_plugin.swarm.fleet import FlightState, SwarmController, VehicleTrack
+from gcs_plugin.swarm.separation_guard import ScheduleGuard, SeparationGuard
 from tests.gcs_plugin.sim_helpers import async_test, sim_links
 
 pytestmark = pytest.mark.timeout(120)

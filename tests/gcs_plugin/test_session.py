@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from gcs_plugin.errors import SessionError
-from gcs_plugin.journal import Journal, read_journal
-from gcs_plugin.session import (
+from gcs_plugin.operator.journal import Journal, read_journal
+from gcs_plugin.operator.session import (
     FollowTarget,
     Hold,
     Land,

@@ -8,13 +8,14 @@ import time
 import numpy as np
 import pytest
 
-from gcs_plugin.demo import ThreadedFleet, free_udp_ports
 from gcs_plugin.links.px4 import PX4Link
-from gcs_plugin.live import LiveConfig, LiveLoop, SwarmExecutor
-from gcs_plugin.session import OperatorCommand, Session, SessionState
+from gcs_plugin.operator.live import LiveConfig, LiveLoop, SwarmExecutor
+from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
+from gcs_plugin.sim_fleet import ThreadedFleet
 from mission.canvas import canvas_to_enu, pixels_to_canvas
 from mission.config import PlanConfig
 from mission.model import GeoPoint
+from sim_harness.fleet import free_udp_ports
 
 pytestmark = pytest.mark.timeout(120)
 

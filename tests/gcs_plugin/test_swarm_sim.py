@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from gcs_plugin.swarm import DropoutPolicy, FlightState, SwarmController
+from gcs_plugin.swarm.fleet import DropoutPolicy, FlightState, SwarmController
 from tests.gcs_plugin.sim_helpers import async_test, sim_links, waypoint_items
 
 pytestmark = pytest.mark.timeout(120)

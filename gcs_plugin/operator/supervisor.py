@@ -4,7 +4,7 @@
 exception (any `Exception`: a bug as much as a project error), the supervisor
 
 - appends `{"type": "task_restart", "task", "t_s", "error", "where", "attempt", "backoff_s"}` to
-  the journal (the session's, `gcs_plugin.journal`) and logs it,
+  the journal (the session's, `gcs_plugin.operator.journal`) and logs it,
 - waits the back-off (`base_backoff_s`, doubling per restart within `window_s`, at most
   `max_backoff_s`) and starts a fresh `factory()`;
 - after `max_restarts` restarts within `window_s` it stops trying: `{"type": "task_gave_up",

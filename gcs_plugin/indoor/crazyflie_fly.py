@@ -2,7 +2,7 @@
 
 Trajectories come from PLAN_DIR, per vehicle id, preferring the exact timed trajectory
 `vehicle_<id>.trajectory.csv` (columns `t_s,x_m,y_m,z_m,light_on,r,g,b`, ENU from the plan
-origin; `dronepaint plan` writes it, see `gcs_plugin.trajectory_files`) and otherwise rebuilt
+origin; `dronepaint plan` writes it, see `plan_io.trajectory_files`) and otherwise rebuilt
 from `vehicle_<id>.plan`: waypoints → local ENU from the plan's home (taken as the mocap
 origin; with several vehicles only right when they share the home: prefer the .csv files),
 the pen state from the light items (`mission.items.light_of_item`), and the timing by
@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from gcs_plugin.errors import LinkError, SwarmError, UsageError
-from gcs_plugin.trajectory_files import (  # noqa: F401  (re-exported: the Crazyflie file API)
+from gcs_plugin.plan_io.trajectory_files import (  # noqa: F401  (re-exported: the Crazyflie file API)
     TRAJ_RE,
     read_trajectory_csv,
     write_trajectory_csv,
@@ -258,7 +258,7 @@ async def fly_crazyflies(
 async def start_mocap(opts: CrazyflieFlyOptions, links: Sequence, mocap_connect=None):
     """(reader, bridge) feeding each link its rigid body's pose (`opts.mocap`), or (None, None).
     Bodies are `opts.mocap_bodies`, else cf1, cf2, … in link order; a lost body → `on_lost`."""
-    from gcs_plugin.mocap import MocapBridge, MocapReader, parse_mocap_spec
+    from gcs_plugin.links.mocap import MocapBridge, MocapReader, parse_mocap_spec
 
     if not opts.mocap:
         return None, None
@@ -313,7 +313,7 @@ def run_fly(args) -> int:
     """The `--crazyflie` branch of `dronepaint fly`."""
     import sys
 
-    from gcs_plugin.trajectory_files import plan_separation_limit_m
+    from gcs_plugin.plan_io.trajectory_files import plan_separation_limit_m
     from mission.separation import INDOOR_MIN_SEPARATION_M
 
     uris = parse_uris(args.crazyflie)

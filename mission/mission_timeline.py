@@ -20,11 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs_plugin.execution import (
+from mission.config import SafetyLimits
+from mission.mission_paths import (
     acceptance_radius_m,
     waypoint_plan_from_items,
 )
-from mission.config import SafetyLimits
 from mission.model import GeoPoint
 from mission.px4_tuning import px4_waypoint_times_s
 

@@ -141,7 +141,7 @@ class SwarmController:
         self.dropout_after_s = dropout_after_s
         self._clock = clock
         self.tracks: dict[str, VehicleTrack] = {}
-        # what the live guards (gcs_plugin.separation_guard) saw, by guard name, for summaries
+        # what the live guards (gcs_plugin.swarm.separation_guard) saw, by guard name, for summaries
         self.guards: dict[str, dict] = {}
 
     async def hold_everyone(self, names: Sequence[str], reason: str) -> None:

@@ -3,7 +3,7 @@
 Every member of a family (`mission.show_plan.Family`) has the representative's items with moved
 positions and the representative's trajectory moved by its offset. So each file is rendered once
 per family as a text template (`mission.files.plan_to_text`, `wpl_to_text`,
-`gcs_plugin.trajectory_files.write_trajectory_csv` on the representative) whose varying numbers
+`plan_io.trajectory_files.write_trajectory_csv` on the representative) whose varying numbers
 (home, the positional items' latitude / longitude / altitude, the trajectory's x, y, z) become
 format fields; a member's file is the template filled with its own numbers, formatted exactly
 as those functions format them (`repr` of the float), so the .plan and .waypoints bytes are the
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs_plugin.trajectory_files import COLUMNS, trajectory_path
+from gcs_plugin.plan_io.trajectory_files import COLUMNS, trajectory_path
 from mission.files import plan_to_text, wpl_to_text
 from mission.model import MissionItem, Trajectory, VehicleMission
 from mission.show_plan import ShowPlan

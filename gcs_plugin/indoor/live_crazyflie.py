@@ -1,8 +1,8 @@
 """The live loop's executor for Crazyflies indoors (`dronepaint run … --crazyflie URI[,URI…]`).
 
-Same session effects and the same planning as `gcs_plugin.live.SwarmExecutor` (mission
+Same session effects and the same planning as `gcs_plugin.operator.live.SwarmExecutor` (mission
 pipeline, `mission.swarm.plan_swarm`, the formation from the session), flown the way
-`gcs_plugin.crazyflie_fly` flies a plan: the indoor check (`mission.indoor.check_indoor`: box,
+`indoor.crazyflie_fly` flies a plan: the indoor check (`mission.indoor.check_indoor`: box,
 speed and acceleration limits, separation) on the trajectories and their poly7 fits before
 anything moves, every drone to its start (high-level go-to, light off), upload, one agreed start
 instant, follow to the end. The frame is the motion-capture frame (ENU metres, no GPS): the
@@ -20,15 +20,15 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from gcs_plugin.crazyflie_fly import (
+from gcs_plugin.errors import DRONEPAINT_ERRORS
+from gcs_plugin.indoor.crazyflie_fly import (
     CrazyflieFlyOptions,
     deviation_vs_trajectory,
     start_mocap,
     stop_mocap,
 )
-from gcs_plugin.errors import DRONEPAINT_ERRORS
-from gcs_plugin.live import LiveConfig, PaintingRecord, SwarmExecutor, VehicleFlight
-from gcs_plugin.session import Session
+from gcs_plugin.operator.live import LiveConfig, PaintingRecord, SwarmExecutor, VehicleFlight
+from gcs_plugin.operator.session import Session
 from mission.model import Trajectory
 
 
@@ -48,7 +48,7 @@ class CrazyflieExecutor(SwarmExecutor):
         self.deviations: dict[str, tuple[float | None, float | None]] = {}
 
     async def connect(self, timeout_s: float = 30.0) -> None:
-        from gcs_plugin.flight_record import FlightRecorder
+        from gcs_plugin.swarm.flight_record import FlightRecorder
 
         await asyncio.gather(*(link.connect(timeout_s) for link in self.links))
         self._mocap = await start_mocap(self.cf_opts, self.links, self._mocap_connect)

@@ -3,7 +3,7 @@
 A plain, synchronous state machine (no I/O except the optional journal, no asyncio): it consumes
 operator commands — from the gesture recognizer, the console's mouse, or the console's buttons —
 and returns *effects* (take off, plan and fly this drawing, land, follow this point, ...) that the
-live loop (`gcs_plugin.live`) carries out against the swarm. The live loop reports back with the
+live loop (`operator.live`) carries out against the swarm. The live loop reports back with the
 feedback methods (`planning_started`, `plan_ready`, `plan_failed`, `flight_finished`, `landed`).
 Keeping the session free of I/O makes every transition testable without vehicles.
 
@@ -243,7 +243,7 @@ Effect = TakeOff | PlanAndFly | Land | ReturnHome | Hold | StartFollow | FollowT
 
 
 class EventSink(Protocol):
-    """Where the session journals its events (see `gcs_plugin.journal.Journal`)."""
+    """Where the session journals its events (see `gcs_plugin.operator.journal.Journal`)."""
 
     def append(self, event: dict) -> None: ...
 

@@ -24,8 +24,6 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import socket
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,11 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs_plugin.console.model import ConsoleModel
 from gcs_plugin.errors import GcsError
-from gcs_plugin.journal import Journal
-from gcs_plugin.live import LiveConfig, LiveLoop, Perception, SwarmExecutor
-from gcs_plugin.session import Session, SessionState
+from gcs_plugin.operator.console.model import ConsoleModel
+from gcs_plugin.operator.journal import Journal
+from gcs_plugin.operator.live import LiveConfig, LiveLoop, Perception, SwarmExecutor
+from gcs_plugin.operator.session import Session, SessionState
+from gcs_plugin.sim_fleet import ThreadedFleet
 from gesture.classifier import GestureClassifier
 from gesture.commands import CommandConfig, CommandRecognizer
 from gesture.synthetic_hands import HandSynthesizer, SynthConfig
@@ -46,6 +45,7 @@ from mission.config import PlanConfig
 from mission.evaluation import ErrorStats, path_errors, target_polyline
 from mission.model import GeoPoint
 from mission.swarm import SwarmConfig
+from sim_harness.fleet import free_udp_ports
 
 IMAGE_SIZE_PX = (640, 480)
 
@@ -82,63 +82,6 @@ class DemoConfig:
     flight_timeout_s: float = 240.0
     console_port: int | None = None
     """Serve the web console on 127.0.0.1:<port> while the demo runs (0: any free port)."""
-
-
-def free_udp_ports(n: int) -> list[int]:
-    """n distinct UDP ports the OS says are free (bound to port 0, then released)."""
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
-class ThreadedFleet:
-    """`sim_harness.Fleet` on its own event loop in a daemon thread (context manager)."""
-
-    def __init__(self, **fleet_kwargs) -> None:
-        self._kw = fleet_kwargs
-        self._ready = threading.Event()
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._stop: asyncio.Event | None = None
-        self._error: BaseException | None = None
-        self.fleet = None
-        self._thread = threading.Thread(target=self._main, name="sim-fleet", daemon=True)
-
-    def _main(self) -> None:
-        from sim_harness.fleet import Fleet
-
-        async def run() -> None:
-            self._stop = asyncio.Event()
-            async with Fleet(**self._kw) as fleet:
-                self.fleet = fleet
-                self._ready.set()
-                await self._stop.wait()
-
-        self._loop = asyncio.new_event_loop()
-        try:
-            self._loop.run_until_complete(run())
-        except BaseException as exc:  # reported to the caller's thread in __enter__/__exit__
-            self._error = exc
-            self._ready.set()
-        finally:
-            self._loop.close()
-
-    def __enter__(self):
-        self._thread.start()
-        if not self._ready.wait(30.0):
-            raise DemoError("simulated fleet did not start within 30 s")
-        if self._error is not None:
-            raise DemoError(f"simulated fleet failed to start: {self._error}") from self._error
-        return self.fleet
-
-    def __exit__(self, *exc: object) -> None:
-        if self._loop is not None and self._stop is not None and self._loop.is_running():
-            self._loop.call_soon_threadsafe(self._stop.set)
-        self._thread.join(timeout=15.0)
 
 
 def shape_path_px(shape: str, center_px: tuple[float, float], size_px: float) -> np.ndarray:
@@ -390,8 +333,8 @@ class DemoResult:
 async def run_demo(cfg: DemoConfig, out_dir: Path,
                    log: Callable[[str], None] = lambda _m: None) -> DemoResult:
     """Run the demo (see the module docstring); writes OUT/report.json, report.png, journal."""
-    from gcs_plugin.lights import px4_light_kwargs
     from gcs_plugin.links.px4 import PX4Link
+    from gcs_plugin.preflight.lights import px4_light_kwargs
 
     for s in cfg.shapes:
         target_polyline(s)  # raises for an unknown shape before anything starts
@@ -437,7 +380,7 @@ async def run_demo(cfg: DemoConfig, out_dir: Path,
                 await executor.connect(timeout_s=30.0)
                 loop.start()
                 if cfg.console_port is not None:
-                    from gcs_plugin.console.server import ConsoleServer
+                    from gcs_plugin.operator.console.server import ConsoleServer
 
                     server = ConsoleServer(model, port=cfg.console_port,
                                            clock=lambda: operator.t)

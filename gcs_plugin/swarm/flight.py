@@ -31,7 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from gcs_plugin import flight_defaults
-from gcs_plugin.end_action import (
+from gcs_plugin.errors import DRONEPAINT_ERRORS, BatteryRefused, LinkError, UsageError
+from gcs_plugin.links.base import VehicleLink
+from gcs_plugin.swarm.end_action import (
     EndAction,
     EndReport,
     airborne,
@@ -39,25 +41,25 @@ from gcs_plugin.end_action import (
     run_detached,
     secure_airborne,
 )
-from gcs_plugin.errors import DRONEPAINT_ERRORS, BatteryRefused, LinkError, UsageError
-from gcs_plugin.execution import (
+from gcs_plugin.swarm.execution import (
     Corridor,
     OffboardStreamer,
     Schedule,
-    acceptance_radius_m,
     apply_params,
-    path_from_items,
     restore_params,
+)
+from gcs_plugin.swarm.fleet import DropoutPolicy, FlightState, SwarmController, VehicleTrack
+from gcs_plugin.swarm.flight_record import FlightRecorder, deviation_stats
+from gcs_plugin.swarm.fly_summary import write_json_atomic
+from mission.config import LightConfig
+from mission.errors import SeparationError
+from mission.mission_paths import (
+    acceptance_radius_m,
+    path_from_items,
     trajectory_from_path,
     waypoint_plan_from_items,
 )
-from gcs_plugin.flight_record import FlightRecorder, deviation_stats
-from gcs_plugin.fly_summary import write_json_atomic
-from gcs_plugin.links.base import VehicleLink
-from gcs_plugin.mission_timeline import mission_timeline
-from gcs_plugin.swarm import DropoutPolicy, FlightState, SwarmController, VehicleTrack
-from mission.config import LightConfig
-from mission.errors import SeparationError
+from mission.mission_timeline import mission_timeline
 from mission.model import GeoPoint, MissionItem, Trajectory
 from mission.px4_tuning import px4_waypoint_times_s
 
@@ -104,7 +106,7 @@ class FlyOptions:
     endurance_s: float | None = 900.0
     battery_reserve_frac: float = 0.25
     battery_timeout_s: float = 10.0       # wait this long for the first battery report
-    # The end of every flight (gcs_plugin.end_action): the vehicles still in the air are held,
+    # The end of every flight (gcs_plugin.swarm.end_action): the vehicles still in the air are held,
     # then after abort_hold_s landed / returned (on_abort; land_at_end on a normal end lands
     # at once); wait at most land_wait_s for them to be on the ground.
     on_abort: EndAction = EndAction.LAND
@@ -113,7 +115,7 @@ class FlyOptions:
     # Mid-flight: a charge below battery_reserve_frac sends that vehicle home ("return") or
     # down ("land"); the others follow `policy`. None: not watched.
     low_battery: str | None = "return"
-    # Where each vehicle's own PX4 parameters are saved before tuning (gcs_plugin.param_store);
+    # Where each vehicle's own PX4 parameters are saved before tuning (preflight.param_store);
     # None: not saved to a file (kept in memory only).
     params_dir: Path | None = None
     summary_every_s: float = 2.0          # fly_summary.json rewritten this often during flight
@@ -121,7 +123,7 @@ class FlyOptions:
     # timing_tolerance_s (mission) are verified against min_separation_m (the plan's summary.json
     # min_separation_limit_m) before arming; live, the guards hold every vehicle when a pair
     # closes below min_separation_m - separation_buffer_m or a mission drifts off its timing by
-    # more than timing_tolerance_s (gcs_plugin.flight_defaults, gcs_plugin.separation_guard)
+    # more than timing_tolerance_s (gcs_plugin.flight_defaults, gcs_plugin.swarm.separation_guard)
     min_separation_m: float = flight_defaults.MIN_SEPARATION_M
     separation_buffer_m: float = flight_defaults.SEPARATION_BUFFER_M
     timing_tolerance_s: float = flight_defaults.TIMING_TOLERANCE_S
@@ -156,11 +158,11 @@ class _Vehicle:
     schedule_s: float | None = None       # offboard: the streamed schedule's duration
     battery: dict | None = None           # the pre-arm battery check (fly_summary.json)
     armed_by_us: bool = False             # an arm command was sent: ours to bring down
-    params_file: Path | None = None       # gcs_plugin.param_store file of its own values
+    params_file: Path | None = None       # gcs_plugin.preflight.param_store file of its own values
     params_restored_from_file: dict[str, float] = field(default_factory=dict)
     params_restored: bool | None = None   # None: not tuned
     end: EndReport | None = None
-    light_output: dict | None = None      # gcs_plugin.lights.ensure_light_output's record
+    light_output: dict | None = None      # gcs_plugin.preflight.lights.ensure_light_output's record
     streamed_path_enu_m: np.ndarray | None = None  # offboard: the positions streamed
     light_commands: list | None = None    # offboard: every light command sent (t, on, error)
 
@@ -232,7 +234,7 @@ async def fly_swarm(
 
     Whatever ends the flight — the normal end, failed or dropped vehicles, an exception, a
     cancellation (SIGINT/SIGTERM in `dronepaint fly`) — every vehicle this run armed that is
-    still in the air gets the end action (`gcs_plugin.end_action`), the parameters are restored,
+    still in the air gets the end action (`swarm.end_action`), the parameters are restored,
     the records closed and the summary written (`complete: true`, `aborted`: why, or null)."""
     if opts.mode not in ("mission", "offboard"):
         raise ValueError(f"mode must be 'mission' or 'offboard', not {opts.mode!r}")
@@ -305,8 +307,8 @@ async def _check_fix(run: _Run) -> None:
 
 
 async def _light_output(v: _Vehicle) -> None:
-    """Before arming: the light output drives "Peripheral via Actuator Set" (gcs_plugin.lights)."""
-    from gcs_plugin.lights import ensure_light_output
+    """Before arming: the light output drives "Peripheral via Actuator Set" (preflight.lights)."""
+    from gcs_plugin.preflight.lights import ensure_light_output
 
     v.light_output = await ensure_light_output(v.link, v.plan.light)
 
@@ -362,7 +364,7 @@ async def _wrap_up(run: _Run, writer: asyncio.Task | None) -> None:
 
 async def _restore(v: _Vehicle, run: _Run) -> None:
     """The vehicle's own parameter values back; its saved file removed once they are."""
-    from gcs_plugin.param_store import forget_saved
+    from gcs_plugin.preflight.param_store import forget_saved
 
     try:
         await restore_params(v.link, v.previous_params)
@@ -380,8 +382,8 @@ async def _check_battery(v: _Vehicle, opts: FlyOptions) -> None:
     transit, PX4's stroke time, landing / RTL: `mission.safety.flight_time_s`). Raises
     BatteryRefused (the vehicle is left out, the others fly). A report without a charge
     (voltage only) is recorded and let through; no report within the timeout refuses
-    (`gcs_plugin.battery`, shared with the live loop)."""
-    from gcs_plugin.battery import battery_verdict, first_battery_sample
+    (`gcs_plugin.preflight.battery`, shared with the live loop)."""
+    from gcs_plugin.preflight.battery import battery_verdict, first_battery_sample
     from mission.config import SafetyLimits
     from mission.errors import SafetyError
     from mission.px4_tuning import px4_stroke_time_s
@@ -432,7 +434,7 @@ async def _set_params(v: _Vehicle, opts: FlyOptions, params: dict[str, float]) -
     `opts.params_dir` when given, restoring what an interrupted run left: param_store) and put
     back by the wrap-up on every exit path."""
     if opts.params_dir is not None:
-        from gcs_plugin.param_store import prepare_tuning
+        from gcs_plugin.preflight.param_store import prepare_tuning
 
         prep = await prepare_tuning(v.link, params, opts.params_dir)
         v.params_file, v.params_restored_from_file = prep.path, prep.restored_from_file
@@ -533,10 +535,10 @@ async def guarded(swarm: SwarmController, vs: dict[str, _Vehicle], names: Sequen
                   opts: FlyOptions, body, *, planned_s: dict | None = None,
                   start_unix_s: float | None = None, stop: asyncio.Event | None = None):
     """Await `body` (the monitor or the streams) with the swarm-wide live guards beside it
-    (`gcs_plugin.separation_guard`): a pair closing below the minimum less the buffer, or
+    (`gcs_plugin.swarm.separation_guard`): a pair closing below the minimum less the buffer, or
     (mission mode) a vehicle off its verified timing by more than the tolerance, holds every
     vehicle (`SwarmController.hold_everyone`) and sets `stop` (offboard streams end)."""
-    from gcs_plugin.separation_guard import ScheduleGuard, SeparationGuard
+    from gcs_plugin.swarm.separation_guard import ScheduleGuard, SeparationGuard
 
     links = {n: vs[n].link for n in names}
     ids = {n: vs[n].plan.vehicle_id for n in names}

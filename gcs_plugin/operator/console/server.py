@@ -28,7 +28,8 @@ from pathlib import Path
 
 from aiohttp import WSMsgType, web
 
-from gcs_plugin.console.access import (
+from gcs_plugin.errors import UsageError
+from gcs_plugin.operator.console.access import (
     SAFE_METHODS,
     WILDCARDS,
     AccessPolicy,
@@ -37,17 +38,16 @@ from gcs_plugin.console.access import (
     is_host,
     new_token,
 )
-from gcs_plugin.console.inbox import CommandInbox
-from gcs_plugin.console.messages import (
+from gcs_plugin.operator.console.inbox import CommandInbox
+from gcs_plugin.operator.console.messages import (
     MAX_MESSAGE_BYTES,
     BadMessage,
     ButtonPress,
     MouseEvent,
     parse_message,
 )
-from gcs_plugin.console.model import ConsoleModel
-from gcs_plugin.errors import UsageError
-from gcs_plugin.session import OperatorCommand
+from gcs_plugin.operator.console.model import ConsoleModel
+from gcs_plugin.operator.session import OperatorCommand
 
 STATIC = Path(__file__).resolve().parent / "static"
 MIN_RATE_HZ = 10.0

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs_plugin.session import Session
+from gcs_plugin.operator.session import Session
 from mission.errors import PlanError
 from mission.evaluation import target_polyline
 from mission.model import Drawing

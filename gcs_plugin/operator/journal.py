@@ -17,7 +17,7 @@ fit the session's state) is a `MalformedJournal` naming the file and line: bad i
 `JournalEvents` list, which remembers the file and each event's line for these messages.
 
 The live loop's supervisor appends `task_restart` / `task_gave_up` events (a task that died and
-was restarted, `gcs_plugin.supervisor`); replay skips them, like any event type it does not use.
+was restarted, `operator.supervisor`); replay skips them, like any event type it does not use.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from typing import IO, Any
 import numpy as np
 
 from gcs_plugin.errors import SessionError, UsageError
-from gcs_plugin.session import (
+from gcs_plugin.operator.session import (
     ADOPT_ERRORS,
     OperatorCommand,
     Session,

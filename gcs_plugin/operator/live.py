@@ -8,7 +8,7 @@ Three parts, each usable alone:
   to `takeoff_alt_m` above home), plan and fly a confirmed drawing, hold / land / return all, live
   following — and reports back to the session (`planning_started`, `plan_ready`, `plan_failed`,
   `vehicle_result`, `flight_finished`, `landed`). Painting flies in offboard mode with velocity
-  and acceleration feed-forward (`mission.setpoints`, `gcs_plugin.execution.OffboardStreamer`), the
+  and acceleration feed-forward (`mission.setpoints`, `swarm.execution.OffboardStreamer`), the
   most precise of the two modes measured on PX4 (DESIGN.md); every drone first climbs or descends
   from its hover point to its trajectory's start (light off, rest to rest), then all start at one
   agreed instant.
@@ -21,7 +21,7 @@ canvas placement, resampling, timing) then `mission.swarm.plan_swarm` (formation
 assignment, potential-field deconfliction, verified separation). A plan that fails its checks is
 refused (the session goes back to drawing with the reason); it never reaches a vehicle.
 
-Battery (`gcs_plugin.battery`, the time model of `mission.safety`): before arming, every
+Battery (`gcs_plugin.preflight.battery`, the time model of `mission.safety`): before arming, every
 vehicle's charge must cover a take-off to `takeoff_alt_m` and a landing from there
 (`hover_flight_time_s`) plus the reserve, else no vehicle is armed (`takeoff_failed`); before a
 confirmed drawing is uploaded or streamed, every vehicle's latest charge must cover its transit
@@ -46,15 +46,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gcs_plugin import flight_defaults
-from gcs_plugin.battery import battery_verdict, first_battery_sample, no_report
-from gcs_plugin.console.model import ConsoleModel, VehicleView
 from gcs_plugin.errors import DRONEPAINT_ERRORS, BatteryRefused, LinkError, UsageError
-from gcs_plugin.execution import Corridor, OffboardStreamer, Schedule
-from gcs_plugin.flight_record import FlightRecorder
-from gcs_plugin.lights import ensure_light_output
 from gcs_plugin.links.base import BatterySample, VehicleLink
-from gcs_plugin.separation_guard import SeparationGuard
-from gcs_plugin.session import (
+from gcs_plugin.operator.console.model import ConsoleModel, VehicleView
+from gcs_plugin.operator.session import (
     Effect,
     FollowTarget,
     FormationChanged,
@@ -68,7 +63,12 @@ from gcs_plugin.session import (
     StopFollow,
     TakeOff,
 )
-from gcs_plugin.supervisor import RestartPolicy, Supervisor
+from gcs_plugin.operator.supervisor import RestartPolicy, Supervisor
+from gcs_plugin.preflight.battery import battery_verdict, first_battery_sample, no_report
+from gcs_plugin.preflight.lights import ensure_light_output
+from gcs_plugin.swarm.execution import Corridor, OffboardStreamer, Schedule
+from gcs_plugin.swarm.flight_record import FlightRecorder
+from gcs_plugin.swarm.separation_guard import SeparationGuard
 from gesture.classifier import GestureClassifier, GestureReading
 from gesture.commands import Command, CommandRecognizer
 from gesture.hand import HandLandmarks
@@ -276,7 +276,7 @@ class SwarmExecutor:
         self.battery_latest: dict[str, BatterySample] = {}
         self._battery_seen: dict[str, asyncio.Event] = {}
         #: every battery check: {"check": "takeoff" | "painting", "t_s", "ok", "vehicles":
-        #: {name: record (gcs_plugin.battery)}, "reason"}
+        #: {name: record (gcs_plugin.preflight.battery)}, "reason"}
         self.battery_checks: list[dict] = []
 
     # ---- lifetime --------------------------------------------------------------------------
@@ -574,7 +574,7 @@ class SwarmExecutor:
 
     async def _with_guard(self, stop: asyncio.Event, rec: PaintingRecord, body):
         """Await `body` with the swarm-wide separation guard on telemetry beside it
-        (`gcs_plugin.separation_guard`): two vehicles closing below the swarm's minimum less
+        (`gcs_plugin.swarm.separation_guard`): two vehicles closing below the swarm's minimum less
         the buffer hold every vehicle; what it saw goes into the painting's summary."""
         guard = SeparationGuard({x.name: x for x in self.links},
                                 {x.name: k + 1 for k, x in enumerate(self.links)},
@@ -610,8 +610,8 @@ class SwarmExecutor:
 
     async def _fly_mission(self, rec: PaintingRecord, trajs: list[Trajectory], pr) -> bool:
         """Mission mode: PX4 tuning, verified upload, one agreed start, corridor monitor."""
-        from gcs_plugin.execution import apply_params, restore_params
-        from gcs_plugin.swarm import FlightState, SwarmController
+        from gcs_plugin.swarm.execution import apply_params, restore_params
+        from gcs_plugin.swarm.fleet import FlightState, SwarmController
         for link, traj in zip(self.links, trajs, strict=True):
             rec.vehicles[link.name] = VehicleFlight(link.name, traj, None, 0.0)
         swarm = SwarmController(self.links, clock=self.unix)
@@ -688,7 +688,7 @@ class SwarmExecutor:
 
     # ---- live following --------------------------------------------------------------------
     async def start_follow(self, formation: str) -> None:
-        from gcs_plugin.following import FollowConfig, LiveFollower
+        from gcs_plugin.operator.following import FollowConfig, LiveFollower
         from mission.formation import formation_offsets
 
         await self._stop_follow()
@@ -713,7 +713,7 @@ class SwarmExecutor:
     def follow_target(self, eff: FollowTarget) -> None:
         if self._follow_queue is None:
             return
-        from gcs_plugin.following import CanvasPoint
+        from gcs_plugin.operator.following import CanvasPoint
         from mission.canvas import depth_to_canvas_z, pixels_to_canvas
 
         pc = self.cfg.plan
