@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gcs_plugin.links.mavsdk_bridge import route_mavsdk_log
 from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
-from gcs_plugin.swarm import SwarmController
+from gcs_plugin.swarm.fleet import SwarmController
 from mission.model import GeoPoint, MissionItem
 from sim_harness.fleet import Fleet
 from tests.conftest import free_udp_ports
