@@ -213,6 +213,79 @@ def _compose(ref: Trajectory, t_grid: np.ndarray, dev: np.ndarray) -> Trajectory
     return Trajectory(t, pos, light, ref.color_rgb[kk])
 
 
+def _copy_offsets(cfg: SwarmConfig, n: int) -> np.ndarray | None:
+    """Formation slot offsets for ``copy`` sharing (None for ``split``)."""
+    if cfg.share != "copy":
+        return None
+    if cfg.formation == "custom":
+        return custom_offsets(cfg.custom_offsets_enu_m, n, cfg.min_separation_m)
+    return formation_offsets(cfg.formation, n, cfg.spacing_m, cfg.heading_deg,
+                             cfg.formation_plane)
+
+
+def _transit_references(work: list[Trajectory], homes_enu_m: np.ndarray, n: int,
+                        cfg: SwarmConfig) -> tuple[np.ndarray, list[Trajectory]]:
+    """(work index per drone, references with light-off transit legs from homes to landings)."""
+    homes = np.asarray(homes_enu_m, dtype=float)
+    if homes.shape != (n, 3) or not np.all(np.isfinite(homes)):
+        raise PlanError(f"swarm: homes_enu_m must be finite ({n}, 3), got {homes.shape}")
+    lands = homes if cfg.landing_enu_m is None else np.asarray(cfg.landing_enu_m, dtype=float)
+    if lands.ndim != 2 or lands.shape[1] != 3 or lands.shape[0] < n:
+        raise PlanError(f"swarm: landing_enu_m must be (>= {n}, 3), got {lands.shape}")
+    starts = np.array([w.pos_enu_m[0] for w in work])
+    order = assign(homes, starts)
+    ends = np.array([work[order[v]].pos_enu_m[-1] for v in range(n)])
+    land_of = assign(ends, lands)
+    t_start = max(float(transit_leg(np.array([*homes[v][:2], starts[order[v]][2]]),
+                                    starts[order[v]], cfg.transit_speed_m_s,
+                                    cfg.transit_acc_m_s2)[0][-1]) for v in range(n))
+    t_start = math.ceil(t_start / cfg.dt_s - 1e-9) * cfg.dt_s
+    refs = [_with_transit(work[order[v]], homes[v], lands[land_of[v]], t_start,
+                          cfg.transit_speed_m_s, cfg.transit_acc_m_s2) for v in range(n)]
+    return order, refs
+
+
+def _common_grid(refs: list[Trajectory], dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(t_grid (K,), positions (K, N, 3)): every reference sampled on one `dt_s` grid."""
+    t_end = max(float(r.t_s[-1]) for r in refs)
+    t_begin = min(float(r.t_s[0]) for r in refs)
+    steps = max(math.ceil((t_end - t_begin) / dt_s - 1e-9), 1)
+    t_grid = t_begin + dt_s * np.arange(steps + 1)
+    grid = np.empty((len(t_grid), len(refs), 3))
+    for i, r in enumerate(refs):
+        for d in range(3):
+            grid[:, i, d] = np.interp(t_grid, r.t_s, r.pos_enu_m[:, d])
+    return t_grid, grid
+
+
+def _deconflict_verified(
+    refs: list[Trajectory], t_grid: np.ndarray, grid: np.ndarray, cfg: SwarmConfig,
+) -> tuple[tuple[Trajectory, ...], Deviations, SeparationReport]:
+    """Deconflict and verify, re-planning up to `cfg.attempts` times; raises SeparationError."""
+    n = len(refs)
+    base = cfg.field_config()
+    failure: SeparationError | None = None
+    for attempt in range(cfg.attempts):
+        # later attempts: react earlier to closing drones (longer reaction time) and another
+        # seed for the escape pushes; the static buffer stays, so that drones parked at a
+        # formation's spacing never start pushing each other
+        fcfg = replace(base, reaction_time_s=base.reaction_time_s * (1.0 + attempt),
+                       seed=base.seed + attempt)
+        devs: Deviations = deconflict(t_grid, lambda k: grid[k], n, fcfg, cfg.obstacles,
+                                      settle_s=cfg.settle_s)
+        dense = devs.dense()
+        finals = tuple(_compose(refs[i], devs.t_s, dense[:, i, :]) for i in range(n))
+        try:
+            report = check_separation(finals, cfg.min_separation_m, cfg.obstacles,
+                                      cfg.clearance_m, dt_s=cfg.dt_s)
+            return finals, devs, report
+        except SeparationError as exc:
+            failure = exc
+            if exc.t_s is not None and exc.t_s <= t_grid[0] + 1e-9:
+                break  # already too close at the start: no field can help
+    raise failure if failure is not None else PlanError("swarm: attempts must be >= 1")
+
+
 def plan_swarm(
     trajectories: list[Trajectory],
     n_vehicles: int,
@@ -229,69 +302,15 @@ def plan_swarm(
     n = int(n_vehicles)
     if n < 1:
         raise PlanError(f"swarm: n_vehicles must be >= 1, got {n_vehicles!r}")
-    offsets = None
-    if cfg.share == "copy":
-        if cfg.formation == "custom":
-            offsets = custom_offsets(cfg.custom_offsets_enu_m, n, cfg.min_separation_m)
-        else:
-            offsets = formation_offsets(cfg.formation, n, cfg.spacing_m, cfg.heading_deg,
-                                        cfg.formation_plane)
-    work = share_work(list(trajectories), n, cfg.share, offsets, cfg.transit_speed_m_s,
-                      retime=cfg.retime, transit_acc_m_s2=cfg.transit_acc_m_s2)
-
+    work = share_work(list(trajectories), n, cfg.share, _copy_offsets(cfg, n),
+                      cfg.transit_speed_m_s, retime=cfg.retime,
+                      transit_acc_m_s2=cfg.transit_acc_m_s2)
     if homes_enu_m is None:
-        order = np.arange(n)
-        refs = list(work)
+        order, refs = np.arange(n), list(work)
     else:
-        homes = np.asarray(homes_enu_m, dtype=float)
-        if homes.shape != (n, 3) or not np.all(np.isfinite(homes)):
-            raise PlanError(f"swarm: homes_enu_m must be finite ({n}, 3), got {homes.shape}")
-        lands = homes if cfg.landing_enu_m is None else np.asarray(cfg.landing_enu_m, dtype=float)
-        if lands.ndim != 2 or lands.shape[1] != 3 or lands.shape[0] < n:
-            raise PlanError(f"swarm: landing_enu_m must be (>= {n}, 3), got {lands.shape}")
-        starts = np.array([w.pos_enu_m[0] for w in work])
-        order = assign(homes, starts)
-        ends = np.array([work[order[v]].pos_enu_m[-1] for v in range(n)])
-        land_of = assign(ends, lands)
-        t_start = max(float(transit_leg(np.array([*homes[v][:2], starts[order[v]][2]]),
-                                        starts[order[v]], cfg.transit_speed_m_s,
-                                        cfg.transit_acc_m_s2)[0][-1]) for v in range(n))
-        t_start = math.ceil(t_start / cfg.dt_s - 1e-9) * cfg.dt_s
-        refs = [_with_transit(work[order[v]], homes[v], lands[land_of[v]], t_start,
-                              cfg.transit_speed_m_s, cfg.transit_acc_m_s2) for v in range(n)]
-
-    t_end = max(float(r.t_s[-1]) for r in refs)
-    t_begin = min(float(r.t_s[0]) for r in refs)
-    steps = max(math.ceil((t_end - t_begin) / cfg.dt_s - 1e-9), 1)
-    t_grid = t_begin + cfg.dt_s * np.arange(steps + 1)
-    grid = np.empty((len(t_grid), n, 3))
-    for i, r in enumerate(refs):
-        for d in range(3):
-            grid[:, i, d] = np.interp(t_grid, r.t_s, r.pos_enu_m[:, d])
-
-    base = cfg.field_config()
-    report: SeparationReport | None = None
-    failure: SeparationError | None = None
-    for attempt in range(cfg.attempts):
-        # later attempts: react earlier to closing drones (longer reaction time) and another
-        # seed for the escape pushes; the static buffer stays, so that drones parked at a
-        # formation's spacing never start pushing each other
-        fcfg = replace(base, reaction_time_s=base.reaction_time_s * (1.0 + attempt),
-                       seed=base.seed + attempt)
-        devs: Deviations = deconflict(t_grid, lambda k: grid[k], n, fcfg, cfg.obstacles,
-                                      settle_s=cfg.settle_s)
-        dense = devs.dense()
-        finals = tuple(_compose(refs[i], devs.t_s, dense[:, i, :]) for i in range(n))
-        try:
-            report = check_separation(finals, cfg.min_separation_m, cfg.obstacles,
-                                      cfg.clearance_m, dt_s=cfg.dt_s)
-            break
-        except SeparationError as exc:
-            failure = exc
-            if exc.t_s is not None and exc.t_s <= t_grid[0] + 1e-9:
-                break  # already too close at the start: no field can help
-    if report is None:
-        raise failure if failure is not None else PlanError("swarm: attempts must be >= 1")
+        order, refs = _transit_references(work, homes_enu_m, n, cfg)
+    t_grid, grid = _common_grid(refs, cfg.dt_s)
+    finals, devs, report = _deconflict_verified(refs, t_grid, grid, cfg)
     return SwarmPlan(
         trajectories=finals,
         references=tuple(refs),
