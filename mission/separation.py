@@ -107,6 +107,40 @@ def _segment_clearance(ob: Obstacle, a: np.ndarray, b: np.ndarray, da: np.ndarra
     return best, best_s
 
 
+def _closest_pair_on_step(a: np.ndarray, b: np.ndarray, err: np.ndarray, e_max: float
+                          ) -> tuple[float, int, int, float] | None:
+    """The closest pair over one step a → b: (distance − gaps, i, j, s in [0, 1]), or None.
+
+    Candidates come from a k-d tree over the step's midpoints (see the module docstring).
+    """
+    mid = 0.5 * (a + b)
+    step = np.linalg.norm(b - a, axis=1)
+    tree = cKDTree(mid)
+    dnn, _ = tree.query(mid, k=2)
+    radius = float(dnn[:, 1].min()) + float(step.max()) + 2.0 * e_max + 1e-9
+    pairs = tree.query_pairs(radius, output_type="ndarray")
+    if not len(pairs):
+        return None
+    i, j = pairs[:, 0], pairs[:, 1]
+    dist, s = _closest_approach(a[i] - a[j], b[i] - b[j])
+    dist = dist - err[i] - err[j]
+    m = int(np.argmin(dist))
+    return float(dist[m]), int(i[m]), int(j[m]), float(s[m])
+
+
+def _check_grid_inputs(t: np.ndarray, n: int, min_separation_m: float,
+                       vehicle_ids: Sequence[int] | None) -> list[int]:
+    """Raise PlanError for a bad grid or limit; return the vehicle ids (default 1..N)."""
+    if t.ndim != 1 or len(t) < 1 or np.any(np.diff(t) <= 0):
+        raise PlanError("separation: t_s must be a non-empty, strictly increasing 1-D array")
+    if not (math.isfinite(min_separation_m) and min_separation_m >= 0):
+        raise PlanError(f"separation: min_separation_m must be >= 0, got {min_separation_m!r}")
+    ids = list(range(1, n + 1)) if vehicle_ids is None else [int(v) for v in vehicle_ids]
+    if len(ids) != n:
+        raise PlanError(f"separation: {len(ids)} vehicle ids for {n} vehicles")
+    return ids
+
+
 def check_separation_grid(
     t_s: np.ndarray,
     positions_at: Callable[[int], np.ndarray],
@@ -126,49 +160,22 @@ def check_separation_grid(
     """
     t = np.asarray(t_s, dtype=float)
     n = int(n_vehicles)
-    if t.ndim != 1 or len(t) < 1 or np.any(np.diff(t) <= 0):
-        raise PlanError("separation: t_s must be a non-empty, strictly increasing 1-D array")
-    if not (math.isfinite(min_separation_m) and min_separation_m >= 0):
-        raise PlanError(f"separation: min_separation_m must be >= 0, got {min_separation_m!r}")
-    ids = list(range(1, n + 1)) if vehicle_ids is None else [int(v) for v in vehicle_ids]
-    if len(ids) != n:
-        raise PlanError(f"separation: {len(ids)} vehicle ids for {n} vehicles")
+    ids = _check_grid_inputs(t, n, min_separation_m, vehicle_ids)
     err = np.zeros(n) if resample_error_m is None else np.asarray(resample_error_m, dtype=float)
     e_max = float(err.max()) if n else 0.0
     obstacles = tuple(obstacles)
-
-    best = math.inf
-    best_pair: tuple[int, int] | None = None
-    best_t: float | None = None
-    ob_best = math.inf
-    ob_worst: tuple[int, int] | None = None
-    ob_t: float | None = None
-
+    best, best_pair, best_t = math.inf, None, None  # pair: (id, id) at best_t
+    ob_best, ob_worst, ob_t = math.inf, None, None  # worst: (id, obstacle index) at ob_t
     a = _positions(positions_at, 0, n)
     d_a = [ob.distance_and_normal(a)[0] for ob in obstacles]
-    if len(t) == 1:  # a single instant: the distances at that instant
-        b_iter: list[int] = [0]
-    else:
-        b_iter = list(range(1, len(t)))
-    for k in b_iter:
+    # a single instant: the distances at that instant
+    for k in [0] if len(t) == 1 else range(1, len(t)):
         b = a if len(t) == 1 else _positions(positions_at, k, n)
         t0, t1 = t[max(k - 1, 0)], t[k]
-        if n >= 2:
-            mid = 0.5 * (a + b)
-            step = np.linalg.norm(b - a, axis=1)
-            tree = cKDTree(mid)
-            dnn, _ = tree.query(mid, k=2)
-            radius = float(dnn[:, 1].min()) + float(step.max()) + 2.0 * e_max + 1e-9
-            pairs = tree.query_pairs(radius, output_type="ndarray")
-            if len(pairs):
-                i, j = pairs[:, 0], pairs[:, 1]
-                dist, s = _closest_approach(a[i] - a[j], b[i] - b[j])
-                dist = dist - err[i] - err[j]
-                m = int(np.argmin(dist))
-                if dist[m] < best:
-                    best = float(dist[m])
-                    best_pair = (ids[int(i[m])], ids[int(j[m])])
-                    best_t = float(t0 + s[m] * (t1 - t0))
+        closest = _closest_pair_on_step(a, b, err, e_max) if n >= 2 else None
+        if closest is not None and closest[0] < best:
+            best, i, j, s = closest
+            best_pair, best_t = (ids[i], ids[j]), float(t0 + s * (t1 - t0))
         d_b = [ob.distance_and_normal(b)[0] for ob in obstacles]
         for o, ob in enumerate(obstacles):
             val, s = _segment_clearance(ob, a, b, d_a[o], d_b[o],
@@ -176,11 +183,9 @@ def check_separation_grid(
             val = val - err
             m = int(np.argmin(val))
             if val[m] < ob_best:
-                ob_best = float(val[m])
-                ob_worst = (ids[m], o)
+                ob_best, ob_worst = float(val[m]), (ids[m], o)
                 ob_t = float(t0 + s[m] * (t1 - t0))
         a, d_a = b, d_b
-
     report = SeparationReport(best, best_pair, best_t, ob_best, ob_worst, ob_t, e_max)
     if raise_on_violation:
         raise_if_violated(report, min_separation_m, obstacle_clearance_m, obstacles)
