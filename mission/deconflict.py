@@ -290,6 +290,35 @@ class _Field:
                 ddot[bad] -= np.minimum(vin, 0.0)[:, None] * nrm[bad]
 
 
+def _advance(field: _Field, r0: np.ndarray, r_next: np.ndarray, dt: float, delta: np.ndarray,
+             ddot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One grid step r0 → r_next of `dt` s in `cfg.substeps` substeps; the new (delta, ddot)."""
+    cfg = field.cfg
+    h = dt / cfg.substeps
+    vref = (r_next - r0) / dt
+    for s in range(cfg.substeps):
+        x = r0 + (s / cfg.substeps) * (r_next - r0) + delta
+        v = vref + ddot
+        acc, active = field.repulsion(x, v, delta)
+        att = -cfg.attraction_gain_1_s2 * delta - cfg.attraction_damping_1_s * ddot
+        acc += _clip_norm(att, cfg.max_attraction_m_s2)
+        acc += field.escape(active, delta, v, h)
+        acc = _clip_norm(acc, cfg.max_accel_m_s2)
+        ddot = _clip_norm(ddot + acc * h, cfg.max_dev_speed_m_s)
+        moved = np.any(ddot != 0, axis=1) | np.any(delta != 0, axis=1)
+        if np.any(moved):
+            vt = _clip_norm(vref[moved] + ddot[moved], cfg.max_speed_m_s)
+            ddot[moved] = vt - vref[moved]
+        delta = delta + ddot * h
+        x_end = r0 + ((s + 1) / cfg.substeps) * (r_next - r0) + delta
+        field.project(x_end, delta, ddot, vref)
+        small = (~active & (np.linalg.norm(delta, axis=1) < 1e-3)
+                 & (np.linalg.norm(ddot, axis=1) < 1e-2))
+        delta[small] = 0.0
+        ddot[small] = 0.0
+    return delta, ddot
+
+
 def deconflict(
     t_s: np.ndarray,
     reference_at: Callable[[int], np.ndarray],
@@ -333,28 +362,7 @@ def deconflict(
             times.append(times[-1] + dt)
         else:
             break
-        h = dt / cfg.substeps
-        vref = (r_next - r0) / dt
-        for s in range(cfg.substeps):
-            x = r0 + (s / cfg.substeps) * (r_next - r0) + delta
-            v = vref + ddot
-            acc, active = field.repulsion(x, v, delta)
-            att = -cfg.attraction_gain_1_s2 * delta - cfg.attraction_damping_1_s * ddot
-            acc += _clip_norm(att, cfg.max_attraction_m_s2)
-            acc += field.escape(active, delta, v, h)
-            acc = _clip_norm(acc, cfg.max_accel_m_s2)
-            ddot = _clip_norm(ddot + acc * h, cfg.max_dev_speed_m_s)
-            moved = np.any(ddot != 0, axis=1) | np.any(delta != 0, axis=1)
-            if np.any(moved):
-                vt = _clip_norm(vref[moved] + ddot[moved], cfg.max_speed_m_s)
-                ddot[moved] = vt - vref[moved]
-            delta = delta + ddot * h
-            x_end = r0 + ((s + 1) / cfg.substeps) * (r_next - r0) + delta
-            field.project(x_end, delta, ddot, vref)
-            small = (~active & (np.linalg.norm(delta, axis=1) < 1e-3)
-                     & (np.linalg.norm(ddot, axis=1) < 1e-2))
-            delta[small] = 0.0
-            ddot[small] = 0.0
+        delta, ddot = _advance(field, r0, r_next, dt, delta, ddot)
         nz = np.flatnonzero(np.any(delta != 0, axis=1))
         dev = delta[nz].copy()
         if len(nz):
