@@ -181,22 +181,39 @@ MISSION_TGT = (0.06, 0.20, 0.25)
 OFFBOARD_TGT = (0.04, 0.15, None)
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--speeds", default="0.5,1,2")
-    ap.add_argument("--dynamics", default="pointmass", choices=("pointmass", "jsbsim"))
-    args = ap.parse_args()
-    speeds = [float(s) for s in args.speeds.split(",")]
-    rows = []
-    t0 = time.perf_counter()
-    for v in speeds:
-        m, m_naive, m_how = mission_planner(v, args.dynamics)
-        mr, mr_naive, mr_how = mission_planner(v, args.dynamics, recorded=True)
-        ms = mission_stiff(v, args.dynamics)
-        mb = mission_baseline(v, args.dynamics)
-        o = offboard_gcs(v, args.dynamics)
-        orec = offboard_recorded(v, args.dynamics)
-        ob = offboard_baseline(v, args.dynamics)
+def _target_met(r: fid.StrokeResult, tgt: tuple | None) -> bool | None:
+    """Mean, max and (when given) time-ratio targets all met; None without a target."""
+    if tgt is None:
+        return None
+    return (
+        r.mean_err_m <= tgt[0]
+        and r.max_err_m <= tgt[1]
+        and (tgt[2] is None or abs(r.time_ratio - 1.0) <= tgt[2])
+    )
+
+
+def _rows_at(v: float, dynamics: str) -> list[dict]:
+    """Every mode flown at speed `v`: one table row each."""
+    m, m_naive, m_how = mission_planner(v, dynamics)
+    mr, mr_naive, mr_how = mission_planner(v, dynamics, recorded=True)
+    ms = mission_stiff(v, dynamics)
+    mb = mission_baseline(v, dynamics)
+    o = offboard_gcs(v, dynamics)
+    orec = offboard_recorded(v, dynamics)
+    ob = offboard_baseline(v, dynamics)
+    return [
+        {
+            "speed_m_s": v,
+            "mode": mode,
+            "how": how,
+            "mean_cm": round(r.mean_err_m * 100, 1),
+            "max_cm": round(r.max_err_m * 100, 1),
+            "time_s": round(r.stroke_time_s, 1),
+            "planned_s": round(r.planned_time_s, 1),
+            "time_ratio": round(r.time_ratio, 2),
+            "time_ratio_len_over_v": None if naive is None else round(naive, 2),
+            "target_met": _target_met(r, tgt),
+        }
         for mode, r, naive, how, tgt in (
             ("mission", m, m_naive, m_how, MISSION_TGT),
             ("mission as recorded", mr, mr_naive, mr_how, MISSION_TGT),
@@ -208,30 +225,12 @@ def main() -> int:
             ("offboard as recorded", orec, None, "square only, 50 Hz, drag 1 no lead",
              OFFBOARD_TGT),
             ("offboard baseline", ob, None, "position only, constant speed", None),
-        ):
-            ok = None
-            if tgt is not None:
-                ok = (
-                    r.mean_err_m <= tgt[0]
-                    and r.max_err_m <= tgt[1]
-                    and (tgt[2] is None or abs(r.time_ratio - 1.0) <= tgt[2])
-                )
-            rows.append(
-                {
-                    "speed_m_s": v,
-                    "mode": mode,
-                    "how": how,
-                    "mean_cm": round(r.mean_err_m * 100, 1),
-                    "max_cm": round(r.max_err_m * 100, 1),
-                    "time_s": round(r.stroke_time_s, 1),
-                    "planned_s": round(r.planned_time_s, 1),
-                    "time_ratio": round(r.time_ratio, 2),
-                    "time_ratio_len_over_v": None if naive is None else round(naive, 2),
-                    "target_met": ok,
-                }
-            )
-    wall = time.perf_counter() - t0
-    print(f"vertical 6 m square, dynamics={args.dynamics}, RTK-level noise; errors in cm")
+        )
+    ]
+
+
+def _print_table(rows: list[dict], dynamics: str) -> None:
+    print(f"vertical 6 m square, dynamics={dynamics}, RTK-level noise; errors in cm")
     print(
         f"{'v m/s':>5} {'mode':<21} {'mean':>6} {'max':>7} {'time':>7} {'plan':>6} "
         f"{'ratio':>6} {'len/v':>6} {'target':>7}  how"
@@ -244,12 +243,16 @@ def main() -> int:
             f"{r['time_s']:>7} {r['planned_s']:>6} {r['time_ratio']:>6} {nv:>6} {tgt:>7}  "
             f"{r['how']}"
         )
+
+
+def _ratios_vs_baseline(rows: list[dict], speeds: list[float]) -> dict:
+    """Per speed, the mean error of mission and offboard over their baselines and old setups."""
     by = {(r["speed_m_s"], r["mode"]): r for r in rows}
 
     def ratio(v, a, b):
         return round(by[(v, a)]["mean_cm"] / max(by[(v, b)]["mean_cm"], 1e-9), 2)
 
-    vs_base = {
+    return {
         f"{v}": {
             "mission_mean_vs_baseline": ratio(v, "mission", "mission baseline"),
             "mission_mean_vs_recorded_setup": ratio(v, "mission", "mission as recorded"),
@@ -258,6 +261,19 @@ def main() -> int:
         }
         for v in speeds
     }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--speeds", default="0.5,1,2")
+    ap.add_argument("--dynamics", default="pointmass", choices=("pointmass", "jsbsim"))
+    args = ap.parse_args()
+    speeds = [float(s) for s in args.speeds.split(",")]
+    t0 = time.perf_counter()
+    rows = [row for v in speeds for row in _rows_at(v, args.dynamics)]
+    wall = time.perf_counter() - t0
+    _print_table(rows, args.dynamics)
+    vs_base = _ratios_vs_baseline(rows, speeds)
     print(f"wall time {wall:.1f} s")
     print(
         json.dumps(
