@@ -50,6 +50,63 @@ def pct(a: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(a) * 1e3, q))
 
 
+def time_classifier(clf, hands: list, iters: int) -> tuple[list[float], list[float]]:
+    """(features s, classify s) per call: the classifier alone (features + MLP + softmax)."""
+    from gesture.features import hand_features
+
+    t_feat, t_cls = [], []
+    for i in range(iters):
+        h = hands[i % len(hands)]
+        t0 = time.perf_counter()
+        hand_features(h)
+        t1 = time.perf_counter()
+        clf.classify(h)
+        t2 = time.perf_counter()
+        t_feat.append(t1 - t0)
+        t_cls.append(t2 - t1)
+    return t_feat, t_cls
+
+
+def whole_path(clf, frames: list[tuple[str, np.ndarray]], static: bool) -> dict:
+    """MediaPipe + classifier on every frame: FPS, per-frame percentiles, found and right shares."""
+    from gesture.tracking import MediaPipeHandTracker
+
+    with MediaPipeHandTracker(static_image_mode=static) as tr:
+        tr.process(frames[0][1], 0.0)  # warm-up
+        n_ok = n_found = 0
+        per_frame = []
+        t_start = time.perf_counter()
+        for k, (name, f) in enumerate(frames):
+            t0 = time.perf_counter()
+            hs = tr.process(f, k / 30)
+            g = clf.classify(hs[0]).gesture if hs else None
+            per_frame.append(time.perf_counter() - t0)
+            n_found += bool(hs)
+            n_ok += g == EXPECTED[name]
+        wall = time.perf_counter() - t_start
+    return {"fps": len(frames) / wall, "p50_ms": pct(per_frame, 50),
+            "p99_ms": pct(per_frame, 99), "found": n_found / len(frames),
+            "correct": n_ok / len(frames), "frames": len(frames)}
+
+
+def _print_table(rows: list[tuple], res: dict, cls: dict, args, core: int, n_frames: int
+                 ) -> tuple[float, bool, bool]:
+    """The table and the target lines; returns (video/static FPS ratio, fps met, p99 met)."""
+    print(f"one core (cpu {core}), torch threads 1, {n_frames} frames 640x480, "
+          f"{args.iters} classifier calls")
+    print(f"{'stage':<34}{'p50 ms':>9}{'p99 ms':>9}  note")
+    for name, p50, p99, note in rows:
+        print(f"{name:<34}{p50:9.3f}{p99:9.3f}  {note}")
+    ratio = res["video"]["fps"] / res["static"]["fps"]
+    print(f"video vs static mode: {ratio:.2f}x FPS")
+    fps_ok = res["video"]["fps"] >= args.min_fps
+    p99_ok = cls["p99_ms"] < args.max_classifier_p99_ms
+    print(f"target video mode >= {args.min_fps:g} FPS: {'met' if fps_ok else 'MISSED'} "
+          f"({res['video']['fps']:.1f}); classifier p99 < {args.max_classifier_p99_ms:g} ms: "
+          f"{'met' if p99_ok else 'MISSED'} ({cls['p99_ms']:.3f})")
+    return ratio, fps_ok, p99_ok
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames-per-photo", type=int, default=30)
@@ -63,64 +120,24 @@ def main() -> int:
 
     torch.set_num_threads(1)
     from gesture.classifier import GestureClassifier
-    from gesture.features import hand_features
     from gesture.tracking import MediaPipeHandTracker
 
     clf = GestureClassifier.load_default()
     frames = frames_from_photos(args.frames_per_photo)
     with MediaPipeHandTracker(static_image_mode=True) as tr:
         hands = [h for name, f in frames[:: args.frames_per_photo] for h in tr.process(f, 0.0)[:1]]
-
-    # classifier alone (features + MLP + softmax), per hand
-    t_feat, t_cls = [], []
-    for i in range(args.iters):
-        h = hands[i % len(hands)]
-        t0 = time.perf_counter()
-        hand_features(h)
-        t1 = time.perf_counter()
-        clf.classify(h)
-        t2 = time.perf_counter()
-        t_feat.append(t1 - t0)
-        t_cls.append(t2 - t1)
-
+    t_feat, t_cls = time_classifier(clf, hands, args.iters)
     rows, res = [], {}
     for mode, static in (("static", True), ("video", False)):
-        with MediaPipeHandTracker(static_image_mode=static) as tr:
-            tr.process(frames[0][1], 0.0)  # warm-up
-            n_ok = n_found = 0
-            per_frame = []
-            t_start = time.perf_counter()
-            for k, (name, f) in enumerate(frames):
-                t0 = time.perf_counter()
-                hs = tr.process(f, k / 30)
-                g = clf.classify(hs[0]).gesture if hs else None
-                per_frame.append(time.perf_counter() - t0)
-                n_found += bool(hs)
-                n_ok += g == EXPECTED[name]
-            wall = time.perf_counter() - t_start
-        res[mode] = {"fps": len(frames) / wall, "p50_ms": pct(per_frame, 50),
-                     "p99_ms": pct(per_frame, 99), "found": n_found / len(frames),
-                     "correct": n_ok / len(frames), "frames": len(frames)}
+        res[mode] = whole_path(clf, frames, static)
         rows.append((f"whole path, {mode} mode", res[mode]["p50_ms"], res[mode]["p99_ms"],
                      f"{res[mode]['fps']:.1f} FPS, right {res[mode]['correct']:.1%}"))
-
     cls = {"p50_ms": pct(t_cls, 50), "p99_ms": pct(t_cls, 99)}
     feat = {"p50_ms": pct(t_feat, 50), "p99_ms": pct(t_feat, 99)}
     rows.insert(0, ("features only", feat["p50_ms"], feat["p99_ms"], ""))
     rows.insert(1, ("classify(hand): features + MLP", cls["p50_ms"], cls["p99_ms"],
                     f"{33.33 / cls['p50_ms']:.0f}x inside a 30 FPS frame"))
-    print(f"one core (cpu {core}), torch threads 1, {len(frames)} frames 640x480, "
-          f"{args.iters} classifier calls")
-    print(f"{'stage':<34}{'p50 ms':>9}{'p99 ms':>9}  note")
-    for name, p50, p99, note in rows:
-        print(f"{name:<34}{p50:9.3f}{p99:9.3f}  {note}")
-    ratio = res["video"]["fps"] / res["static"]["fps"]
-    print(f"video vs static mode: {ratio:.2f}x FPS")
-    fps_ok = res["video"]["fps"] >= args.min_fps
-    p99_ok = cls["p99_ms"] < args.max_classifier_p99_ms
-    print(f"target video mode >= {args.min_fps:g} FPS: {'met' if fps_ok else 'MISSED'} "
-          f"({res['video']['fps']:.1f}); classifier p99 < {args.max_classifier_p99_ms:g} ms: "
-          f"{'met' if p99_ok else 'MISSED'} ({cls['p99_ms']:.3f})")
+    ratio, fps_ok, p99_ok = _print_table(rows, res, cls, args, core, len(frames))
     print(json.dumps({"bench": "gesture", "cpu_core": core,
                       "classifier_p50_ms": cls["p50_ms"], "classifier_p99_ms": cls["p99_ms"],
                       "features_p50_ms": feat["p50_ms"],
