@@ -87,8 +87,64 @@ def fit_rows() -> list[dict]:
     return rows
 
 
+def _flight_squares() -> list[Trajectory]:
+    """Two half-size squares 2 m apart, pen up along their second side."""
+    trajs = []
+    for x0 in (-1.0, 1.0):
+        p = shape("square") * np.array([0.5, 1, 0.5]) + np.array([x0 - 0.4, 0, 0.5])
+        lit = np.ones(len(p), bool)
+        n4 = len(p) // 4
+        lit[n4 + 1 : 2 * n4 + 1] = False  # pen up along the second side
+        trajs.append(Trajectory(t_s=time_path(p, 0.5, 2.0), pos_enu_m=p, light_on=lit))
+    return trajs
+
+
+async def _start(links: list, srv, start_mode: str) -> None:
+    """Start every trajectory 0.3 s from now: one broadcast packet, or each link's own start."""
+    from gcs_plugin.links.crazyflie import CrazyflieBroadcaster
+
+    t0 = time.time() + 0.3
+    if start_mode == "broadcast":
+        bc = CrazyflieBroadcaster(srv.broadcast_uri)
+        bc.open()
+        await asyncio.sleep(t0 - time.time())
+        bc.start_trajectory(1)
+        for k in links:
+            k.mark_started(t0)
+        await bc.aclose()  # cflib's UDP driver takes up to 1 s to close: not on the loop
+    else:
+        await asyncio.gather(*(k.start_mission(t0) for k in links))
+
+
+def _tracking(vehicles: list, trajs: list[Trajectory]) -> tuple[np.ndarray, list[float]]:
+    """(sim-truth distance to the plan over each flight, each vehicle's trajectory start time)."""
+    errs, starts = [], []
+    for v, t in zip(vehicles, trajs, strict=True):
+        (st,) = [e.t_s for e in v.events if e.kind == "start_trajectory"][:1]
+        starts.append(st)
+        tr = np.array(v.track)
+        sel = (tr[:, 0] >= st) & (tr[:, 0] <= st + t.duration_s)
+        ref = np.column_stack([np.interp(tr[sel, 0] - st, t.t_s, t.pos_enu_m[:, d])
+                               for d in range(3)])  # fmt: skip
+        errs.append(np.linalg.norm(tr[sel, 1:] - ref, axis=1))
+    return np.concatenate(errs), starts
+
+
+def _led_errors(vehicles: list, plans: list, starts: list[float]) -> list[float]:
+    """|LED switch time − planned| per switch (nan for a vehicle whose switches differ)."""
+    led_err = []
+    for v, pl, st in zip(vehicles, plans, starts, strict=True):
+        got = [(t - st, c is not None) for t, c in v.ring_history if t >= st - 0.5]
+        want = [(ev.t_s - pl.t0_s, ev.color_rgb is not None) for ev in pl.light_events]
+        if [g[1] for g in got] == [w[1] for w in want]:
+            led_err += [abs(g[0] - w[0]) for g, w in zip(got, want, strict=True)]
+        else:
+            led_err.append(float("nan"))
+    return led_err
+
+
 async def _flight(start_mode: str) -> dict:
-    from gcs_plugin.links.crazyflie import CrazyflieBroadcaster, CrazyflieLink
+    from gcs_plugin.links.crazyflie import CrazyflieLink
     from sim_harness.crazyflie.server import CrazyflieSimServer
     from tests.conftest import free_udp_ports
 
@@ -99,13 +155,7 @@ async def _flight(start_mode: str) -> dict:
         links = [CrazyflieLink(u) for u in srv.uris]
         await asyncio.gather(*(k.connect(10) for k in links))
         await asyncio.gather(*(k.wait_ready(10) for k in links))
-        trajs = []
-        for x0 in (-1.0, 1.0):
-            p = shape("square") * np.array([0.5, 1, 0.5]) + np.array([x0 - 0.4, 0, 0.5])
-            lit = np.ones(len(p), bool)
-            n4 = len(p) // 4
-            lit[n4 + 1 : 2 * n4 + 1] = False  # pen up along the second side
-            trajs.append(Trajectory(t_s=time_path(p, 0.5, 2.0), pos_enu_m=p, light_on=lit))
+        trajs = _flight_squares()
         plans = [plan_crazyflie_trajectory(t) for t in trajs]
         await asyncio.gather(*(k.takeoff(float(t.pos_enu_m[0, 2])) for k, t in
                                zip(links, trajs, strict=True)))  # fmt: skip
@@ -115,38 +165,12 @@ async def _flight(start_mode: str) -> dict:
         for k, pl in zip(links, plans, strict=True):
             await k.upload_trajectory(pl)
         upload_ms = (time.perf_counter() - t_up) * 1000 / 2
-        t0 = time.time() + 0.3
-        if start_mode == "broadcast":
-            bc = CrazyflieBroadcaster(srv.broadcast_uri)
-            bc.open()
-            await asyncio.sleep(t0 - time.time())
-            bc.start_trajectory(1)
-            for k in links:
-                k.mark_started(t0)
-            await bc.aclose()  # cflib's UDP driver takes up to 1 s to close: not on the loop
-        else:
-            await asyncio.gather(*(k.start_mission(t0) for k in links))
+        await _start(links, srv, start_mode)
         await asyncio.gather(*(k.wait_finished(60) for k in links))
         await asyncio.gather(*(k.land() for k in links))
         await asyncio.gather(*(k.close() for k in links))
-        errs, starts = [], []
-        for v, t in zip(srv.vehicles, trajs, strict=True):
-            (st,) = [e.t_s for e in v.events if e.kind == "start_trajectory"][:1]
-            starts.append(st)
-            tr = np.array(v.track)
-            sel = (tr[:, 0] >= st) & (tr[:, 0] <= st + t.duration_s)
-            ref = np.column_stack([np.interp(tr[sel, 0] - st, t.t_s, t.pos_enu_m[:, d])
-                                   for d in range(3)])  # fmt: skip
-            errs.append(np.linalg.norm(tr[sel, 1:] - ref, axis=1))
-        e = np.concatenate(errs)
-        led_err = []
-        for v, pl, st in zip(srv.vehicles, plans, starts, strict=True):
-            got = [(t - st, c is not None) for t, c in v.ring_history if t >= st - 0.5]
-            want = [(ev.t_s - pl.t0_s, ev.color_rgb is not None) for ev in pl.light_events]
-            if [g[1] for g in got] == [w[1] for w in want]:
-                led_err += [abs(g[0] - w[0]) for g, w in zip(got, want, strict=True)]
-            else:
-                led_err.append(float("nan"))
+        e, starts = _tracking(srv.vehicles, trajs)
+        led_err = _led_errors(srv.vehicles, plans, starts)
         return {"start": start_mode, "upload_ms_per_drone": round(upload_ms, 1),
                 "track_err_mean_cm": round(float(e.mean()) * 100, 2),
                 "track_err_max_cm": round(float(e.max()) * 100, 2),
