@@ -153,27 +153,19 @@ def assignment_core(n: int) -> dict:
             "sparse_16000_s": time.perf_counter() - t0}
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--vehicles", type=int, default=16000)
-    ap.add_argument("--show-vehicles", type=int, default=16000)
-    ap.add_argument("--baseline-n", type=int, default=3000)
-    ap.add_argument("--window-steps", type=int, default=40)
-    ap.add_argument("--wrap", help=argparse.SUPPRESS)
-    args = ap.parse_args()
-    if args.wrap:
-        print(json.dumps(run_command(json.loads(args.wrap))))
-        return 0
-    n = args.vehicles
+def command_rows(n: int, show_n: int) -> list[dict]:
+    """The three `dronepaint plan` cases (copies, battery, show), each in a temporary folder."""
     with tempfile.TemporaryDirectory(prefix="bench_plan.") as tmp:
         rows = [command_case("copies", n, COPIES, Path(tmp) / "copies")]
         print(f"  done copies: {rows[-1]['wall_s']:.1f} s", file=sys.stderr, flush=True)
         rows.append(command_case("battery", n, [*COPIES, "--endurance-s", "40"],
                                  Path(tmp) / "battery"))
-        rows.append(command_case("show", args.show_vehicles, SHOW, Path(tmp) / "show"))
+        rows.append(command_case("show", show_n, SHOW, Path(tmp) / "show"))
         print(f"  done show: {rows[-1]['wall_s']:.1f} s", file=sys.stderr, flush=True)
-    ver = verification_core(n, args.window_steps)
-    asg = assignment_core(args.baseline_n)
+    return rows
+
+
+def print_table(rows: list[dict], ver: dict, asg: dict) -> None:
     head = (f"{'case':>8} {'N':>6} {'exit':>4} {'wall s':>8} {'peak MB':>8} {'min sep m':>9} "
             f"{'families':>8} {'plans':>6}")
     print(head)
@@ -192,9 +184,13 @@ def main() -> int:
               f"distance ratio {a['cost_ratio']:.5f}")
     print(f"assignment N=16000 random: sparse {asg['sparse_16000_s']:.2f} s (dense: a 2 GB "
           f"cost matrix, not run)")
+
+
+def targets_met(rows: list[dict], ver: dict, asg: dict, n: int) -> dict[str, bool]:
+    """Each target of the module docstring: met or not."""
     by = {r["case"]: r for r in rows}
     c, b, s = by["copies"], by["battery"], by["show"]
-    targets = {
+    return {
         "copies_exit_0": c["rc"] == 0,
         "copies_under_180s": c["wall_s"] < 180.0,
         "copies_under_4gb": c["peak_rss_mb"] < 4096.0,
@@ -211,12 +207,31 @@ def main() -> int:
         "assignment_16000_under_30s": asg["sparse_16000_s"] < 30.0,
     }
 
-    def rounded(d: dict) -> dict:
-        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}
 
-    asg_json = {**rounded(asg), "scaled_grid": rounded(asg["scaled_grid"])}
-    print(json.dumps({"bench": "plan", "cases": [rounded(r) for r in rows],
-                      "verification": rounded(ver), "assignment": asg_json,
+def _rounded(d: dict) -> dict:
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicles", type=int, default=16000)
+    ap.add_argument("--show-vehicles", type=int, default=16000)
+    ap.add_argument("--baseline-n", type=int, default=3000)
+    ap.add_argument("--window-steps", type=int, default=40)
+    ap.add_argument("--wrap", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.wrap:
+        print(json.dumps(run_command(json.loads(args.wrap))))
+        return 0
+    n = args.vehicles
+    rows = command_rows(n, args.show_vehicles)
+    ver = verification_core(n, args.window_steps)
+    asg = assignment_core(args.baseline_n)
+    print_table(rows, ver, asg)
+    targets = targets_met(rows, ver, asg, n)
+    asg_json = {**_rounded(asg), "scaled_grid": _rounded(asg["scaled_grid"])}
+    print(json.dumps({"bench": "plan", "cases": [_rounded(r) for r in rows],
+                      "verification": _rounded(ver), "assignment": asg_json,
                       "targets": targets}))
     return 0 if all(targets.values()) else 1
 
