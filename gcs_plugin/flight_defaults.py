@@ -12,10 +12,21 @@ demo share (`FlyOptions`, `LiveConfig` and the CLI options read them from here).
 - REQUIRE_FIX / FIX_WAIT_S: the GPS fix every vehicle must report before a show (an outdoor
   light painting needs RTK fixed: stock GPS puts strokes 0.5-1 m off) and how long fly waits for
   it while corrections converge (gcs_plugin.rtk.fix).
+- The offboard stream and schedule (rate, acceleration limit, drag feed-forward), the light-off
+  transit speed, the battery model (endurance, reserve, how long to wait for a first report) and
+  the mission time-out: `fly`'s options, `FlyOptions` and `LiveConfig`.
+- The live painting outdoors (`run`, `demo`, `replay --sim`): painting speed and canvas width
+  (`mission.config.PlanConfig`'s), formation and its spacing, hover altitude after take-off,
+  the telemetry rate asked of PX4. MEASURED_MODE: the mode `demo` and `replay --sim` fly, the
+  one with a streamed schedule to measure the flight against.
+
+`tests/gcs_plugin/test_defaults.py` checks that the commands' options and the configurations
+read these values.
 """
 
 from __future__ import annotations
 
+from mission.config import PlanConfig
 from mission.separation import OUTDOOR_MIN_SEPARATION_M
 
 MIN_SEPARATION_M = OUTDOOR_MIN_SEPARATION_M
@@ -27,6 +38,22 @@ DRAG_PER_S = 1.0               # offboard drag feed-forward of SIH-like quadroto
 MAX_CORRIDOR_M = 1.0
 REQUIRE_FIX = "rtk-fixed"      # "rtk-fixed" | "rtk-float" | "3d"
 FIX_WAIT_S = 60.0
+
+OFFBOARD_RATE_HZ = 20.0        # offboard setpoints (fly --offboard-rate, LiveConfig.rate_hz)
+MAX_ACC_M_S2 = 2.0             # the offboard schedule's acceleration limit
+TRANSIT_SPEED_M_S = 1.0        # light-off leg from the take-off / hover point to the first point
+ENDURANCE_S = 900.0            # a full battery's flight time (--endurance-s)
+BATTERY_RESERVE_FRAC = 0.25    # fraction of a full battery left at touchdown (--battery-reserve)
+BATTERY_TIMEOUT_S = 10.0       # wait this long for a vehicle's first battery report
+MISSION_TIMEOUT_S = 600.0      # give up on a mission after this long (fly --timeout)
+
+PAINT_SPEED_M_S = PlanConfig.speed_m_s        # run / demo / replay --speed
+CANVAS_WIDTH_M = PlanConfig.canvas_width_m    # run / demo canvas outdoors
+TAKEOFF_ALT_M = PlanConfig.base_alt_m         # live hover after take-off: the canvas bottom
+FORMATION = "line"
+FORMATION_SPACING_M = 7.0      # between the formation's copies of the drawing outdoors
+TELEMETRY_HZ = 20.0            # PX4 telemetry rate the live commands ask for
+MEASURED_MODE = "offboard"     # demo, replay --sim
 
 
 def corridor_for(min_separation_m: float = MIN_SEPARATION_M,

@@ -102,8 +102,11 @@ def _same(a, b) -> bool:
 async def _refly(drawing, n: int, speed_m_s: float, mode: str) -> dict:
     """Take off, paint `drawing`, land on n simulated vehicles; flown-vs-processed errors."""
     from gcs_plugin.links.px4 import PX4Link
-    from gcs_plugin.operator.live import LiveConfig, SwarmExecutor
-    from gcs_plugin.operator.session import OperatorCommand, PlanAndFly, Session
+    from gcs_plugin.operator.commands import OperatorCommand
+    from gcs_plugin.operator.effects import PlanAndFly
+    from gcs_plugin.operator.executor import SwarmExecutor
+    from gcs_plugin.operator.live_config import LiveConfig
+    from gcs_plugin.operator.session import Session
     from gcs_plugin.preflight.lights import px4_light_kwargs
     from gcs_plugin.sim_fleet import ThreadedFleet
     from mission.config import PlanConfig

@@ -5,7 +5,7 @@ Frames (webcam, video file, or a recorded landmark stream) → MediaPipe hand tr
 gesture classifier → command recognizer → operator session → mission pipeline and swarm planner
 → vehicles (simulated with --sim N, or PX4 over MAVLink with --connect). Before take-off and before
 each painting the vehicles' batteries are checked (--endurance-s, --battery-reserve, as in
-`dronepaint fly`; `gcs_plugin.operator.live`). The web console is
+`dronepaint fly`; `gcs_plugin.operator.battery_checks`). The web console is
 served on 127.0.0.1:P (default P 8765; 0 turns it off; --console-host 0.0.0.0 for every
 interface, --console-name for each further name it is reached by): open the URL printed once on
 stderr, with its token, which the console trades for a cookie (README, "Console security").
@@ -173,10 +173,14 @@ async def _run(args, urls: list[str], origin, journal_path: Path) -> int:
     import numpy as np
 
     from gcs_plugin.links.px4 import PX4Link
+    from gcs_plugin.operator.commands import OperatorCommand
     from gcs_plugin.operator.console import ConsoleModel, ConsoleServer
+    from gcs_plugin.operator.executor import SwarmExecutor
     from gcs_plugin.operator.journal import Journal
-    from gcs_plugin.operator.live import LiveConfig, LiveLoop, Perception, SwarmExecutor
-    from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
+    from gcs_plugin.operator.live import LiveLoop
+    from gcs_plugin.operator.live_config import LiveConfig
+    from gcs_plugin.operator.perception import Perception
+    from gcs_plugin.operator.session import Session, SessionState
     from gesture.classifier import GestureClassifier
     from gesture.commands import CommandConfig, CommandRecognizer
     from gesture.hand import HandLandmarks

@@ -33,8 +33,11 @@ import numpy as np
 
 from gcs_plugin.errors import GcsError
 from gcs_plugin.operator.console.model import ConsoleModel
+from gcs_plugin.operator.executor import SwarmExecutor
 from gcs_plugin.operator.journal import Journal
-from gcs_plugin.operator.live import LiveConfig, LiveLoop, Perception, SwarmExecutor
+from gcs_plugin.operator.live import LiveLoop
+from gcs_plugin.operator.live_config import LiveConfig
+from gcs_plugin.operator.perception import Perception
 from gcs_plugin.operator.session import Session, SessionState
 from gcs_plugin.sim_fleet import ThreadedFleet
 from gesture.classifier import GestureClassifier

@@ -1,6 +1,6 @@
 """The live loop's executor for Crazyflies indoors (`dronepaint run … --crazyflie URI[,URI…]`).
 
-Same session effects and the same planning as `gcs_plugin.operator.live.SwarmExecutor` (mission
+Same session effects and the same planning as `gcs_plugin.operator.executor.SwarmExecutor` (mission
 pipeline, `mission.swarm.plan_swarm`, the formation from the session), flown the way
 `indoor.crazyflie_fly` flies a plan: the indoor check (`mission.indoor.check_indoor`: box,
 speed and acceleration limits, separation) on the trajectories and their poly7 fits before
@@ -27,7 +27,9 @@ from gcs_plugin.indoor.crazyflie_fly import (
     start_mocap,
     stop_mocap,
 )
-from gcs_plugin.operator.live import LiveConfig, PaintingRecord, SwarmExecutor, VehicleFlight
+from gcs_plugin.operator.executor import SwarmExecutor
+from gcs_plugin.operator.live_config import LiveConfig
+from gcs_plugin.operator.painting_record import PaintingRecord, VehicleFlight
 from gcs_plugin.operator.session import Session
 from mission.model import Trajectory
 

@@ -23,6 +23,7 @@ was restarted, `operator.supervisor`); replay skips them, like any event type it
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -32,14 +33,14 @@ from typing import IO, Any
 import numpy as np
 
 from gcs_plugin.errors import SessionError, UsageError
-from gcs_plugin.operator.session import (
+from gcs_plugin.operator.commands import (
     ADOPT_ERRORS,
     OperatorCommand,
-    Session,
-    apply_feedback,
     command_problem,
-    drawing_from_json,
+    json_number,
 )
+from gcs_plugin.operator.drawing_json import drawing_from_json
+from gcs_plugin.operator.session import Session
 from mission.errors import PlanError
 from mission.model import Drawing
 
@@ -272,3 +273,34 @@ def session_meta(events: Iterable[dict]) -> dict:
                 raise _malformed(events, i, ev, ValueError("meta must be an object"))
             return dict(meta)
     return {}
+
+
+FEEDBACK = ("planning_started", "plan_ready", "plan_failed", "vehicle_result", "flight_finished",
+            "landed", "takeoff_failed")
+
+
+def apply_feedback(session: Session, event: dict) -> None:
+    """Re-apply a journaled feedback event (used by replay). A malformed one raises KeyError,
+    TypeError, ValueError or SessionError."""
+    what = event["what"]
+    t = json_number(event["t_s"], "t_s")
+    if not math.isfinite(t):
+        raise ValueError(f"t_s {t} is not finite")
+    if what == "flight_finished" and not isinstance(event["ok"], bool):
+        raise TypeError("flight_finished 'ok' must be true or false")
+    if what == "planning_started":
+        session.planning_started(t)
+    elif what == "plan_ready":
+        session.plan_ready(t, event.get("summary", {}))
+    elif what == "plan_failed":
+        session.plan_failed(t, event.get("reason", ""))
+    elif what == "vehicle_result":
+        session.vehicle_result(t, event["vehicle"], event.get("result", {}))
+    elif what == "flight_finished":
+        session.flight_finished(t, bool(event["ok"]), event.get("detail", ""))
+    elif what == "landed":
+        session.landed(t)
+    elif what == "takeoff_failed":
+        session.takeoff_failed(t, event.get("reason", ""))
+    else:
+        raise SessionError(f"unknown feedback event {what!r} at t={t:.3f}s")

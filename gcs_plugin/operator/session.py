@@ -1,5 +1,10 @@
 """The operator session: what the operator has drawn and where the show stands.
 
+(~450 lines, on purpose: one state machine, whose transitions read best side by side in one
+class. Its parts live apart: commands `operator.commands`, effects `operator.effects`, strokes and
+the eraser `operator.strokes`, the drawing JSON `operator.drawing_json`; replaying journaled
+feedback is `operator.journal.apply_feedback`.)
+
 A plain, synchronous state machine (no I/O except the optional journal, no asyncio): it consumes
 operator commands — from the gesture recognizer, the console's mouse, or the console's buttons —
 and returns *effects* (take off, plan and fly this drawing, land, follow this point, ...) that the
@@ -30,7 +35,8 @@ A command that is not a valid command at all (an unknown kind, a time or pen pos
 a finite number, a pen command without a pen, fields of the wrong type) is refused the same way,
 with kind "invalid" when its kind cannot be shown: `handle` never raises for what it is given, so
 one bad message from the console or a recognizer cannot stop the loop that feeds the session
-(`command_problem` says what is wrong with a command; replay uses it to reject a bad journal).
+(`operator.commands.command_problem` says what is wrong with a command; replay uses it to
+reject a bad journal).
 
 Frames: pen positions are image pixels (u right, v down), depth is the hand's distance from the
 camera in metres (None when unknown, e.g. mouse input).
@@ -40,13 +46,34 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, Protocol
 
 import numpy as np
 
 from gcs_plugin.errors import SessionError
+from gcs_plugin.operator.commands import (
+    ADOPT_ERRORS,
+    COMMAND_KINDS,
+    OperatorCommand,
+    command_problem,
+    is_real,
+)
+from gcs_plugin.operator.drawing_json import drawing_to_json
+from gcs_plugin.operator.effects import (
+    Effect,
+    FollowTarget,
+    FormationChanged,
+    Hold,
+    Land,
+    PlanAndFly,
+    ReturnHome,
+    StartFollow,
+    StopFollow,
+    TakeOff,
+)
+from gcs_plugin.operator.strokes import StrokeBuffer, erase_at
 from mission.model import DEFAULT_COLOR_RGB, RGB, Drawing, Stroke
 
 
@@ -67,112 +94,6 @@ ON_GROUND = frozenset({SessionState.IDLE, SessionState.LANDED})
 AIRBORNE_STATES = frozenset(set(SessionState) - ON_GROUND)
 EDITABLE = frozenset({SessionState.AIRBORNE, SessionState.DRAWING, SessionState.ERASING})
 
-# Command kinds the session understands (the recognizer's kinds, plus the console's buttons).
-PEN_KINDS = frozenset({"draw", "pen"})
-COMMAND_KINDS = frozenset({
-    "takeoff", "draw", "pen", "pen_up", "erase", "confirm", "land", "next_formation",
-    "toggle_follow", "hand_lost", "hold_all", "land_all", "return_all",
-})
-#: what adopting a duck-typed command can raise (attributes missing or of the wrong type)
-ADOPT_ERRORS = (AttributeError, TypeError, ValueError, IndexError, KeyError, OverflowError)
-
-
-def _is_real(x: Any) -> bool:
-    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
-
-
-def _number(x: Any, name: str) -> float:
-    """A JSON number as float; TypeError for anything else (strings, booleans, null)."""
-    if not _is_real(x):
-        raise TypeError(f"{name} must be a number, got {type(x).__name__} {str(x)[:40]!r}")
-    return float(x)
-
-
-def _finite(x: Any) -> bool:
-    try:
-        return _is_real(x) and math.isfinite(x)
-    except OverflowError:  # an int too large for a float
-        return False
-
-
-@dataclass(frozen=True)
-class OperatorCommand:
-    """One operator command. `pen_px` (u, v) pixels; `depth_m` hand distance or None.
-
-    `source` says where it came from: "gesture", "mouse" or "button".
-    """
-
-    kind: str
-    t_s: float
-    pen_px: tuple[float, float] | None = None
-    depth_m: float | None = None
-    gesture: str | None = None
-    confidence: float | None = None
-    source: str = "gesture"
-
-    @classmethod
-    def from_any(cls, cmd: Any, source: str = "gesture") -> OperatorCommand:
-        """Adopt a recognizer `Command` (anything with kind, t_s, pen_px, depth_m, ...)."""
-        if isinstance(cmd, OperatorCommand):
-            return cmd
-        pen = getattr(cmd, "pen_px", None)
-        depth = getattr(cmd, "depth_m", None)
-        conf = getattr(cmd, "confidence", None)
-        return cls(
-            kind=str(getattr(cmd, "kind")),  # noqa: B009 - duck typing, fail loudly if absent
-            t_s=float(getattr(cmd, "t_s")),  # noqa: B009
-            pen_px=None if pen is None else (float(pen[0]), float(pen[1])),
-            depth_m=None if depth is None else float(depth),
-            gesture=getattr(cmd, "gesture", None),
-            confidence=None if conf is None else float(conf),
-            source=source,
-        )
-
-    def to_json(self) -> dict:
-        return {
-            "kind": self.kind, "t_s": self.t_s,
-            "pen_px": None if self.pen_px is None else list(self.pen_px),
-            "depth_m": self.depth_m, "gesture": self.gesture, "confidence": self.confidence,
-            "source": self.source,
-        }
-
-    @classmethod
-    def from_json(cls, d: dict) -> OperatorCommand:
-        """A journaled command; numbers must be JSON numbers (KeyError/TypeError/ValueError
-        otherwise). Whether it is a valid command is `command_problem`'s question."""
-        pen = d.get("pen_px")
-        if pen is not None and (not isinstance(pen, list) or len(pen) != 2):
-            raise ValueError(f"pen_px must be [u, v], got {str(pen)[:60]}")
-        return cls(kind=d["kind"], t_s=_number(d["t_s"], "t_s"),
-                   pen_px=None if pen is None else (_number(pen[0], "u"), _number(pen[1], "v")),
-                   depth_m=d.get("depth_m"), gesture=d.get("gesture"),
-                   confidence=d.get("confidence"), source=d.get("source", "gesture"))
-
-
-def command_problem(c: OperatorCommand) -> str | None:
-    """What makes `c` not a valid command (None: valid). Checks types, finiteness and kinds;
-    whether the command suits the session's state is `Session.handle`'s business."""
-    if not isinstance(c.kind, str) or c.kind not in COMMAND_KINDS:
-        return f"unknown command kind {str(c.kind)[:40]!r}"
-    if not _finite(c.t_s):
-        return f"command {c.kind!r}: t_s {str(c.t_s)[:40]} is not a finite number"
-    if c.pen_px is None:
-        if c.kind in PEN_KINDS | {"erase"}:
-            return f"command {c.kind!r} at t={c.t_s:.3f}s has no pen position"
-    elif not (isinstance(c.pen_px, tuple) and len(c.pen_px) == 2
-              and all(_finite(x) for x in c.pen_px)):
-        return f"command {c.kind!r} at t={c.t_s:.3f}s: pen {str(c.pen_px)[:60]} is not two " \
-               "finite numbers"
-    for name in ("depth_m", "confidence"):
-        x = getattr(c, name)
-        if x is not None and not _finite(x):
-            return f"command {c.kind!r} at t={c.t_s:.3f}s: {name} {str(x)[:40]} is not finite"
-    if c.gesture is not None and not isinstance(c.gesture, str):
-        return f"command {c.kind!r}: gesture must be a name, got {type(c.gesture).__name__}"
-    if not isinstance(c.source, str):
-        return f"command {c.kind!r}: source must be a name, got {type(c.source).__name__}"
-    return None
-
 
 @dataclass(frozen=True)
 class Refusal:
@@ -184,109 +105,10 @@ class Refusal:
     reason: str
 
 
-# ---- effects: what the live loop must do -------------------------------------------------------
-
-@dataclass(frozen=True)
-class TakeOff:
-    pass
-
-
-@dataclass(frozen=True)
-class PlanAndFly:
-    """Plan `drawing` (mission pipeline + deconfliction) and fly it with `formation`."""
-
-    drawing: Drawing
-    formation: str
-
-
-@dataclass(frozen=True)
-class Land:
-    pass
-
-
-@dataclass(frozen=True)
-class ReturnHome:
-    pass
-
-
-@dataclass(frozen=True)
-class Hold:
-    pass
-
-
-@dataclass(frozen=True)
-class StartFollow:
-    formation: str
-
-
-@dataclass(frozen=True)
-class FollowTarget:
-    """Move the followed point to the pen: pixels, with the hand's depth (m) if known."""
-
-    t_s: float
-    pen_px: tuple[float, float]
-    depth_m: float | None
-
-
-@dataclass(frozen=True)
-class StopFollow:
-    pass
-
-
-@dataclass(frozen=True)
-class FormationChanged:
-    formation: str
-
-
-Effect = TakeOff | PlanAndFly | Land | ReturnHome | Hold | StartFollow | FollowTarget | StopFollow \
-    | FormationChanged
-
-
 class EventSink(Protocol):
     """Where the session journals its events (see `gcs_plugin.operator.journal.Journal`)."""
 
     def append(self, event: dict) -> None: ...
-
-
-@dataclass
-class _StrokeBuffer:
-    t_s: list[float] = field(default_factory=list)
-    points_px: list[tuple[float, float]] = field(default_factory=list)
-    depth_m: list[float | None] = field(default_factory=list)
-
-    def to_stroke(self, color_rgb: RGB) -> Stroke:
-        depth = None
-        if self.depth_m and all(d is not None for d in self.depth_m):
-            depth = np.asarray(self.depth_m, dtype=float)
-        return Stroke(t_s=np.asarray(self.t_s, dtype=float),
-                      points_px=np.asarray(self.points_px, dtype=float).reshape(-1, 2),
-                      depth_m=depth, color_rgb=color_rgb)
-
-
-def drawing_to_json(drawing: Drawing) -> dict:
-    """The project's drawing JSON: image size, strokes with t_s, points, depth and colour."""
-    strokes = []
-    for s in drawing.strokes:
-        d: dict = {"t_s": s.t_s.tolist(), "points_px": s.points_px.tolist(),
-                   "color_rgb": list(s.color_rgb)}
-        if s.depth_m is not None:
-            d["depth_m"] = s.depth_m.tolist()
-        strokes.append(d)
-    return {"image_size_px": list(drawing.image_size_px), "strokes": strokes}
-
-
-def drawing_from_json(d: dict) -> Drawing:
-    try:
-        size = tuple(int(v) for v in d["image_size_px"])
-        strokes = tuple(
-            Stroke(t_s=np.asarray(s["t_s"], dtype=float),
-                   points_px=np.asarray(s["points_px"], dtype=float).reshape(-1, 2),
-                   depth_m=None if s.get("depth_m") is None else np.asarray(s["depth_m"], float),
-                   color_rgb=tuple(s.get("color_rgb", DEFAULT_COLOR_RGB)))
-            for s in d["strokes"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise SessionError(f"malformed drawing record: {exc!r}") from exc
-    return Drawing(image_size_px=size, strokes=strokes)  # type: ignore[arg-type]
 
 
 class Session:
@@ -330,7 +152,7 @@ class Session:
         self.state = SessionState.IDLE
         self.formation_index = 0
         self.strokes: list[Stroke] = []
-        self._pen: _StrokeBuffer | None = None
+        self._pen: StrokeBuffer | None = None
         self._pen_mode: str | None = None  # what "pen" samples do: "draw", "erase" or None
         self.last_refusal: Refusal | None = None
         self.last_command: OperatorCommand | None = None
@@ -404,7 +226,7 @@ class Session:
         kind = getattr(cmd, "kind", None)
         shown = kind if isinstance(kind, str) and kind in COMMAND_KINDS else "invalid"
         t = getattr(cmd, "t_s", None)
-        t_s = float(t) if _is_real(t) and math.isfinite(t) else 0.0
+        t_s = float(t) if is_real(t) and math.isfinite(t) else 0.0
         return self._refuse(OperatorCommand(shown, t_s), f"invalid command: {reason[:200]}")
 
     def _refuse(self, c: OperatorCommand, reason: str) -> list[Effect]:
@@ -448,7 +270,7 @@ class Session:
         if not (0 <= u <= w and 0 <= v <= h):
             return self._refuse(c, f"pen at ({u:.0f}, {v:.0f}) px is outside the {w}x{h} image")
         if self._pen is None:
-            self._pen = _StrokeBuffer()
+            self._pen = StrokeBuffer()
             self._log("pen_down", t_s=c.t_s)
         buf = self._pen
         if buf.t_s and c.t_s < buf.t_s[-1]:
@@ -495,26 +317,8 @@ class Session:
 
     def _erase_at(self, at_px: np.ndarray) -> int:
         """Remove stroke points within the eraser radius; strokes split where points vanish."""
-        kept: list[Stroke] = []
-        removed = 0
-        for s in self.strokes:
-            gone = np.linalg.norm(s.points_px - at_px, axis=1) <= self.erase_radius_px
-            if not gone.any():
-                kept.append(s)
-                continue
-            removed += int(gone.sum())
-            # runs of kept points become strokes of their own
-            idx = np.flatnonzero(~gone)
-            if idx.size == 0:
-                continue
-            breaks = np.flatnonzero(np.diff(idx) > 1) + 1
-            for run in np.split(idx, breaks):
-                if run.size >= self.min_stroke_points:
-                    kept.append(Stroke(
-                        t_s=s.t_s[run], points_px=s.points_px[run],
-                        depth_m=None if s.depth_m is None else s.depth_m[run],
-                        color_rgb=s.color_rgb))
-        self.strokes = kept
+        self.strokes, removed = erase_at(self.strokes, at_px, self.erase_radius_px,
+                                         self.min_stroke_points)
         return removed
 
     def _on_confirm(self, c: OperatorCommand) -> list[Effect]:
@@ -651,34 +455,3 @@ class Session:
         if self._wall_clock is not None:
             event["wall_unix_s"] = self._wall_clock()
         self._journal.append(event)
-
-
-FEEDBACK = ("planning_started", "plan_ready", "plan_failed", "vehicle_result", "flight_finished",
-            "landed", "takeoff_failed")
-
-
-def apply_feedback(session: Session, event: dict) -> None:
-    """Re-apply a journaled feedback event (used by replay). A malformed one raises KeyError,
-    TypeError, ValueError or SessionError."""
-    what = event["what"]
-    t = _number(event["t_s"], "t_s")
-    if not math.isfinite(t):
-        raise ValueError(f"t_s {t} is not finite")
-    if what == "flight_finished" and not isinstance(event["ok"], bool):
-        raise TypeError("flight_finished 'ok' must be true or false")
-    if what == "planning_started":
-        session.planning_started(t)
-    elif what == "plan_ready":
-        session.plan_ready(t, event.get("summary", {}))
-    elif what == "plan_failed":
-        session.plan_failed(t, event.get("reason", ""))
-    elif what == "vehicle_result":
-        session.vehicle_result(t, event["vehicle"], event.get("result", {}))
-    elif what == "flight_finished":
-        session.flight_finished(t, bool(event["ok"]), event.get("detail", ""))
-    elif what == "landed":
-        session.landed(t)
-    elif what == "takeoff_failed":
-        session.takeoff_failed(t, event.get("reason", ""))
-    else:
-        raise SessionError(f"unknown feedback event {what!r} at t={t:.3f}s")

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 from gcs_plugin.errors import UsageError
+from gcs_plugin.operator.commands import OperatorCommand
 from gcs_plugin.operator.console import ConsoleModel, ConsoleServer, VehicleView
-from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
+from gcs_plugin.operator.session import Session, SessionState
 from gesture.classifier import GestureReading
 from gesture.synthetic_hands import HandSynthesizer
 from tests.conftest import REPO, SHARED_DATA

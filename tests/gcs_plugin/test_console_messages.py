@@ -13,6 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from gcs_plugin.operator.commands import COMMAND_KINDS, OperatorCommand
 from gcs_plugin.operator.console import ConsoleModel, ConsoleServer
 from gcs_plugin.operator.console.inbox import CommandInbox
 from gcs_plugin.operator.console.messages import (
@@ -22,9 +23,11 @@ from gcs_plugin.operator.console.messages import (
     TargetChoice,
     parse_message,
 )
+from gcs_plugin.operator.executor import SwarmExecutor
 from gcs_plugin.operator.journal import Journal, read_journal
-from gcs_plugin.operator.live import LiveConfig, LiveLoop, SwarmExecutor
-from gcs_plugin.operator.session import COMMAND_KINDS, OperatorCommand, Session, SessionState
+from gcs_plugin.operator.live import LiveLoop
+from gcs_plugin.operator.live_config import LiveConfig
+from gcs_plugin.operator.session import Session, SessionState
 from gcs_plugin.operator.supervisor import RestartPolicy, Supervisor
 from mission.config import PlanConfig
 from mission.model import GeoPoint

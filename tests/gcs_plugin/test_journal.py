@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import pytest
 
+from gcs_plugin.operator.commands import OperatorCommand
 from gcs_plugin.operator.journal import (
     Journal,
     JournalError,
@@ -18,7 +19,7 @@ from gcs_plugin.operator.journal import (
     read_journal,
     replay,
 )
-from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
+from gcs_plugin.operator.session import Session, SessionState
 from tests.conftest import REPO
 
 

@@ -9,8 +9,9 @@ import pytest
 
 from gcs_plugin.cli.main import main
 from gcs_plugin.demo.show import shape_path_px
+from gcs_plugin.operator.commands import OperatorCommand
 from gcs_plugin.operator.journal import Journal
-from gcs_plugin.operator.session import OperatorCommand, Session
+from gcs_plugin.operator.session import Session
 
 SIZE_PX = 160.0
 TARGETS = [("square", (160.0, 220.0)), ("circle", (480.0, 220.0))]

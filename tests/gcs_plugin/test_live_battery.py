@@ -1,4 +1,4 @@
-"""The live loop's battery checks (`gcs_plugin.operator.live.SwarmExecutor`) against simulated PX4
+"""The live loop's battery checks (`gcs_plugin.operator.battery_checks`) against simulated PX4
 vehicles over UDP: before arming (take-off + landing + reserve) and before each painting
 (transit + trajectory + landing + reserve, on the latest report)."""
 
@@ -13,8 +13,11 @@ import pytest
 from gcs_plugin.errors import BatteryRefused, UsageError
 from gcs_plugin.links.base import BatterySample
 from gcs_plugin.links.px4 import PX4Link
-from gcs_plugin.operator.live import LiveConfig, LiveLoop, SwarmExecutor
-from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
+from gcs_plugin.operator.commands import OperatorCommand
+from gcs_plugin.operator.executor import SwarmExecutor
+from gcs_plugin.operator.live import LiveLoop
+from gcs_plugin.operator.live_config import LiveConfig
+from gcs_plugin.operator.session import Session, SessionState
 from gcs_plugin.preflight.battery import battery_verdict
 from mission.config import PlanConfig, SafetyLimits
 from mission.model import GeoPoint

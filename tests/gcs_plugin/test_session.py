@@ -8,20 +8,19 @@ import numpy as np
 import pytest
 
 from gcs_plugin.errors import SessionError
-from gcs_plugin.operator.journal import Journal, read_journal
-from gcs_plugin.operator.session import (
+from gcs_plugin.operator.commands import OperatorCommand
+from gcs_plugin.operator.effects import (
     FollowTarget,
     Hold,
     Land,
-    OperatorCommand,
     PlanAndFly,
     ReturnHome,
-    Session,
-    SessionState,
     StartFollow,
     StopFollow,
     TakeOff,
 )
+from gcs_plugin.operator.journal import Journal, read_journal
+from gcs_plugin.operator.session import Session, SessionState
 
 S = SessionState
 

@@ -9,8 +9,11 @@ import numpy as np
 import pytest
 
 from gcs_plugin.links.px4 import PX4Link
-from gcs_plugin.operator.live import LiveConfig, LiveLoop, SwarmExecutor
-from gcs_plugin.operator.session import OperatorCommand, Session, SessionState
+from gcs_plugin.operator.commands import OperatorCommand
+from gcs_plugin.operator.executor import SwarmExecutor
+from gcs_plugin.operator.live import LiveLoop
+from gcs_plugin.operator.live_config import LiveConfig
+from gcs_plugin.operator.session import Session, SessionState
 from gcs_plugin.sim_fleet import ThreadedFleet
 from mission.canvas import canvas_to_enu, pixels_to_canvas
 from mission.config import PlanConfig

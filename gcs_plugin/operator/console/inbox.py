@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 
-from gcs_plugin.operator.session import OperatorCommand
+from gcs_plugin.operator.commands import OperatorCommand
 
 URGENT_KINDS = frozenset({"hold_all", "land_all", "return_all"})
 

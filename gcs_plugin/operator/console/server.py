@@ -29,6 +29,7 @@ from pathlib import Path
 from aiohttp import WSMsgType, web
 
 from gcs_plugin.errors import UsageError
+from gcs_plugin.operator.commands import OperatorCommand
 from gcs_plugin.operator.console.access import (
     SAFE_METHODS,
     WILDCARDS,
@@ -47,7 +48,6 @@ from gcs_plugin.operator.console.messages import (
     parse_message,
 )
 from gcs_plugin.operator.console.model import ConsoleModel
-from gcs_plugin.operator.session import OperatorCommand
 
 STATIC = Path(__file__).resolve().parent / "static"
 MIN_RATE_HZ = 10.0
