@@ -1,5 +1,5 @@
-"""Battery checks before a vehicle flies, shared by `dronepaint fly` (`gcs_plugin.swarm.flight`) and
-the live loop (`gcs_plugin.operator.live.SwarmExecutor`).
+"""Battery checks before a vehicle flies, shared by `dronepaint fly`
+(`gcs_plugin.swarm.fly_checks`) and the live loop (`gcs_plugin.operator.battery_checks`).
 
 The time model is `mission.safety` (pure): a flight's phases (`flight_time_s`,
 `hover_flight_time_s`, `painting_flight_time_s`) must fit in

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import build_parser
-from gcs_plugin.swarm.flight import FlyOptions, transit_schedule
+from gcs_plugin.swarm.fly_offboard import transit_schedule
+from gcs_plugin.swarm.fly_options import FlyOptions
 
 
 def test_drag_feed_forward_defaults_to_one_on_cli_and_options():
@@ -52,11 +53,12 @@ def _square_items(hold_s: float = 0.0, midpoint: bool = False):
 
 
 def _vehicle(home, items, params):
-    from gcs_plugin.swarm.flight import VehiclePlan, _Vehicle
+    from gcs_plugin.swarm.fly_options import VehiclePlan
+    from gcs_plugin.swarm.fly_run import FlyVehicle
     from mission.mission_paths import path_from_items
 
-    v = _Vehicle(VehiclePlan(1, tuple(items), home, 1.0), link=None, origin=home,
-                 path_enu_m=path_from_items(items, home, home))
+    v = FlyVehicle(VehiclePlan(1, tuple(items), home, 1.0), link=None, origin=home,
+                   path_enu_m=path_from_items(items, home, home))
     v.stroke_params = params
     return v
 
@@ -77,7 +79,7 @@ def test_waypoint_times_end_at_the_px4_stroke_time_and_share_runs_by_length():
 
 
 def test_planned_duration_is_px4_time_with_the_stroke_params_and_holds():
-    from gcs_plugin.swarm.flight import _nominal_duration_s, _planned_duration_s
+    from gcs_plugin.swarm.fly_report import nominal_duration_s, planned_duration_s
     from mission.mission_paths import waypoint_plan_from_items
     from mission.px4_tuning import px4_params_for
 
@@ -85,14 +87,14 @@ def test_planned_duration_is_px4_time_with_the_stroke_params_and_holds():
     wp = waypoint_plan_from_items(items, home, home, 1.0)
     tuned = _vehicle(home, items, px4_params_for(wp))
     untuned = _vehicle(home, items, {})
-    assert _nominal_duration_s(tuned) == pytest.approx(24.0, rel=1e-3)
-    assert _planned_duration_s(tuned) > 24.0 * 1.05
+    assert nominal_duration_s(tuned) == pytest.approx(24.0, rel=1e-3)
+    assert planned_duration_s(tuned) > 24.0 * 1.05
     # untuned, PX4 flies the vertical sides at its defaults (3 m/s up, 1.5 down): less time
-    assert _planned_duration_s(untuned) < _planned_duration_s(tuned) - 2.0
+    assert planned_duration_s(untuned) < planned_duration_s(tuned) - 2.0
     home, held = _square_items(hold_s=2.0)
     held_v = _vehicle(home, held, tuned.stroke_params)
-    assert _nominal_duration_s(held_v) == pytest.approx(26.0, rel=1e-3)
-    assert _planned_duration_s(held_v) == pytest.approx(_planned_duration_s(tuned) + 2.0,
-                                                        abs=0.05)
+    assert nominal_duration_s(held_v) == pytest.approx(26.0, rel=1e-3)
+    assert planned_duration_s(held_v) == pytest.approx(planned_duration_s(tuned) + 2.0,
+                                                       abs=0.05)
     tuned.schedule_s = 31.5  # offboard: the streamed schedule is the plan
-    assert _planned_duration_s(tuned) == 31.5
+    assert planned_duration_s(tuned) == 31.5
