@@ -7,20 +7,24 @@ velocity and acceleration feed-forward from a schedule it can actually fly. Two 
   `corner_angle_deg` over ±`corner_window_m`), pen changes and holds; each piece is flown from
   rest to rest at its own speed V (the trajectory's top speed on it, lowered so that the
   centripetal acceleration V²·κ stays within `max_acc_m_s2`) with raised-cosine ramps:
-  v(t) = V/2·(1 − cos(π t / T)), T = π V / (2 a_max), so the along-path acceleration peaks at
-  exactly a_max and is continuous (zero at both ends of a ramp). A piece too short to reach V
-  gets V = sqrt(2 a_max L / π). Feasible by construction on hand-drawn paths too: each piece
-  is resampled every 5 mm (finer when one stream step V/rate is shorter) and Gaussian-smoothed
-  (σ 3 cm, halved until every point is within SMOOTH_TOL_M = 1 cm of the original polyline;
-  ends pinned, straight lines stay exact), so centimetre kinks from depth/tremor jitter no
-  longer make the streamed direction jump; V is the largest ≤ the top speed with v(s)²·κ(s) ≤
-  a_max and |a_tan + a_centripetal| ≤ 1.2·a_max along the ramp profile's own v(s), κ the
-  discrete turn curvature (turn angle / mean spacing) of that path; a piece that a missed
-  kink would slow below 70 % of its top speed is split (stopped) at its sharpest bend when
-  that is faster. The streamed positions' finite-difference acceleration stays ≤ 1.5·a_max
-  (tests/mission/test_setpoints_feasible.py; measured ≤ 1.09·a_max on the example drawing,
-  was 5.7·a_max). (This is the profile of the measured 4.9/18 cm PX4 flight:
-  a 6 m side at 1 m/s with a_max 2 m/s² takes 6 + π/4 s.)
+  v(t) = V/2·(1 − cos(π t / T)), T = π V / (2 a_ramp), so the along-path acceleration peaks
+  at exactly a_ramp and is continuous (zero at both ends of a ramp). A piece too short to
+  reach V gets V = sqrt(2 a_ramp L / π). Feasible by construction on hand-drawn paths too: each
+  piece is resampled every 5 mm (finer when one stream step V/rate is shorter) and
+  Gaussian-smoothed (σ 3 cm, halved until every point is within SMOOTH_TOL_M = 1 cm of the
+  original polyline; ends pinned, straight lines stay exact), so centimetre kinks from
+  depth/tremor jitter no longer make the streamed direction jump. a_max bounds the combined
+  acceleration (|a_tan + a_centripetal|, as `PlanConfig.max_acc_m_s2` does): a piece that bends
+  ramps at a_ramp ≤ a_max (one of RAMP_ACC_SHARES × a_max) and flies the fastest (V, a_ramp)
+  with V ≤ the top speed and hypot(a_ramp-profile a_tan(s), v(s)²·κ(s)) ≤ a_max along the ramp
+  profile's own v(s), κ the discrete turn curvature (turn angle / mean spacing) of that path; a
+  straight piece ramps at a_max. A piece that a missed kink would slow below 70 % of its top
+  speed is split (stopped) at its sharpest bend when that is faster. The streamed positions'
+  finite-difference acceleration stays within a_max plus what the 5 mm chords can add to it
+  (tests/mission/test_setpoints_feasible.py derives the bound; on the example drawing at 20 Hz ≤
+  0.999·a_max; until issue 19 the ramps allowed 1.2·a_max combined: 1.09·a_max there, and
+  1.24·a_max on noisy strokes). (This is the profile of the measured 4.9/18 cm PX4 flight: a 6 m
+  side at 1 m/s with a_max 2 m/s² takes 6 + π/4 s.)
 - ``"curvature"``: the trajectory's own time law (curvature-limited, no stops at corners),
   resampled at the stream rate; velocity and acceleration by central differences.
 
@@ -46,6 +50,7 @@ import numpy as np
 
 from mission.errors import PlanError
 from mission.model import Trajectory
+from mission.polyline import distance_to_polyline
 from mission.resample import arc_length, resample_equidistant
 from mission.timing import discrete_kinematics, turn_curvature
 from mission.waypoints import corner_indices
@@ -57,9 +62,10 @@ MIN_SPACING_M = 0.0005
 #: Gaussian smoothing scale for sub-resolution kinks, and the bound on the deviation it may add
 SMOOTH_SIGMA_M = 0.03
 SMOOTH_TOL_M = 0.01
-#: bound on |tangential + centripetal| acceleration during a ramp, × max_acc_m_s2 (the
-#: centripetal part alone stays ≤ max_acc_m_s2 everywhere)
-RAMP_ACC_SHARE = 1.2
+#: along-path ramp peaks tried for a piece that bends, × max_acc_m_s2: along-path and
+#: centripetal acceleration share max_acc_m_s2 (|a_tan + a_centripetal| ≤ max_acc_m_s2), so a
+#: piece that bends during its ramps ramps more gently; the fastest pair (V, ramp) is flown
+RAMP_ACC_SHARES = (1.0, 0.85, 0.7, 0.55, 0.4)
 #: a piece slower than this share of its top speed is tried split at its sharpest bend
 KINK_SPLIT_SPEED_SHARE = 0.7
 KINK_SPLIT_DEPTH = 6
@@ -102,18 +108,6 @@ def _path_derivatives(pos: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.nd
     return tan, np.gradient(tan, s, axis=0)
 
 
-def _distance_to_polyline(q: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """(M,) distance of points q (M, 3) to the polyline poly (N, 3), N ≥ 2."""
-    a, d = poly[:-1], np.diff(poly, axis=0)
-    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
-    out = np.empty(len(q))
-    for i0 in range(0, len(q), 512):  # bounded memory: 512 × segments at a time
-        qq = q[i0:i0 + 512, None, :]
-        u = np.clip(np.einsum("mij,ij->mi", qq - a[None], d) / dd, 0.0, 1.0)
-        out[i0:i0 + 512] = np.linalg.norm(qq - (a[None] + u[..., None] * d[None]), axis=2).min(1)
-    return out
-
-
 def _gauss_smooth(p: np.ndarray, sigma_n: float) -> np.ndarray:
     """Gaussian smoothing (σ in samples) of an equidistant polyline with its ends pinned.
 
@@ -143,50 +137,57 @@ def _piece_path(sub: np.ndarray, spacing_m: float) -> np.ndarray:
     sigma = SMOOTH_SIGMA_M
     while sigma >= 2 * h:
         sm = _gauss_smooth(dense, sigma / h)
-        if _distance_to_polyline(sm, sub).max() <= SMOOTH_TOL_M:
+        if distance_to_polyline(sm, sub).max() <= SMOOTH_TOL_M:
             return sm
         sigma /= 2
     return dense
 
 
 def _ramp_kinematics(s: np.ndarray, L: float, V: float,
-                     a_max: float) -> tuple[np.ndarray, np.ndarray]:
+                     a_ramp: float) -> tuple[np.ndarray, np.ndarray]:
     """Speed and |along-path acceleration| (M,) at arc lengths s of a piece of length L flown
-    rest to rest at cruise V (raised-cosine ramps, see module doc)."""
-    V = min(V, float(np.sqrt(2 * a_max * L / np.pi)))
-    Tr = np.pi * V / (2 * a_max)
+    rest to rest at cruise V (raised-cosine ramps peaking at a_ramp, see module doc)."""
+    V = min(V, float(np.sqrt(2 * a_ramp * L / np.pi)))
+    Tr = np.pi * V / (2 * a_ramp)
     tau = np.linspace(0.0, Tr, 257)
     s_r = V / 2 * (tau - Tr / np.pi * np.sin(np.pi * tau / Tr))
     v_r = V / 2 * (1 - np.cos(np.pi * tau / Tr))
-    a_r = a_max * np.sin(np.pi * tau / Tr)
+    a_r = a_ramp * np.sin(np.pi * tau / Tr)
     d = np.minimum(s, L - s)
     return np.interp(d, s_r, v_r), np.interp(d, s_r, a_r, right=0.0)
 
 
-def _cruise_speed(path: np.ndarray, v_top: float, a_max: float) -> float:
-    """Largest V ≤ v_top (in 2 % steps) such that along the piece the centripetal acceleration
-    v(s)²·κ(s) ≤ a_max and, combined with the along-path one, ≤ RAMP_ACC_SHARE·a_max.
+def _cruise_speed(path: np.ndarray, v_top: float, a_max: float) -> tuple[float, float]:
+    """(V, a_ramp): the fastest rest-to-rest flight of the piece with V ≤ v_top (in 2 % steps)
+    and ramps peaking at a_ramp (one of RAMP_ACC_SHARES × a_max) such that along the piece
+    |a_tan + a_centripetal| = hypot(a_tan(s), v(s)²·κ(s)) ≤ a_max.
 
     v(s) is the rest-to-rest profile's own speed, so a tight bend near a piece end (where the
     vehicle is slow anyway) does not slow the whole piece."""
     kappa = turn_curvature(path)
     if not kappa.max() > 0:
-        return v_top
+        return v_top, a_max
     s = arc_length(path)
     L = float(s[-1])
-    V = v_top
-    for _ in range(400):
-        v, at = _ramp_kinematics(s, L, V, a_max)
-        an = v * v * kappa
-        if an.max() <= a_max and float(np.hypot(an, at).max()) <= RAMP_ACC_SHARE * a_max:
-            return V
-        V *= 0.98
-    return V
+    best = (np.inf, v_top * 0.98**400, a_max)
+    for share in RAMP_ACC_SHARES:
+        a_ramp = share * a_max
+        V = v_top
+        for _ in range(400):
+            duration = _piece_timing(L, V, a_ramp)[4]
+            if duration >= best[0]:
+                break
+            v, at = _ramp_kinematics(s, L, V, a_ramp)
+            if float(np.hypot(v * v * kappa, at).max()) <= a_max:
+                best = (duration, V, a_ramp)
+                break
+            V *= 0.98
+    return best[1], best[2]
 
 
 def _flown_piece(sub: np.ndarray, v_top: float, a_max: float,
-                 rate_hz: float) -> tuple[np.ndarray, float]:
-    """(path (M, 3), cruise speed V) of one rest-to-rest piece.
+                 rate_hz: float) -> tuple[np.ndarray, float, float]:
+    """(path (M, 3), cruise speed V, ramp peak acceleration) of one rest-to-rest piece.
 
     V ≤ v_top and the accelerations bounded as in `_cruise_speed`, κ the discrete curvature
     (turn angle / mean spacing, `timing.turn_curvature`) of the smoothed path at a spacing no
@@ -195,32 +196,33 @@ def _flown_piece(sub: np.ndarray, v_top: float, a_max: float,
     spacing = DENSE_SPACING_M
     for _ in range(4):
         path = _piece_path(sub, spacing)
-        V = _cruise_speed(path, v_top, a_max)
+        V, a_ramp = _cruise_speed(path, v_top, a_max)
         step = V / rate_hz
         if step >= spacing or spacing <= MIN_SPACING_M:
-            return path, V
+            return path, V, a_ramp
         spacing = max(step / 2, MIN_SPACING_M)
-    return path, V
+    return path, V, a_ramp
 
 
-def _piece_timing(L: float, V: float, a_max: float) -> tuple[float, float, float, float, float]:
-    """(L, V, ramp time Tr, cruise time Tc, duration) of a rest-to-rest piece."""
-    Tr = np.pi * V / (2 * a_max)
+def _piece_timing(L: float, V: float, a_ramp: float) -> tuple[float, float, float, float, float]:
+    """(L, V, ramp time Tr, cruise time Tc, duration) of a rest-to-rest piece whose ramps peak
+    at a_ramp."""
+    Tr = np.pi * V / (2 * a_ramp)
     if V * Tr > L:
-        V = float(np.sqrt(2 * a_max * L / np.pi))
-        Tr = np.pi * V / (2 * a_max)
+        V = float(np.sqrt(2 * a_ramp * L / np.pi))
+        Tr = np.pi * V / (2 * a_ramp)
     Tc = (L - V * Tr) / V
     return L, V, Tr, Tc, 2 * Tr + Tc
 
 
 def _split_at_kinks(pos: np.ndarray, seg_len: np.ndarray, a: int, b: int, v_top: float,
                     a_max: float, rate_hz: float, depth: int) -> list[tuple]:
-    """[(a, b, path, V)] for the piece pos[a..b]: split (stop) at its sharpest bend when that is
-    faster than flying the whole piece at the speed the bend allows (a kink a corner detector
-    missed costs one short stop instead of a slow piece)."""
+    """[(a, b, path, V, a_ramp)] for the piece pos[a..b]: split (stop) at its sharpest bend
+    when that is faster than flying the whole piece at the speed the bend allows (a kink a
+    corner detector missed costs one short stop instead of a slow piece)."""
     ids = a + np.flatnonzero(np.concatenate([[True], seg_len[a:b] > 0]))
-    path, V = _flown_piece(pos[ids], v_top, a_max, rate_hz)
-    whole = [(a, b, path, V)]
+    path, V, a_ramp = _flown_piece(pos[ids], v_top, a_max, rate_hz)
+    whole = [(a, b, path, V, a_ramp)]
     if depth <= 0 or v_top * KINK_SPLIT_SPEED_SHARE <= V or len(ids) < 5:
         return whole
     k = int(turn_curvature(path).argmax())
@@ -230,7 +232,7 @@ def _split_at_kinks(pos: np.ndarray, seg_len: np.ndarray, a: int, b: int, v_top:
              + _split_at_kinks(pos, seg_len, c, b, v_top, a_max, rate_hz, depth - 1))
 
     def duration(ps: list[tuple]) -> float:
-        return sum(_piece_timing(float(arc_length(p)[-1]), v, a_max)[4] for _, _, p, v in ps)
+        return sum(_piece_timing(float(arc_length(p)[-1]), v, ar)[4] for _, _, p, v, ar in ps)
 
     return parts if duration(parts) < duration(whole) else whole
 
@@ -258,10 +260,10 @@ def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_d
             pieces.append((a, b, 0.0, 0.0, 0.0, 0.0, float(traj.t_s[b] - traj.t_s[a])))
             paths.append(pos[a:a + 1])
             continue
-        for aa, bb, path, V in _split_at_kinks(pos, seg_len, a, b, float(speed[a:b].max()),
-                                               a_max, rate_hz, KINK_SPLIT_DEPTH):
+        for aa, bb, path, V, a_ramp in _split_at_kinks(pos, seg_len, a, b, float(speed[a:b].max()),
+                                                       a_max, rate_hz, KINK_SPLIT_DEPTH):
             paths.append(path)
-            pieces.append((aa, bb, *_piece_timing(float(arc_length(path)[-1]), V, a_max)))
+            pieces.append((aa, bb, *_piece_timing(float(arc_length(path)[-1]), V, a_ramp)))
     starts = np.concatenate([[0.0], np.cumsum([p[6] for p in pieces])])
     t = _grid(0.0, float(starts[-1]), rate_hz)
     j = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)

@@ -3,6 +3,18 @@
 Checked on the streamed positions themselves (finite differences, `timing.discrete_kinematics`),
 not on the schedule's own vel/acc fields: hand-drawn paths with centimetre kinks used to give
 5–10 m/s² between setpoints while the acc field said ≤ 1.1 m/s².
+
+Why a finite difference may exceed a_max although the motion does not: the second difference
+of samples of a smooth motion is a weighted average of its acceleration over the stencil, so it
+is ≤ max |a| (no tolerance needed). The streamed positions are not on the smooth curve but on
+its chords (the flown path is a polyline of vertices ≤ DENSE_SPACING_M apart): a chord of length
+ds on a curve of curvature κ is off the curve by at most its sagitta δ = κ·ds²/8, and the three
+positions of the stencil (weights 1, −2, 1 over h²) can add 4·δ/h² to the estimate. With the
+schedule's own bound v²·κ ≤ a_max, that is a_max·r²/2, r = ds/(v·h) (the vertex spacing over
+one stream step; v a lower bound of the speed within the stencil). So every interior sample is
+held to a_max·(1 + r²/2): 0.5 % above a_max at 1 m/s and 20 Hz; near rest (r ≫ 1) the
+estimate says nothing. The schedule that allowed |a_tan + a_centripetal| = 1.2·a_max in its
+ramps failed this on the example drawing and on ~7 % of the noisy strokes.
 """
 
 import itertools
@@ -17,13 +29,13 @@ from mission.files import read_drawing
 from mission.model import Trajectory
 from mission.pipeline import trajectories_for_drawing
 from mission.resample import resample_equidistant
-from mission.setpoints import SMOOTH_TOL_M, offboard_setpoints
+from mission.setpoints import DENSE_SPACING_M, SMOOTH_TOL_M, offboard_setpoints
 from mission.timing import discrete_kinematics, time_path
 from tests.mission.helpers import ORIGIN
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "mission" / "examples" / "square_circle.json"
-#: streamed finite-difference acceleration may exceed max_acc_m_s2 by at most this factor
-ACC_FACTOR = 1.5
+#: float rounding of the finite differences (relative)
+FD_RTOL = 1e-9
 
 
 def _distance_to_polyline(q: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -38,13 +50,27 @@ def _distance_to_polyline(q: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return out
 
 
+def _fd_acc_bound(t_s: np.ndarray, u: np.ndarray, a_max: float) -> np.ndarray:
+    """(N,) bound on the finite-difference acceleration at each sample (module doc): a_max·(1 +
+    r²/2), r = DENSE_SPACING_M / (v_lo·h), v_lo = the slower adjacent step's mean speed less what
+    a_max can change it by within a step (inf at the ends, which are reached from rest)."""
+    h = np.diff(t_s)
+    sp = np.linalg.norm(u, axis=1)
+    v_adj = np.minimum(np.concatenate([[0.0], sp]), np.concatenate([sp, [0.0]]))
+    h_adj = np.maximum(np.concatenate([h[:1], h]), np.concatenate([h, h[-1:]]))
+    v_lo = np.maximum(v_adj - a_max * h_adj, 0.0)
+    with np.errstate(divide="ignore"):
+        r = DENSE_SPACING_M / (v_lo * h_adj)
+    return a_max * (1.0 + r**2 / 2) * (1 + FD_RTOL)
+
+
 def _assert_feasible(traj: Trajectory, a_max: float, rate_hz: float) -> None:
     s = offboard_setpoints(traj, rate_hz=rate_hz, profile="rest_to_rest", max_acc_m_s2=a_max)
     u_traj, _ = discrete_kinematics(traj.t_s, traj.pos_enu_m)
     v_top = float(np.linalg.norm(u_traj, axis=1).max())
     u, acc = discrete_kinematics(s.t_s, s.pos_enu_m)
-    fd_acc = np.linalg.norm(acc, axis=1)
-    assert fd_acc.max() <= ACC_FACTOR * a_max, (fd_acc.max(), s.t_s[fd_acc.argmax()])
+    excess = np.linalg.norm(acc, axis=1) / _fd_acc_bound(s.t_s, u, a_max)
+    assert excess.max() <= 1.0, (excess.max(), s.t_s[excess.argmax()])
     assert np.linalg.norm(u, axis=1).max() <= v_top * (1 + 1e-6)
     assert np.linalg.norm(s.vel_enu_m_s, axis=1).max() <= v_top * (1 + 1e-6)
     # on the path: every setpoint within the stated smoothing deviation of the polyline …
