@@ -21,7 +21,7 @@ _EXPORTS = {
     "SimConfigError": "sim_harness.errors",
     "SimError": "sim_harness.errors",
     "SimMocapFeed": "sim_harness.mocap_feed",
-    "SimVehicle": "sim_harness.fleet",
+    "SimVehicle": "sim_harness.sim_vehicle",
     "VehicleFaults": "sim_harness.faults",
     "grid_homes": "sim_harness.fleet",
     "parse_fault_spec": "sim_harness.faults",

@@ -50,21 +50,15 @@ import math
 import socket
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from sim_harness.autopilot import Autopilot
 from sim_harness.errors import SimConfigError
-from sim_harness.faults import LinkFaultFilter, VehicleFaults, faults_for, parse_fault_spec
-from sim_harness.flight_log import FlightLog
+from sim_harness.faults import VehicleFaults, faults_for, parse_fault_spec
 from sim_harness.geodesy import ned2geodetic
-from sim_harness.gnss import GnssReceiver
-from sim_harness.gnss_log import GnssLog
-from sim_harness.mavlink_endpoint import VehicleEndpoint
-from sim_harness.transport import VehicleTransport, open_vehicle_transport
+from sim_harness.sim_vehicle import SimVehicle, VehicleSettings, build_vehicle
+from sim_harness.transport import open_vehicle_transport
 
 __all__ = ["DEFAULT_ORIGIN", "Fleet", "SimVehicle", "free_udp_ports", "grid_homes"]
 
@@ -105,64 +99,49 @@ def grid_homes(
     ]
 
 
-@dataclass
-class SimVehicle:
-    """One vehicle of the fleet: its autopilot, MAVLink endpoint, transport, faults and log."""
+def _check_clock(speedup: float, dt_s: float) -> None:
+    if not (speedup > 0):
+        raise SimConfigError(
+            f"speedup must be > 0 (math.inf: as fast as possible), got {speedup}"
+        )
+    if not (0 < dt_s <= 0.05):
+        raise SimConfigError(f"physics step dt_s must be in (0, 0.05] s, got {dt_s}")
 
-    index: int
-    system_id: int
-    port: int
-    autopilot: Any
-    endpoint: VehicleEndpoint
-    faults: VehicleFaults
-    link_filter: LinkFaultFilter | None = None
-    transport: VehicleTransport | None = None
-    log: FlightLog | None = None
-    gnss_log: GnssLog | None = None
-    _gps_lost: bool = False
-    _battery_done: bool = False
-    _battery_unknown: bool = False
 
-    def set_faults(self, faults: VehicleFaults) -> None:
-        """Replace this vehicle's faults while it runs (times stay vehicle times since start).
+def _requested_ports(ports: list[int] | str | None, n: int, host: str) -> list[int] | None:
+    """The client ports asked for ('free': free ones now), or None for the default."""
+    if ports == "free":
+        ports = free_udp_ports(max(n, 0), host)
+    elif isinstance(ports, str):
+        raise SimConfigError(f"ports must be a list of ints or 'free', got {ports!r}")
+    if ports is not None and len(ports) != n:
+        raise SimConfigError(f"{len(ports)} ports given for {n} vehicles")
+    return ports
 
-        Link faults apply to the next datagram; a GPS loss that the new faults no longer
-        contain ends (GPS restored), and so does an unknown charge (reported again); a battery
-        drop already applied stays applied.
-        """
-        self.faults = faults
-        if self.link_filter is not None:
-            self.link_filter.faults = faults
-        self.endpoint.missions.reject = faults.reject_mission
-        if self._gps_lost and faults.gps_loss_at_s is None:
-            self.autopilot.inject_gps_loss(False)
-            self._gps_lost = False
-        if faults.battery_frac is not None:
-            self._battery_done = False
-        if self._battery_unknown and faults.battery_unknown_at_s is None:
-            self.autopilot.inject_battery_unknown(False)
-            self._battery_unknown = False
-        gnss = self.autopilot.gnss
-        if gnss is not None and faults.corrections_lost_at_s is None:
-            gnss.corrections_blocked = False
 
-    def apply_timed_faults(self) -> None:
-        t = self.autopilot.t_s
-        f = self.faults
-        if f.gps_loss_at_s is not None and not self._gps_lost and t >= f.gps_loss_at_s:
-            self._gps_lost = True
-            self.autopilot.inject_gps_loss(True)
-        if f.battery_frac is not None and not self._battery_done and t >= (f.battery_at_s or 0.0):
-            self._battery_done = True
-            self.autopilot.inject_battery(f.battery_frac)
-        if (f.battery_unknown_at_s is not None and not self._battery_unknown
-                and t >= f.battery_unknown_at_s):
-            self._battery_unknown = True
-            self.autopilot.inject_battery_unknown(True)
-        gnss = self.autopilot.gnss
-        if (gnss is not None and f.corrections_lost_at_s is not None
-                and not gnss.corrections_blocked and t >= f.corrections_lost_at_s):
-            gnss.corrections_blocked = True
+def _fleet_homes(homes: Sequence[tuple[float, float, float]] | None, n: int,
+                 origin: tuple[float, float, float], spacing_m: float
+                 ) -> list[tuple[float, ...]]:
+    if homes is None:
+        return grid_homes(n, origin, spacing_m)
+    if len(homes) != n:
+        raise SimConfigError(f"{len(homes)} homes given for {n} vehicles")
+    return [tuple(float(c) for c in h) for h in homes]
+
+
+def _fleet_system_ids(system_ids: Sequence[int] | None, n: int) -> list[int]:
+    ids = list(system_ids) if system_ids is not None else list(range(1, n + 1))
+    if len(ids) != n or len(set(ids)) != n or any(not 1 <= int(i) <= 250 for i in ids):
+        raise SimConfigError(f"system ids {ids}: need {n} distinct ids in 1..250")
+    return [int(i) for i in ids]
+
+
+def _fleet_params(params: dict[str, float] | None, speedup: float) -> dict[str, float]:
+    """The caller's parameters, COM_DL_LOSS_T raised for the speedup (module docstring)."""
+    base_params = dict(params or {})
+    if "COM_DL_LOSS_T" not in base_params and math.isfinite(speedup):
+        base_params["COM_DL_LOSS_T"] = float(min(300, max(10, math.ceil(3 * speedup))))
+    return base_params
 
 
 class Fleet:
@@ -196,90 +175,59 @@ class Fleet:
         wall_clock_s: Callable[[], float] = time.monotonic,
         unix_time_s: Callable[[], float] = time.time,
     ) -> None:
-        if not (speedup > 0):
-            raise SimConfigError(
-                f"speedup must be > 0 (math.inf: as fast as possible), got {speedup}"
-            )
-        if not (0 < dt_s <= 0.05):
-            raise SimConfigError(f"physics step dt_s must be in (0, 0.05] s, got {dt_s}")
-        if ports == "free":
-            ports = free_udp_ports(max(n_vehicles, 0), host)
-        elif isinstance(ports, str):
-            raise SimConfigError(f"ports must be a list of ints or 'free', got {ports!r}")
-        if ports is not None and len(ports) != n_vehicles:
-            raise SimConfigError(f"{len(ports)} ports given for {n_vehicles} vehicles")
-        if homes is not None:
-            if len(homes) != n_vehicles:
-                raise SimConfigError(f"{len(homes)} homes given for {n_vehicles} vehicles")
-            self.homes = [tuple(float(c) for c in h) for h in homes]
-        else:
-            self.homes = grid_homes(n_vehicles, origin, spacing_m)
-        ids = list(system_ids) if system_ids is not None else list(range(1, n_vehicles + 1))
-        if len(ids) != n_vehicles or len(set(ids)) != n_vehicles or \
-                any(not 1 <= int(i) <= 250 for i in ids):
-            raise SimConfigError(f"system ids {ids}: need {n_vehicles} distinct ids in 1..250")
-        self.system_ids = [int(i) for i in ids]
-        if ports is None:
-            ports = [base_port + i for i in range(n_vehicles)]
-        self.ports = list(ports)
-        if any(not 0 < p < 65536 for p in self.ports):
-            raise SimConfigError(f"UDP ports must be in 1..65535, got {self.ports}")
-        if vehicle_ports is not None and len(vehicle_ports) != n_vehicles:
-            raise SimConfigError(f"{len(vehicle_ports)} vehicle ports for {n_vehicles} vehicles")
-        self.vehicle_ports = list(vehicle_ports) if vehicle_ports is not None else None
-        self.gcs_port = gcs_port
-        self.host = host
+        _check_clock(speedup, dt_s)
+        requested = _requested_ports(ports, n_vehicles, host)
+        self.homes = _fleet_homes(homes, n_vehicles, origin, spacing_m)
+        self.system_ids = _fleet_system_ids(system_ids, n_vehicles)
+        self._setup_ports(requested, base_port, vehicle_ports, gcs_port, host)
         self.speedup = float(speedup)
         self.dt_s = float(dt_s)
         self.log_dir = Path(log_dir) if log_dir is not None else None
         self._wall = wall_clock_s
-        spec = parse_fault_spec(faults) if isinstance(faults, str) else dict(faults or {})
-        unknown = [k for k in spec if k != "*" and int(k) not in self.system_ids]
-        if unknown:
-            raise SimConfigError(f"fault spec names vehicles {unknown}, fleet has system ids "
-                                 f"{self.system_ids}")
-        base_params = dict(params or {})
-        if "COM_DL_LOSS_T" not in base_params and math.isfinite(self.speedup):
-            base_params["COM_DL_LOSS_T"] = float(min(300, max(10, math.ceil(3 * self.speedup))))
+        spec = self._fault_spec(faults)
+        base_params = _fleet_params(params, self.speedup)
         dyn_names = [dynamics] * n_vehicles if isinstance(dynamics, str) else list(dynamics)
         if len(dyn_names) != n_vehicles:
             raise SimConfigError(f"{len(dyn_names)} dynamics names for {n_vehicles} vehicles")
         seeds = np.random.SeedSequence(seed).spawn(3 * n_vehicles)
         self._unix0 = unix_time_s()
-        self.vehicles: list[SimVehicle] = []
-        for i, (home, port) in enumerate(zip(self.homes, self.ports, strict=True)):
-            sysid = self.system_ids[i]
-            ap = Autopilot(
-                system_id=sysid, home_lat_deg=home[0], home_lon_deg=home[1],
-                home_alt_amsl_m=home[2], dynamics=dyn_names[i], params=dict(base_params),
-                rng=np.random.default_rng(seeds[2 * i]), accept_servo=accept_servo,
-                gps_noise_m=gps_noise_m,
-                gnss=GnssReceiver(gnss, rng=np.random.default_rng(seeds[2 * n_vehicles + i])),
-            )
-            vf = faults_for(spec, sysid)
-            vehicle = SimVehicle(i, sysid, port, ap, None, vf)  # type: ignore[arg-type]
-            vehicle.endpoint = VehicleEndpoint(
-                ap, self._sender(vehicle), system_id=sysid, wall_clock_s=wall_clock_s,
-                unix_time_at_start_s=self._unix0, telemetry_hz=telemetry_hz,
-                reject_mission=vf.reject_mission,
-            )
-            vehicle.link_filter = LinkFaultFilter(vf, np.random.default_rng(seeds[2 * i + 1]))
-            if self.log_dir is not None:
-                vehicle.log = FlightLog(self.log_dir / f"vehicle_{sysid}.csv", log_period_s)
-                vehicle.gnss_log = GnssLog(self.log_dir, sysid, ap.gnss, unix_time_s=unix_time_s)
-            self.vehicles.append(vehicle)
+        settings = VehicleSettings(base_params, accept_servo, gps_noise_m, gnss, telemetry_hz,
+                                   self.log_dir, log_period_s, wall_clock_s, unix_time_s,
+                                   self._unix0)
+        self.vehicles: list[SimVehicle] = [
+            build_vehicle(i, self.system_ids[i], home, port, dyn_names[i],
+                          faults_for(spec, self.system_ids[i]),
+                          (seeds[2 * i], seeds[2 * i + 1], seeds[2 * n_vehicles + i]), settings)
+            for i, (home, port) in enumerate(zip(self.homes, self.ports, strict=True))
+        ]
         self._task: asyncio.Task | None = None
         self.steps = 0
         self.wall_elapsed_s = 0.0
         self.loop_lag_max_s = 0.0
 
-    @staticmethod
-    def _sender(vehicle: SimVehicle) -> Callable[[bytes], None]:
-        def send(data: bytes) -> None:
-            if vehicle.transport is not None:
-                vehicle.transport.send(data)
+    def _setup_ports(self, requested: list[int] | None, base_port: int,
+                     vehicle_ports: list[int] | None, gcs_port: int | None, host: str) -> None:
+        """Client ports (default base_port + i), the vehicles' own ports, the GCS port, host."""
+        n = len(self.system_ids)
+        ports = requested if requested is not None else [base_port + i for i in range(n)]
+        self.ports = list(ports)
+        if any(not 0 < p < 65536 for p in self.ports):
+            raise SimConfigError(f"UDP ports must be in 1..65535, got {self.ports}")
+        if vehicle_ports is not None and len(vehicle_ports) != n:
+            raise SimConfigError(f"{len(vehicle_ports)} vehicle ports for {n} vehicles")
+        self.vehicle_ports = list(vehicle_ports) if vehicle_ports is not None else None
+        self.gcs_port = gcs_port
+        self.host = host
 
-        return send
+    def _fault_spec(self, faults: str | dict[int | str, VehicleFaults] | None
+                    ) -> dict[int | str, VehicleFaults]:
+        """The fault spec by system id ('*': every vehicle); names only this fleet's ids."""
+        spec = parse_fault_spec(faults) if isinstance(faults, str) else dict(faults or {})
+        unknown = [k for k in spec if k != "*" and int(k) not in self.system_ids]
+        if unknown:
+            raise SimConfigError(f"fault spec names vehicles {unknown}, fleet has system ids "
+                                 f"{self.system_ids}")
+        return spec
 
     # --- properties ---------------------------------------------------------------------
     @property
