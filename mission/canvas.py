@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from mission.errors import PlanError
+
 
 def canvas_height_m(image_size_px: tuple[int, int], canvas_width_m: float) -> float:
     w, h = image_size_px
@@ -29,8 +31,10 @@ def canvas_height_m(image_size_px: tuple[int, int], canvas_width_m: float) -> fl
 def pixels_to_canvas(points_px: np.ndarray, image_size_px: tuple[int, int],
                      canvas_width_m: float) -> np.ndarray:
     """(N, 2) pixels (u right, v down) → (N, 2) canvas metres (x right, y up from bottom)."""
-    p = np.asarray(points_px, dtype=float)
+    p = np.asarray(points_px, dtype=float).reshape(-1, 2)
     w, h = image_size_px
+    if not (w > 0 and h > 0 and canvas_width_m > 0):
+        raise PlanError(f"bad image size {image_size_px} or canvas width {canvas_width_m} m")
     scale = canvas_width_m / w
     return np.column_stack([(p[:, 0] - 0.5 * w) * scale, (h - p[:, 1]) * scale])
 

@@ -6,6 +6,7 @@ import numpy as np
 
 from mission.errors import DrawingError
 from mission.model import Drawing, Stroke
+from mission.polyline import distance_to_polyline
 
 
 def validate_stroke(stroke: Stroke, image_size_px: tuple[int, int], index: int = 0) -> None:
@@ -67,20 +68,6 @@ def _finite(where: str, name: str, a: np.ndarray) -> None:
         raise DrawingError(f"{where}, point {int(bad[0])}: {name} is not finite")
 
 
-_CHUNK = 256
-
-
-def _point_segment_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of every point p (N, 2) to every segment a→b (M, 2): (N, M)."""
-    ab = b - a
-    ap = p[:, None, :] - a[None, :, :]
-    den = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(den > 0, np.einsum("nmj,mj->nm", ap, ab) / np.where(den > 0, den, 1), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    closest = a[None, :, :] + t[..., None] * ab[None, :, :]
-    return np.linalg.norm(p[:, None, :] - closest, axis=2)
-
-
 def erase(drawing: Drawing, eraser_px: np.ndarray, radius_px: float) -> Drawing:
     """Remove the parts of strokes within `radius_px` of the eraser path (M, 2) pixels.
 
@@ -88,18 +75,11 @@ def erase(drawing: Drawing, eraser_px: np.ndarray, radius_px: float) -> Drawing:
     fewer than 2 points are dropped. Returns a new Drawing; the input is not modified.
     """
     e = np.asarray(eraser_px, dtype=float).reshape(-1, 2)
-    if not np.isfinite(e).all() or not radius_px > 0:
-        raise DrawingError("eraser path must be finite points and radius_px > 0")
-    if len(e) == 1:
-        e = np.vstack([e, e])
+    if not len(e) or not np.isfinite(e).all() or not radius_px > 0:
+        raise DrawingError("eraser path must be one or more finite points and radius_px > 0")
     kept: list[Stroke] = []
     for s in drawing.strokes:
-        d = np.full(len(s), np.inf)
-        for c in range(0, len(e) - 1, _CHUNK):  # bounded memory: N × _CHUNK distances
-            seg = slice(c, min(c + _CHUNK, len(e) - 1))
-            a, b = e[:-1][seg], e[1:][seg]
-            d = np.minimum(d, _point_segment_dist(s.points_px, a, b).min(axis=1))
-        keep = d > radius_px
+        keep = distance_to_polyline(s.points_px, e) > radius_px
         if keep.all():
             kept.append(s)
             continue

@@ -5,8 +5,9 @@ reference curve (the closest point of the reference polyline, in 2-D or 3-D); a 
 the maximum, the mean and the root mean square of those distances, and the time the trial took.
 Two comparisons are made:
 
-- drawn vs target: the operator's stroke (pixels, converted to canvas metres by the canvas width)
-  against the target shape the operator traced (square, circle, triangle, or any polyline);
+- drawn vs target: the operator's stroke (pixels, converted to canvas metres by
+  `mission.canvas.pixels_to_canvas`) against the target shape the operator traced (square,
+  circle, triangle, or any polyline);
 - flown vs processed: a drone's flown positions (ENU metres) against the processed trajectory it
   was sent (only the samples with the light on, i.e. the painted part).
 
@@ -29,6 +30,7 @@ import numpy as np
 from scipy import stats
 
 from mission.errors import PlanError
+from mission.polyline import distance_to_polyline
 
 SHAPES = ("square", "circle", "triangle")
 
@@ -108,32 +110,14 @@ def target_polyline(shape: str, center: Sequence[float] = (0.0, 0.0), size: floa
     return np.vstack([*pts, closed[:1]])
 
 
-def distances_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
-    """(N,) distance from each point to the closest point of the polyline (segments between
-    consecutive vertices; a single vertex is a point). Same units as the input."""
-    p = _as_points(points, "points")
-    q = _as_points(polyline, "reference polyline")
-    if p.shape[1] != q.shape[1]:
-        raise EvaluationError(f"points are {p.shape[1]}-D but the reference is {q.shape[1]}-D")
-    if len(q) == 1:
-        return np.linalg.norm(p - q[0], axis=1)
-    a, b = q[:-1], q[1:]
-    ab = b - a
-    len2 = np.maximum((ab * ab).sum(axis=1), 1e-18)
-    best = np.full(len(p), np.inf)
-    # chunk over points so that memory stays bounded for long paths
-    for s in range(0, len(p), 2048):
-        pp = p[s:s + 2048, None, :]
-        t = np.clip(((pp - a) * ab).sum(axis=2) / len2, 0.0, 1.0)
-        d = np.linalg.norm(pp - (a + t[..., None] * ab), axis=2)
-        best[s:s + 2048] = d.min(axis=1)
-    return best
-
-
 def path_errors(points: np.ndarray, reference: np.ndarray,
                 t_s: np.ndarray | None = None) -> ErrorStats:
     """Max/mean/RMS distance of `points` from the `reference` polyline; time from `t_s`."""
-    d = distances_to_polyline(points, reference)
+    p = _as_points(points, "points")
+    q = _as_points(reference, "reference polyline")
+    if p.shape[1] != q.shape[1]:
+        raise EvaluationError(f"points are {p.shape[1]}-D but the reference is {q.shape[1]}-D")
+    d = distance_to_polyline(p, q)
     time_s = None
     if t_s is not None:
         t = np.asarray(t_s, dtype=float)
@@ -168,18 +152,6 @@ def summarize(shape: str, trials: Sequence[ErrorStats]) -> TrialSummary:
         mean_ci95_m=mean_ci95([t.mean_m for t in trials]))
 
 
-def pixels_to_canvas_m(points_px: np.ndarray, image_size_px: tuple[int, int],
-                       canvas_width_m: float) -> np.ndarray:
-    """Image pixels (u right, v down) -> canvas metres (x right, y up, origin at the image centre),
-    one scale for both axes (the image's aspect ratio is kept, as the planner does)."""
-    p = _as_points(points_px, "points_px")
-    w, h = image_size_px
-    if w <= 0 or h <= 0 or canvas_width_m <= 0:
-        raise EvaluationError(f"bad image size {image_size_px} or canvas width {canvas_width_m}")
-    k = canvas_width_m / w
-    return np.stack([(p[:, 0] - w / 2) * k, (h / 2 - p[:, 1]) * k], axis=1)
-
-
 def fit_target(points: np.ndarray, shape: str) -> tuple[np.ndarray, float]:
     """Centre and size of the `shape` that best matches `points` (least mean distance).
 
@@ -197,7 +169,7 @@ def fit_target(points: np.ndarray, shape: str) -> tuple[np.ndarray, float]:
     def cost(x: np.ndarray) -> float:
         if x[2] <= 0:
             return 1e9
-        return float(np.mean(distances_to_polyline(p, target_polyline(shape, x[:2], x[2], 25))))
+        return float(np.mean(distance_to_polyline(p, target_polyline(shape, x[:2], x[2], 25))))
 
     res = minimize(cost, x0, method="Nelder-Mead",
                    options={"xatol": 1e-4 * x0[2], "fatol": 1e-7 * x0[2], "maxiter": 400})

@@ -28,6 +28,7 @@ import numpy as np
 
 from mission.errors import PlanError
 from mission.model import Trajectory
+from mission.polyline import segment_distance
 from mission.resample import arc_length
 from mission.timing import discrete_kinematics
 
@@ -76,12 +77,7 @@ def polyline_deviation(pos: np.ndarray, keep: np.ndarray,
     else:
         j = np.clip(np.searchsorted(keep, samples, side="right") - 1, 0, len(keep) - 2)
         p = pos[samples]
-    a, b = pos[keep[j]], pos[keep[j + 1]]
-    ab = b - a
-    den = np.einsum("ij,ij->i", ab, ab)
-    t = np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0, den, 1.0)
-    t = np.clip(np.where(den > 0, t, 0.0), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+    return segment_distance(p, pos[keep[j]], pos[keep[j + 1]])
 
 
 def rdp_refine(pos: np.ndarray, forced: np.ndarray, tol_m: float) -> np.ndarray:

@@ -27,8 +27,8 @@ import numpy as np
 
 from gcs_plugin.errors import LinkError
 from gcs_plugin.links.base import PositionSample, VehicleLink
-from gcs_plugin.swarm.flight_record import polyline_distance_m
 from mission.model import Trajectory
+from mission.polyline import distance_to_polyline
 
 
 class OffboardAbortedError(LinkError):
@@ -91,7 +91,8 @@ class Corridor:
         self.corridor_m = float(corridor_m)
 
     def distance_m(self, pos_enu_m) -> float:
-        return float(polyline_distance_m(np.asarray(pos_enu_m, dtype=float), self.path_enu_m)[0])
+        p = np.asarray(pos_enu_m, dtype=float).reshape(1, 3)
+        return float(distance_to_polyline(p, self.path_enu_m)[0])
 
     def check(self, sample: PositionSample) -> float | None:
         """Metres outside the corridor (> 0 is a breach), None when inside or position unknown."""

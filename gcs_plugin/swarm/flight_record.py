@@ -13,8 +13,8 @@ origin, i.e. the plan origin):
     vel_east_m_s, vel_north_m_s, vel_up_m_s, flight_mode, armed, in_air, light_on,
     mission_current, mission_total
 
-`deviation_stats` is the distance of each flown point from the planned path (a polyline in ENU):
-mean, max and RMS in metres.
+`deviation_stats` is the distance of each flown point from the planned path (a polyline in ENU,
+`mission.polyline`): mean, max and RMS in metres.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs_plugin.links.base import VehicleLink
+from mission.polyline import distance_to_polyline
 
 COLUMNS = ("t_unix_s", "lat_deg", "lon_deg", "alt_amsl_m", "alt_rel_home_m", "east_m", "north_m",
            "up_m", "vel_east_m_s", "vel_north_m_s", "vel_up_m_s", "flight_mode", "armed", "in_air",
@@ -48,32 +49,11 @@ class DeviationStats:
     rmse_m: float
 
 
-def polyline_distance_m(points_m: np.ndarray, path_m: np.ndarray) -> np.ndarray:
-    """Distance of each of `points_m` (M, 3) from the polyline `path_m` (N, 3), metres."""
-    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
-    path = np.asarray(path_m, dtype=float).reshape(-1, 3)
-    if len(path) == 0:
-        raise ValueError("planned path is empty")
-    if len(path) == 1:
-        return np.linalg.norm(pts - path[0], axis=1)
-    a, b = path[:-1], path[1:]
-    ab = b - a                                               # (S, 3)
-    len2 = np.einsum("ij,ij->i", ab, ab)
-    len2 = np.where(len2 > 0, len2, 1.0)
-    out = np.empty(len(pts))
-    for start in range(0, len(pts), 2048):                   # bounded memory: chunk the points
-        p = pts[start:start + 2048, None, :]                 # (m, 1, 3)
-        t = np.clip(np.einsum("msk,sk->ms", p - a[None], ab) / len2, 0.0, 1.0)
-        closest = a[None] + t[..., None] * ab[None]
-        out[start:start + 2048] = np.linalg.norm(p - closest, axis=2).min(axis=1)
-    return out
-
-
 def deviation_stats(flown_m: np.ndarray, path_m: np.ndarray) -> DeviationStats:
     flown = np.asarray(flown_m, dtype=float).reshape(-1, 3)
     if len(flown) == 0:
         return DeviationStats(0, math.nan, math.nan, math.nan)
-    d = polyline_distance_m(flown, path_m)
+    d = distance_to_polyline(flown, np.asarray(path_m, dtype=float).reshape(-1, 3))
     return DeviationStats(len(d), float(d.mean()), float(d.max()), float(np.sqrt((d ** 2).mean())))
 
 

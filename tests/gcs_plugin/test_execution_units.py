@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pymap3d
 import pytest
@@ -12,9 +10,10 @@ from hypothesis import strategies as st
 
 from gcs_plugin.links.base import PositionSample
 from gcs_plugin.swarm.execution import Corridor, Schedule
-from gcs_plugin.swarm.flight_record import deviation_stats, polyline_distance_m
+from gcs_plugin.swarm.flight_record import deviation_stats
 from mission.mission_paths import path_from_items, trajectory_from_path, waypoint_plan_from_items
 from mission.model import GeoPoint, MissionItem
+from tests.geometry_oracle import distance_to_polyline as oracle
 
 ORIGIN = GeoPoint(47.397742, 8.545594, 488.0)
 
@@ -26,24 +25,12 @@ def _wp(seq, e, n, u, frame=5, home=ORIGIN):
                        y=round(lon * 1e7), z=float(z))
 
 
-def test_polyline_distance_known_cases():
-    path = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0]], float)
-    pts = np.array([[5, 3, 0], [12, 5, 0], [-4, 0, 3], [10, 10, 0]], float)
-    np.testing.assert_allclose(polyline_distance_m(pts, path), [3, 2, 5, 0], atol=1e-12)
-
-
 @settings(max_examples=50, deadline=None)
-@given(st.lists(st.tuples(*[st.floats(-50, 50)] * 3), min_size=2, max_size=8),
+@given(st.lists(st.tuples(*[st.floats(-50, 50)] * 3), min_size=1, max_size=8),
        st.tuples(*[st.floats(-50, 50)] * 3))
-def test_polyline_distance_is_min_over_segments_and_no_more_than_vertices(path, p):
-    path = np.array(path)
-    d = polyline_distance_m(np.array([p]), path)[0]
-    # never more than the distance to any vertex, never negative
-    assert 0 <= d <= np.linalg.norm(path - np.array(p), axis=1).min() + 1e-9
-    # dense sampling of the polyline agrees
-    s = np.concatenate([a + np.linspace(0, 1, 400)[:, None] * (b - a)
-                        for a, b in itertools.pairwise(path)])
-    assert d == pytest.approx(np.linalg.norm(s - np.array(p), axis=1).min(), abs=0.3)
+def test_corridor_distance_is_the_distance_to_the_planned_polyline(path, p):
+    c = Corridor(np.array(path), corridor_m=1.0)
+    assert c.distance_m(p) == pytest.approx(oracle(np.array([p]), np.array(path))[0], abs=1e-9)
 
 
 def test_deviation_stats():

@@ -1,5 +1,6 @@
 import numpy as np
 import pymap3d
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -10,6 +11,7 @@ from mission.canvas import (
     enu_to_canvas,
     pixels_to_canvas,
 )
+from mission.errors import PlanError
 from mission.geo import alt_amsl_m, alt_rel_home_m, enu_to_geodetic, geodetic_to_enu, to_e7
 from mission.model import GeoPoint
 
@@ -17,6 +19,12 @@ from mission.model import GeoPoint
 def test_pixels_to_canvas_keeps_aspect_and_flips_v():
     xy = pixels_to_canvas(np.array([[0, 480], [640, 0], [320, 240]], float), (640, 480), 6.0)
     assert np.allclose(xy, [[-3, 0], [3, 4.5], [0, 2.25]])
+
+
+@pytest.mark.parametrize("size, width", [((0, 480), 6.0), ((640, -1), 6.0), ((640, 480), 0.0)])
+def test_pixels_to_canvas_refuses_a_bad_image_or_canvas(size, width):
+    with pytest.raises(PlanError, match="bad image size"):
+        pixels_to_canvas(np.zeros((1, 2)), size, width)
 
 
 def test_canvas_axes_orthonormal_and_heading_180_faces_south():

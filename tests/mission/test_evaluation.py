@@ -2,30 +2,25 @@
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from scipy import stats
 
 from mission.evaluation import (
     EvaluationError,
-    distances_to_polyline,
     fit_target,
     mean_ci95,
     path_errors,
-    pixels_to_canvas_m,
     summarize,
     target_polyline,
 )
+from tests.geometry_oracle import distance_to_polyline
 
 
 def test_known_distances_to_a_square():
     sq = target_polyline("square", (0, 0), 2.0)
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.5, 0.0], [2.0, 2.0], [0.0, -1.0]])
-    np.testing.assert_allclose(distances_to_polyline(pts, sq),
+    np.testing.assert_allclose(distance_to_polyline(pts, sq),
                                [1.0, 0.0, 0.5, np.sqrt(2), 0.0], atol=1e-12)
 
 
@@ -48,23 +43,6 @@ def test_triangle_is_equilateral_and_closed():
     sides = np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1)
     np.testing.assert_allclose(sides, 3.0)
     np.testing.assert_allclose((t.max(0) + t.min(0)) / 2, 0.0, atol=1e-12)
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-5, 5)), min_size=2,
-                max_size=8),
-       st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-5, 5)))
-def test_distance_matches_dense_sampling(poly, point):
-    """Property: the segment distance equals the minimum over a dense sampling of the polyline."""
-    q = np.array(poly)
-    p = np.array([point])
-    f = np.linspace(0, 1, 2001)[:, None]
-    dense = np.vstack([a + f * (b - a) for a, b in itertools.pairwise(q)])
-    brute = np.linalg.norm(dense - p, axis=1).min()
-    d = distances_to_polyline(p, q)[0]
-    seg = np.linalg.norm(np.diff(q, axis=0), axis=1).max()
-    assert d <= brute + 1e-9
-    assert brute - d <= seg / 2000 + 1e-9
 
 
 def test_ci_matches_scipy_t_interval():
@@ -94,18 +72,12 @@ def test_fit_target_recovers_centre_and_size():
     assert size == pytest.approx(1.7, abs=0.02)
 
 
-def test_pixels_to_canvas_keeps_aspect_and_flips_v():
-    m = pixels_to_canvas_m(np.array([[320, 240], [640, 0]]), (640, 480), 4.0)
-    np.testing.assert_allclose(m, [[0, 0], [2.0, 1.5]])
-
-
 @pytest.mark.parametrize("call, match", [
     (lambda: target_polyline("star"), "unknown target shape 'star'"),
     (lambda: target_polyline("circle", size=0), "size must be > 0"),
-    (lambda: distances_to_polyline(np.zeros((0, 2)), np.zeros((2, 2))), "at least 1"),
-    (lambda: distances_to_polyline(np.array([[np.nan, 0]]), np.zeros((2, 2))),
-     "NaN/inf at point 0"),
-    (lambda: distances_to_polyline(np.zeros((1, 3)), np.zeros((2, 2))), "3-D but the reference"),
+    (lambda: path_errors(np.zeros((0, 2)), np.zeros((2, 2))), "at least 1"),
+    (lambda: path_errors(np.array([[np.nan, 0]]), np.zeros((2, 2))), "NaN/inf at point 0"),
+    (lambda: path_errors(np.zeros((1, 3)), np.zeros((2, 2))), "3-D but the reference"),
     (lambda: path_errors(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros(3)), "t_s must be 2"),
     (lambda: summarize("square", []), "no trials"),
 ])
