@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pymap3d
 import pytest
 
 from sim_harness.autopilot import Autopilot, PX4Mode
@@ -108,7 +109,7 @@ def test_manual_modes_are_refused_without_rc_and_unknown_modes_unsupported():
 
 def test_hold_stops_at_the_braking_point():
     ap, run = _airborne()
-    lat, lon, alt = ap.lat_deg, ap.lon_deg, ap.alt_amsl_m
+    alt = ap.alt_amsl_m
     from sim_harness.geodesy import ned2geodetic
 
     tlat, tlon, _ = ned2geodetic(40.0, 0.0, 0.0, *HOME)
@@ -128,7 +129,15 @@ def test_hold_stops_at_the_braking_point():
     run.for_(10.0)
     assert np.linalg.norm(ap.vel_ned_m_s) < 0.05
     assert ap.true_pos_ned_m[0] == pytest.approx(n_at_hold + brake, abs=1.5)
-    assert lat and lon
+    # the reported position (no GPS noise here: estimate = truth) is the true one in WGS84,
+    # converted here by pymap3d itself. The sim converts through a linear map at home (metres
+    # per degree over 100 m), off by 0.15 mm at the 17 m flown: 1 mm; a wrong origin, axis or
+    # unit, or a stale report, is off by metres.
+    true_lat, true_lon, true_alt = pymap3d.ned2geodetic(*ap.true_pos_ned_m, *HOME)
+    off_n, off_e, off_d = pymap3d.geodetic2ned(
+        ap.lat_deg, ap.lon_deg, ap.alt_amsl_m, true_lat, true_lon, true_alt
+    )
+    assert math.hypot(off_n, off_e) < 1e-3 and abs(off_d) < 1e-3, (off_n, off_e, off_d)
 
 
 def test_reposition_flies_to_the_point_and_holds():
