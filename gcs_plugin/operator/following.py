@@ -113,6 +113,39 @@ class FollowReport:
     held: dict[str, bool]
 
 
+@dataclass
+class _Counts:
+    sent: int = 0
+    clamped: int = 0
+    limited: int = 0
+
+
+class _PointFeed:
+    """The source's latest point, when one last came (`clock`), and whether it ended."""
+
+    def __init__(self, clock: Callable[[], float]) -> None:
+        self.latest: CanvasPoint | None = None
+        self.last_point_s = clock()
+        self.ended = asyncio.Event()
+        self._clock = clock
+
+    async def read(self, source: AsyncIterator[CanvasPoint | None]) -> None:
+        async for pt in source:
+            if pt is None:
+                break
+            self.latest = pt
+            self.last_point_s = self._clock()
+        self.ended.set()
+
+    def stopped(self, now: float, timeout_s: float) -> str:
+        """"" while the source goes on, else why it stopped."""
+        if self.ended.is_set():
+            return "source ended"
+        if now - self.last_point_s > timeout_s:
+            return f"source silent for {now - self.last_point_s:.2f} s"
+        return ""
+
+
 class LiveFollower:
     """Flies `links` after a source of canvas points, each with its ENU formation offset."""
 
@@ -146,65 +179,18 @@ class LiveFollower:
             self._latest[i] = p
 
     async def run(self, source: AsyncIterator[CanvasPoint | None]) -> FollowReport:
-        cfg = self.config
-        period = 1.0 / cfg.rate_hz
-        latest_point: list[CanvasPoint | None] = [None]
-        last_point_s = [self._clock()]
-        ended = asyncio.Event()
-
-        async def read() -> None:
-            async for pt in source:
-                if pt is None:
-                    break
-                latest_point[0] = pt
-                last_point_s[0] = self._clock()
-            ended.set()
-
+        feed = _PointFeed(self._clock)
         watchers = [asyncio.create_task(self._watch(i)) for i in range(len(self.links))]
-        reader = asyncio.create_task(read())
-        sent = clamped = limited = 0
+        reader = asyncio.create_task(feed.read(source))
+        counts = _Counts()
         try:
             async with asyncio.timeout(10.0):
                 while any(p is None or p.pos_enu_m is None for p in self._latest):
                     await asyncio.sleep(0.05)
             prev = np.array([p.pos_enu_m for p in self._latest], dtype=float)
-            zero = (0.0, 0.0, 0.0)
-            t_end = self._clock() + cfg.pre_stream_s
-            while self._clock() < t_end:
-                for link, sp in zip(self.links, prev, strict=True):
-                    await link.set_position_setpoint(tuple(sp), zero)
-                await asyncio.sleep(period)
+            await self._pre_stream(prev)
             await asyncio.gather(*(link.start_offboard() for link in self.links))
-            reason = ""
-            while True:
-                now = self._clock()
-                if ended.is_set():
-                    reason = "source ended"
-                elif now - last_point_s[0] > cfg.source_timeout_s:
-                    reason = f"source silent for {now - last_point_s[0]:.2f} s"
-                if reason:
-                    break
-                pt = latest_point[0]
-                if pt is not None:
-                    desired = self.target_enu(pt)
-                    for i, link in enumerate(self.links):
-                        d = desired[i]
-                        if self.fence is not None:
-                            c = self.fence.clamp(d)
-                            clamped += int(not np.allclose(c, d))
-                            d = c
-                        step = d - prev[i]
-                        dist = float(np.linalg.norm(step))
-                        max_step = cfg.max_speed_m_s * period
-                        if dist > max_step:
-                            step *= max_step / dist
-                            limited += 1
-                        prev[i] = prev[i] + step
-                        vel = tuple(float(v) for v in step / period)
-                        await link.set_position_setpoint(tuple(float(v) for v in prev[i]), vel)
-                        self.setpoints[i].append((now, prev[i].copy()))
-                        sent += 1
-                await asyncio.sleep(period)
+            reason = await self._follow(feed, prev, counts)
         except TimeoutError:
             reason = "no vehicle position within 10 s"
         except LinkError as exc:
@@ -217,7 +203,51 @@ class LiveFollower:
                 with contextlib.suppress(asyncio.CancelledError):
                     await t
         held = await self._hold_all()
-        return FollowReport(reason, sent, clamped, limited, held)
+        return FollowReport(reason, counts.sent, counts.clamped, counts.limited, held)
+
+    async def _pre_stream(self, prev: np.ndarray) -> None:
+        """Stream the vehicles' own positions for `pre_stream_s` (PX4 needs setpoints before it
+        accepts offboard)."""
+        zero = (0.0, 0.0, 0.0)
+        t_end = self._clock() + self.config.pre_stream_s
+        while self._clock() < t_end:
+            for link, sp in zip(self.links, prev, strict=True):
+                await link.set_position_setpoint(tuple(sp), zero)
+            await asyncio.sleep(1.0 / self.config.rate_hz)
+
+    async def _follow(self, feed: _PointFeed, prev: np.ndarray, counts: _Counts) -> str:
+        """Follow the feed's latest point until it ends or falls silent; returns why."""
+        while True:
+            now = self._clock()
+            reason = feed.stopped(now, self.config.source_timeout_s)
+            if reason:
+                return reason
+            if feed.latest is not None:
+                await self._send(self.target_enu(feed.latest), prev, now, counts)
+            await asyncio.sleep(1.0 / self.config.rate_hz)
+
+    async def _send(self, desired: np.ndarray, prev: np.ndarray, now: float,
+                    counts: _Counts) -> None:
+        """One setpoint per vehicle toward `desired`: clamped into the fence, then at most
+        `max_speed_m_s * dt` from the previous one (`prev`, updated in place)."""
+        period = 1.0 / self.config.rate_hz
+        max_step = self.config.max_speed_m_s * period
+        for i, link in enumerate(self.links):
+            d = desired[i]
+            if self.fence is not None:
+                c = self.fence.clamp(d)
+                counts.clamped += int(not np.allclose(c, d))
+                d = c
+            step = d - prev[i]
+            dist = float(np.linalg.norm(step))
+            if dist > max_step:
+                step *= max_step / dist
+                counts.limited += 1
+            prev[i] = prev[i] + step
+            vel = tuple(float(v) for v in step / period)
+            await link.set_position_setpoint(tuple(float(v) for v in prev[i]), vel)
+            self.setpoints[i].append((now, prev[i].copy()))
+            counts.sent += 1
 
     async def _hold_all(self) -> dict[str, bool]:
         async def hold(link: VehicleLink) -> bool:
