@@ -1,12 +1,14 @@
 """Labelled rows replayed as a stream through the command recognizer (gesture.stream_eval)."""
 
 import json
+from collections import Counter
 
 import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import main
 from gesture.classifier import GestureClassifier
+from gesture.commands import CommandRecognizer
 from gesture.datasets import CLASSES, LandmarkSet, read_landmark_csv
 from gesture.stream_eval import replay_as_stream
 from tests.gesture.helpers import GESTURE_DATA
@@ -56,16 +58,29 @@ def test_probs_must_match_the_rows(webcam):
         replay_as_stream(_take(webcam, "one", 5), np.zeros((4, len(CLASSES))))
 
 
-def test_real_webcam_recordings_give_no_false_take_off_confirm_or_land(webcam):
+def _takes_per_label(data: LandmarkSet) -> Counter:
+    """Takes (runs of one source, person, source label) per label, as stream_eval cuts them."""
+    keys = list(zip(data.source, data.group, data.orig_label, data.labels, strict=True))
+    return Counter(str(k[3]) for i, k in enumerate(keys) if i == 0 or k != keys[i - 1])
+
+
+def test_real_webcam_recordings_give_no_false_command_and_one_per_held_take(webcam):
     """All 6463 real webcam frames (3.6 min at 30 FPS, 14 takes by 5 people) through the
-    committed model and the default recognizer. 80 % of the rows were trained on; out of fold
-    (each fifth scored by a model that never saw it), one false `draw` in a fist take and
-    nothing else was measured."""
+    committed model and the default recognizer: a fixed stream and a fixed model, so the
+    count is exact. Measured: no false command at all (80 % of the rows were trained on; out
+    of fold one false `draw` in a fist take was measured), and each take of a one-shot gesture
+    (take-off, confirm, land, erase) fires its command exactly once."""
     rep = replay_as_stream(webcam, GestureClassifier.load_default().probs_from_points(
         webcam.points))
-    assert rep.n_false_of(SAFETY) == 0
-    assert rep.n_false <= 1
-    assert rep.right_commands.get("takeoff", 0) >= 2 and rep.right_commands.get("land", 0) >= 1
+    assert rep.false_commands == {}
+    mapping = CommandRecognizer().config.mapping
+    takes = _takes_per_label(webcam)
+    assert sum(takes.values()) == rep.takes == 14
+    one_shot = {mapping[lab]: n for lab, n in takes.items()
+                if lab in mapping and mapping[lab] in (*SAFETY, "erase")}
+    assert one_shot == {"takeoff": 2, "confirm": 1, "land": 1, "erase": 4}  # the file's takes
+    assert {k: rep.right_commands.get(k, 0) for k in one_shot} == one_shot
+    assert rep.right_commands.get("draw", 0) >= takes["one"]
 
 
 def test_cli_eval_commands_reports_the_stream(capsys):
@@ -73,7 +88,7 @@ def test_cli_eval_commands_reports_the_stream(capsys):
     out = capsys.readouterr().out
     assert "as a 30 FPS stream" in out
     rep = json.loads(out.strip().splitlines()[-1])["commands"]
-    assert rep["frames"] == 6463 and rep["n_false"] <= 1
+    assert rep["frames"] == 6463 and rep["n_false"] == 0  # exact: see the test above
 
 
 
