@@ -6,6 +6,7 @@ encoding (custom_mode = main << 16 | sub << 24) and the armed bit; telemetry str
 command, parameter, mission and offboard protocols; TIMESYNC; SYSTEM_TIME with a GPS-like unix
 time. It owns no socket and no task: the fleet calls `receive(datagram)` for incoming data and
 `after_step(events)` after every physics step; built messages go out through `send_bytes`.
+Each message is built from the autopilot's state by `sim_harness.mavlink_messages`.
 
 Timing. Streams are scheduled in *vehicle* time (like PX4 running sped up in lockstep): at
 speedup K a 10 Hz stream sends 10·K messages per wall second. Protocol retries (mission
@@ -40,59 +41,23 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
 from sim_harness.geodesy import geodetic2ned
+from sim_harness.mavlink_messages import (
+    PX4_CAPABILITIES,
+    MessageBuilders,
+    default_rates_hz,
+    px4_custom_mode,
+)
 from sim_harness.mission_protocol import MissionServer
 from sim_harness.params_protocol import ParamServer
 
 __all__ = ["PX4_CAPABILITIES", "VehicleEndpoint", "px4_custom_mode"]
 
 M = mavlink
-PX4_CAPABILITIES = (
-    M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
-    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-    | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-    | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
-)
-# PX4 v1.15.0, FIRMWARE_VERSION_TYPE_OFFICIAL (255) in the lowest byte.
-PX4_FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
-_SENSORS = (
-    M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | M.MAV_SYS_STATUS_SENSOR_BATTERY
-)
-_GPS_BIT = M.MAV_SYS_STATUS_SENSOR_GPS
-_PREARM_BIT = M.MAV_SYS_STATUS_PREARM_CHECK
 _TARGET_COMPONENTS = (0, 1, 190)  # broadcast, autopilot, mission planner
 _FORCE_ARM_MAGIC = 21196
 _INT32_MAX = 2**31 - 1
 _UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
 _ACCEPTED = M.MAV_RESULT_ACCEPTED
-
-
-def px4_custom_mode(main: int, sub: int) -> int:
-    """PX4's HEARTBEAT.custom_mode: main mode in byte 2, sub mode in byte 3."""
-    return (main << 16) | (sub << 24)
-
-
-def _rint(x: float) -> int:
-    """Nearest integer (half up) as a Python int, also for numpy floats."""
-    return math.floor(x + 0.5)
-
-
-def _battery_remaining_pct(ap: Any) -> int:
-    """SYS_STATUS / BATTERY_STATUS battery_remaining: percent 0..100, or -1 (MAVLink: the
-    autopilot does not estimate the remaining charge) while the charge is unknown."""
-    if not ap.battery_remaining_known:
-        return -1
-    return max(0, min(100, _rint(ap.battery_remaining_frac * 100)))
 
 
 def _int(x: float, default: int = 0) -> int:
@@ -130,49 +95,15 @@ class VehicleEndpoint:
         self.component_id = component_id
         self._send_bytes = send_bytes
         self._wall = wall_clock_s
-        self._unix0 = float(unix_time_at_start_s)
         self.mav = M.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self.mav.robust_parsing = True
         self.missions = MissionServer(
             self.mav, autopilot, self._send, wall_clock_s, reject=reject_mission
         )
         self.params = ParamServer(self.mav, autopilot.params, self._send)
-        self._builders: dict[int, Callable[[], Any]] = {
-            M.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat,
-            M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
-            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position_int,
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position_ned,
-            M.MAVLINK_MSG_ID_ATTITUDE: self._attitude,
-            M.MAVLINK_MSG_ID_VFR_HUD: self._vfr_hud,
-            M.MAVLINK_MSG_ID_ALTITUDE: self._altitude,
-            M.MAVLINK_MSG_ID_GPS_RAW_INT: self._gps_raw_int,
-            M.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
-            M.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
-            M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
-            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output_raw,
-            M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self._actuator_output_status,
-            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
-            M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: self._gps_global_origin,
-            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self._attitude_quaternion,
-        }
-        self.default_rates_hz: dict[int, float] = {
-            M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-            M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: telemetry_hz,
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: telemetry_hz,
-            M.MAVLINK_MSG_ID_ATTITUDE: telemetry_hz,
-            M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
-            M.MAVLINK_MSG_ID_ALTITUDE: 2.0,
-            M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
-            M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
-            M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
-            M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
-            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
-        }
+        self.messages = MessageBuilders(self.mav, autopilot, system_id, unix_time_at_start_s)
+        self._builders: dict[int, Callable[[], Any]] = self.messages.by_id()
+        self.default_rates_hz: dict[int, float] = default_rates_hz(telemetry_hz)
         self._interval_s: dict[int, float] = {
             k: 1.0 / hz for k, hz in self.default_rates_hz.items() if hz > 0
         }
@@ -434,173 +365,3 @@ class VehicleEndpoint:
             pos = geodetic2ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7,
                                self._alt_amsl(msg.alt, frame), h_lat, h_lon, h_alt)
         self.ap.offboard_setpoint(**self._unpack_setpoint(msg, pos))
-
-    # --- message builders ---------------------------------------------------------------------
-    def _boot_ms(self) -> int:
-        return int(self.ap.t_s * 1000.0) & 0xFFFFFFFF
-
-    def _heartbeat(self) -> Any:
-        ap = self.ap
-        main, sub = ap.mode.value
-        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if main in (3, 4, 6):  # position, auto, offboard: stabilized + guided
-            base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
-        if main == 4:
-            base |= M.MAV_MODE_FLAG_AUTO_ENABLED
-        if ap.armed:
-            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        status = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
-        return self.mav.heartbeat_encode(
-            M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, px4_custom_mode(main, sub), status
-        )
-
-    def _sys_status(self) -> Any:
-        ap = self.ap
-        present = _SENSORS | _GPS_BIT
-        health = _SENSORS if ap.sensors_healthy else 0
-        if ap.gps_fix_type >= 3:
-            health |= _GPS_BIT
-        if ap.sensors_healthy and ap.gps_fix_type >= 3:
-            health |= _PREARM_BIT
-        return self.mav.sys_status_encode(
-            present, present, health, 250, int(ap.battery_voltage_v * 1000), -1,
-            _battery_remaining_pct(ap), 0, 0, 0, 0, 0, 0,
-        )
-
-    def _extended_sys_state(self) -> Any:
-        return self.mav.extended_sys_state_encode(
-            M.MAV_VTOL_STATE_UNDEFINED, int(self.ap.landed_state)
-        )
-
-    def _global_position_int(self) -> Any:
-        ap = self.ap
-        vn, ve, vd = (float(v) for v in ap.vel_ned_m_s)
-        return self.mav.global_position_int_encode(
-            self._boot_ms(), _rint(ap.lat_deg * 1e7), _rint(ap.lon_deg * 1e7),
-            _rint(ap.alt_amsl_m * 1000), _rint(ap.alt_rel_home_m * 1000),
-            _rint(vn * 100), _rint(ve * 100), _rint(vd * 100),
-            _rint(ap.heading_deg * 100) % 36000,
-        )
-
-    def _local_position_ned(self) -> Any:
-        n, e, d = (float(v) for v in self.ap.pos_ned_m)
-        vn, ve, vd = (float(v) for v in self.ap.vel_ned_m_s)
-        return self.mav.local_position_ned_encode(self._boot_ms(), n, e, d, vn, ve, vd)
-
-    def _attitude(self) -> Any:
-        ap = self.ap
-        return self.mav.attitude_encode(
-            self._boot_ms(), ap.roll_rad, ap.pitch_rad, ap.yaw_rad,
-            getattr(ap, "rollspeed_rad_s", 0.0), getattr(ap, "pitchspeed_rad_s", 0.0),
-            getattr(ap, "yawspeed_rad_s", 0.0),
-        )
-
-    def _attitude_quaternion(self) -> Any:
-        ap = self.ap
-        cr, sr = math.cos(ap.roll_rad / 2), math.sin(ap.roll_rad / 2)
-        cp, sp = math.cos(ap.pitch_rad / 2), math.sin(ap.pitch_rad / 2)
-        cy, sy = math.cos(ap.yaw_rad / 2), math.sin(ap.yaw_rad / 2)
-        # Hamilton quaternion (w, x, y, z), body FRD -> NED, from ZYX Euler angles
-        return self.mav.attitude_quaternion_encode(
-            self._boot_ms(), cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
-            getattr(ap, "rollspeed_rad_s", 0.0), getattr(ap, "pitchspeed_rad_s", 0.0),
-            getattr(ap, "yawspeed_rad_s", 0.0),
-        )
-
-    def _gps_global_origin(self) -> Any:
-        """The local NED frame's origin; the simulated EKF's origin is home."""
-        lat, lon, alt = self.ap.home
-        return self.mav.gps_global_origin_encode(
-            _rint(lat * 1e7), _rint(lon * 1e7), _rint(alt * 1000), int(self.ap.t_s * 1e6)
-        )
-
-    def _vfr_hud(self) -> Any:
-        ap = self.ap
-        vn, ve, vd = (float(v) for v in ap.vel_ned_m_s)
-        gs = math.hypot(vn, ve)
-        throttle = 50 if ap.in_air else 0
-        return self.mav.vfr_hud_encode(
-            gs, gs, _rint(ap.heading_deg) % 360, throttle, ap.alt_amsl_m, -vd
-        )
-
-    def _altitude(self) -> Any:
-        ap = self.ap
-        d = float(ap.pos_ned_m[2])
-        return self.mav.altitude_encode(
-            int(ap.t_s * 1e6), ap.alt_amsl_m, ap.alt_amsl_m, -d, ap.alt_rel_home_m,
-            math.nan, math.nan,
-        )
-
-    def _gps_raw_int(self) -> Any:
-        ap = self.ap
-        vn, ve, _ = (float(v) for v in ap.vel_ned_m_s)
-        cog = (math.degrees(math.atan2(ve, vn)) % 360.0) if math.hypot(vn, ve) > 0.1 else 0.0
-        eph = int(min(ap.gps_eph_m * 100, 65534))
-        has_fix = ap.gps_fix_type >= 2
-        return self.mav.gps_raw_int_encode(
-            int(self._unix0 * 1e6 + ap.t_s * 1e6), int(ap.gps_fix_type),
-            _rint(ap.lat_deg * 1e7) if has_fix else 0,
-            _rint(ap.lon_deg * 1e7) if has_fix else 0,
-            _rint(ap.alt_amsl_m * 1000) if has_fix else 0,
-            eph, eph, int(math.hypot(vn, ve) * 100), int(cog * 100) % 36000,
-            int(ap.gps_satellites),
-        )
-
-    def _battery_status(self) -> Any:
-        ap = self.ap
-        voltages = [min(int(ap.battery_voltage_v * 1000), 65534)] + [65535] * 9
-        return self.mav.battery_status_encode(
-            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, voltages, -1, -1, -1,
-            _battery_remaining_pct(ap),
-        )
-
-    def _home_position(self) -> Any:
-        lat, lon, alt = self.ap.home
-        return self.mav.home_position_encode(
-            _rint(lat * 1e7), _rint(lon * 1e7), _rint(alt * 1000),
-            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.ap.t_s * 1e6),
-        )
-
-    def _system_time(self) -> Any:
-        return self.mav.system_time_encode(
-            int((self._unix0 + self.ap.t_s) * 1e6), self._boot_ms()
-        )
-
-    def _mission_current(self) -> Any:
-        ap = self.ap
-        total = len(ap.get_items(0))
-        seq = ap.mission_current_seq
-        in_mission = ap.mode.name == "AUTO_MISSION"
-        if total == 0:
-            state = M.MISSION_STATE_NO_MISSION
-        elif seq >= total or getattr(ap, "mission_finished", False):
-            state = M.MISSION_STATE_COMPLETE
-        elif in_mission:
-            state = M.MISSION_STATE_ACTIVE
-        elif seq > 0:
-            state = M.MISSION_STATE_PAUSED
-        else:
-            state = M.MISSION_STATE_NOT_STARTED
-        return self.mav.mission_current_encode(
-            max(0, min(seq, 0xFFFF)), total, state, 1 if in_mission else 0
-        )
-
-    def _servo_output_raw(self) -> Any:
-        ap = self.ap
-        servos = [max(0, min(int(v), 65535)) for v in ap.outputs_us]
-        return self.mav.servo_output_raw_encode(int(ap.t_s * 1e6) & 0xFFFFFFFF, 0, *servos)
-
-    def _actuator_output_status(self) -> Any:
-        """PX4's ACTUATOR_OUTPUT_STATUS: the MAIN outputs' values (µs), `active` = 16."""
-        outs = [float(v) for v in self.ap.outputs_us]
-        return self.mav.actuator_output_status_encode(
-            int(self.ap.t_s * 1e6), len(outs), outs + [0.0] * (32 - len(outs))
-        )
-
-    def _autopilot_version(self) -> Any:
-        uid = 0x5349_4D00_0000_0000 | self.system_id  # "SIM" + system id
-        return self.mav.autopilot_version_encode(
-            PX4_CAPABILITIES, PX4_FLIGHT_SW_VERSION, 0, 0, 0,
-            [0] * 8, [0] * 8, [0] * 8, 0, 0, uid,
-        )

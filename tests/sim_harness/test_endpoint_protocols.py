@@ -194,7 +194,7 @@ def test_attitude_quaternion_matches_euler_angles() -> None:
     assert abs(ap.roll_rad) + abs(ap.pitch_rad) > 0.02
     ep = VehicleEndpoint(ap, lambda _b: None, system_id=1, wall_clock_s=lambda: 0.0,
                          unix_time_at_start_s=0.0)
-    q = ep._attitude_quaternion()
+    q = ep.messages.attitude_quaternion()
     expect = Rotation.from_euler("ZYX", [ap.yaw_rad, ap.pitch_rad, ap.roll_rad]).as_quat()
     got = np.array([q.q2, q.q3, q.q4, q.q1])  # scipy order x, y, z, w
     assert min(np.abs(got - expect).max(), np.abs(got + expect).max()) < 1e-6
