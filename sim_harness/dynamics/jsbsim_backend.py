@@ -50,6 +50,28 @@ def _rot(phi: float, theta: float, psi: float) -> tuple[tuple[float, ...], ...]:
     )
 
 
+def _desired_axes(b3: tuple[float, float, float], yaw: float) -> tuple[tuple[float, ...], ...]:
+    """The desired body -> NED rotation (rows; its columns are the body axes b1, b2, b3).
+
+    b3: the unit body z axis, opposite the thrust; b1 (body x) points towards `yaw` as far as
+    b3 allows.
+    """
+    c1 = (math.cos(yaw), math.sin(yaw), 0.0)
+    b2 = (
+        b3[1] * c1[2] - b3[2] * c1[1],
+        b3[2] * c1[0] - b3[0] * c1[2],
+        b3[0] * c1[1] - b3[1] * c1[0],
+    )
+    nb2 = math.sqrt(b2[0] ** 2 + b2[1] ** 2 + b2[2] ** 2) or 1.0
+    b2 = (b2[0] / nb2, b2[1] / nb2, b2[2] / nb2)
+    b1 = (
+        b2[1] * b3[2] - b2[2] * b3[1],
+        b2[2] * b3[0] - b2[0] * b3[2],
+        b2[0] * b3[1] - b2[1] * b3[0],
+    )
+    return ((b1[0], b2[0], b3[0]), (b1[1], b2[1], b3[1]), (b1[2], b2[2], b3[2]))
+
+
 class JSBSimQuad:
     """A Dynamics backend on JSBSim (see module docstring)."""
 
@@ -125,51 +147,43 @@ class JSBSimQuad:
         self.on_ground = any(f[f"contact/unit[{i}]/WOW"] > 0.5 for i in range(4))
 
     # ---------------------------------------------------------------- control
-    def _frame(
+    def _rotor_targets(
         self, thrust_cmd: tuple[float, float, float], yaw_cmd: float, motors_on: bool
-    ) -> None:
-        f = self._fdm
+    ) -> tuple[float, float, float, float]:
+        """Rotor thrusts (N; fr, rl, fl, rr) for the commanded thrust (NED m/s²) and yaw."""
         R = _rot(self.roll, self.pitch, self.yaw)
         fn, fe, fd = thrust_cmd
         mag = math.sqrt(fn * fn + fe * fe + fd * fd)
         if not motors_on or mag < 1e-6:
-            targets = (0.0, 0.0, 0.0, 0.0)
-        else:
-            # desired body axes (NED columns): b3 opposite the thrust, b1 towards the yaw
-            b3 = (-fn / mag, -fe / mag, -fd / mag)
-            c1 = (math.cos(yaw_cmd), math.sin(yaw_cmd), 0.0)
-            b2 = (
-                b3[1] * c1[2] - b3[2] * c1[1],
-                b3[2] * c1[0] - b3[0] * c1[2],
-                b3[0] * c1[1] - b3[1] * c1[0],
-            )
-            nb2 = math.sqrt(b2[0] ** 2 + b2[1] ** 2 + b2[2] ** 2) or 1.0
-            b2 = (b2[0] / nb2, b2[1] / nb2, b2[2] / nb2)
-            b1 = (
-                b2[1] * b3[2] - b2[2] * b3[1],
-                b2[2] * b3[0] - b2[0] * b3[2],
-                b2[0] * b3[1] - b2[1] * b3[0],
-            )
-            Rd = ((b1[0], b2[0], b3[0]), (b1[1], b2[1], b3[1]), (b1[2], b2[2], b3[2]))
-            # e_R = 0.5 vee(Rd^T R - R^T Rd)
-            m = [[sum(Rd[k][i] * R[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-            ex = 0.5 * (m[2][1] - m[1][2])
-            ey = 0.5 * (m[0][2] - m[2][0])
-            ez = 0.5 * (m[1][0] - m[0][1])
-            kr, kw = self._kr, self._kw
-            mx = -kr[0] * ex - kw[0] * self.rollspeed
-            my = -kr[1] * ey - kw[1] * self.pitchspeed
-            mz = -kr[2] * ez - kw[2] * self.yawspeed
-            # collective thrust along the current body z axis (PX4 projects the same way)
-            cur_b3 = (R[0][2], R[1][2], R[2][2])
-            thrust = MASS_KG * max(-(fn * cur_b3[0] + fe * cur_b3[1] + fd * cur_b3[2]), 0.0)
-            q, lx, kz = thrust / 4.0, 4.0 * ARM_M, 4.0 * YAW_K_M
-            targets = (
-                q - mx / lx + my / lx - mz / kz,  # front right (CCW)
-                q + mx / lx - my / lx - mz / kz,  # rear left (CCW)
-                q + mx / lx + my / lx + mz / kz,  # front left (CW)
-                q - mx / lx - my / lx + mz / kz,  # rear right (CW)
-            )
+            return (0.0, 0.0, 0.0, 0.0)
+        # desired body axes (NED columns): b3 opposite the thrust, b1 towards the yaw
+        Rd = _desired_axes((-fn / mag, -fe / mag, -fd / mag), yaw_cmd)
+        # e_R = 0.5 vee(Rd^T R - R^T Rd)
+        m = [[sum(Rd[k][i] * R[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+        ex = 0.5 * (m[2][1] - m[1][2])
+        ey = 0.5 * (m[0][2] - m[2][0])
+        ez = 0.5 * (m[1][0] - m[0][1])
+        kr, kw = self._kr, self._kw
+        mx = -kr[0] * ex - kw[0] * self.rollspeed
+        my = -kr[1] * ey - kw[1] * self.pitchspeed
+        mz = -kr[2] * ez - kw[2] * self.yawspeed
+        # collective thrust along the current body z axis (PX4 projects the same way)
+        cur_b3 = (R[0][2], R[1][2], R[2][2])
+        thrust = MASS_KG * max(-(fn * cur_b3[0] + fe * cur_b3[1] + fd * cur_b3[2]), 0.0)
+        q, lx, kz = thrust / 4.0, 4.0 * ARM_M, 4.0 * YAW_K_M
+        return (
+            q - mx / lx + my / lx - mz / kz,  # front right (CCW)
+            q + mx / lx - my / lx - mz / kz,  # rear left (CCW)
+            q + mx / lx + my / lx + mz / kz,  # front left (CW)
+            q - mx / lx - my / lx + mz / kz,  # rear right (CW)
+        )
+
+    def _frame(
+        self, thrust_cmd: tuple[float, float, float], yaw_cmd: float, motors_on: bool
+    ) -> None:
+        """One JSBSim frame's forces: rotors lag towards their targets, drag against the air."""
+        f = self._fdm
+        targets = self._rotor_targets(thrust_cmd, yaw_cmd, motors_on)
         k = 1.0 - math.exp(-self._frame_dt / self._motor_tau)
         rot = self._rotors
         for i in range(4):
