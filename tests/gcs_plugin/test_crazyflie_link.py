@@ -14,23 +14,13 @@ from mission.crazyflie_trajectory import plan_crazyflie_trajectory
 from mission.model import GeoPoint
 from sim_harness.crazyflie.server import CrazyflieSimServer
 from tests.conftest import free_udp_ports
+from tests.geometry_oracle import distance_to_polyline
 from tests.mission.test_crazyflie_trajectory import polyline_trajectory
 
 
 def square(x0, pen):
     c = [[x0, 0, 1.0], [x0 + 0.6, 0, 1.0], [x0 + 0.6, 0, 1.6], [x0, 0, 1.6], [x0, 0, 1.0]]
     return polyline_trajectory(c, 0.6, light=pen)
-
-
-def path_distance_m(points, polyline):
-    """Distance of each point to the polyline (time-independent path deviation)."""
-    a, b = polyline[:-1], polyline[1:]
-    ab = b - a
-    d = []
-    for p in points:
-        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum((ab**2).sum(1), 1e-12), 0, 1)
-        d.append(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
-    return np.array(d)
 
 
 def test_synchronized_flight_follows_stroke_with_led_ring():
@@ -83,7 +73,7 @@ def test_synchronized_flight_follows_stroke_with_led_ring():
                                for k in range(3)])  # fmt: skip
         timed_err = np.linalg.norm(flown[:, 1:] - ref, axis=1)
         assert timed_err.mean() < 0.02 and timed_err.max() < 0.06
-        assert path_distance_m(flown[:, 1:], traj.pos_enu_m).max() < 0.04
+        assert distance_to_polyline(flown[:, 1:], traj.pos_enu_m).max() < 0.04
         # LED ring: on, off at pen-up, on again, off at the end; each within 0.2 s of the plan
         changes = [(t - start, c is not None) for t, c in v.ring_history if t >= start - 0.5]
         assert [on for _, on in changes] == [True, False, True, False]

@@ -17,7 +17,6 @@ estimate says nothing. The schedule that allowed |a_tan + a_centripetal| = 1.2·
 ramps failed this on the example drawing and on ~7 % of the noisy strokes.
 """
 
-import itertools
 from pathlib import Path
 
 import numpy as np
@@ -31,23 +30,12 @@ from mission.pipeline import trajectories_for_drawing
 from mission.resample import resample_equidistant
 from mission.setpoints import DENSE_SPACING_M, SMOOTH_TOL_M, offboard_setpoints
 from mission.timing import discrete_kinematics, time_path
+from tests.geometry_oracle import distance_to_polyline
 from tests.mission.helpers import ORIGIN
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "mission" / "examples" / "square_circle.json"
 #: float rounding of the finite differences (relative)
 FD_RTOL = 1e-9
-
-
-def _distance_to_polyline(q: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    out = np.full(len(q), np.inf)
-    for a, b in itertools.pairwise(poly):
-        d = b - a
-        dd = float(d @ d)
-        if dd == 0:
-            continue
-        u = np.clip((q - a) @ d / dd, 0.0, 1.0)
-        out = np.minimum(out, np.linalg.norm(q - (a + u[:, None] * d), axis=1))
-    return out
 
 
 def _fd_acc_bound(t_s: np.ndarray, u: np.ndarray, a_max: float) -> np.ndarray:
@@ -74,7 +62,7 @@ def _assert_feasible(traj: Trajectory, a_max: float, rate_hz: float) -> None:
     assert np.linalg.norm(u, axis=1).max() <= v_top * (1 + 1e-6)
     assert np.linalg.norm(s.vel_enu_m_s, axis=1).max() <= v_top * (1 + 1e-6)
     # on the path: every setpoint within the stated smoothing deviation of the polyline …
-    assert _distance_to_polyline(s.pos_enu_m, traj.pos_enu_m).max() <= SMOOTH_TOL_M + 1e-9
+    assert distance_to_polyline(s.pos_enu_m, traj.pos_enu_m).max() <= SMOOTH_TOL_M + 1e-9
     # … and the path covered: every sample near a setpoint (deviation + half a stream step)
     near = [np.linalg.norm(s.pos_enu_m - p, axis=1).min() for p in traj.pos_enu_m]
     assert max(near) <= SMOOTH_TOL_M + 0.5 * v_top / rate_hz + 1e-6

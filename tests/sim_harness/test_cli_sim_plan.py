@@ -19,6 +19,7 @@ from pymavlink import mavutil
 
 from sim_harness.geodesy import geodetic2ned
 from tests.conftest import REPO, free_udp_ports
+from tests.geometry_oracle import distance_to_polyline
 
 DRONEPAINT = str(REPO / ".venv" / "bin" / "dronepaint")
 ORIGIN = "47.397742,8.545594,488"
@@ -99,15 +100,6 @@ def test_sim_plan_spawns_each_vehicle_at_its_plan_home(tmp_path: Path) -> None:
             c.close()
 
 
-def _dist_to_polyline(q: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    a, b = poly[:-1], poly[1:]
-    ab = b - a
-    len2 = np.maximum((ab ** 2).sum(1), 1e-12)
-    s = np.clip((((q[:, None, :] - a[None]) * ab[None]).sum(2)) / len2[None], 0.0, 1.0)
-    closest = a[None] + s[..., None] * ab[None]
-    return np.sqrt(((closest - q[:, None, :]) ** 2).sum(2)).min(1)
-
-
 @pytest.mark.timeout(240)
 def test_offboard_fly_from_the_cli_completes_at_the_planned_speed(tmp_path: Path) -> None:
     """Key proof of issue 13's offboard failure, at --speedup 1 (PX4 SITL runs in real time):
@@ -141,7 +133,7 @@ def test_offboard_fly_from_the_cli_completes_at_the_planned_speed(tmp_path: Path
                          & (np.linalg.norm(p - path[-1], axis=1) < 0.05))
     assert len(end), "the vehicle never reached the stroke's end"
     i1 = int(end[0])
-    err = _dist_to_polyline(p[i0:i1 + 1], path)
+    err = distance_to_polyline(p[i0:i1 + 1], path)
     stroke_s = t[i1] - t[i0]
     print(f"offboard stroke {stroke_s:.1f} s (schedule {schedule_s:.1f} s), path error "
           f"mean {err.mean() * 100:.1f} cm max {err.max() * 100:.1f} cm")

@@ -9,7 +9,6 @@ test's event loop: MAVSDK's asyncio wrappers run their blocking calls in executo
 from __future__ import annotations
 
 import asyncio
-import itertools
 import math
 from pathlib import Path
 
@@ -27,6 +26,7 @@ from sim_harness.fleet import Fleet
 from sim_harness.flight_log import read_flight_log
 from sim_harness.geodesy import geodetic2ned
 from tests.conftest import free_udp_ports
+from tests.geometry_oracle import distance_to_polyline
 from tests.sim_harness.endpoint_helpers import first_matching
 
 pytestmark = pytest.mark.timeout(120)
@@ -43,15 +43,6 @@ def _square(home_lat: float, home_lon: float) -> list[tuple[float, float]]:
     d_lat, d_lon = 12 / 111_200.0, 12 / (111_200.0 * math.cos(math.radians(home_lat)))
     return [(home_lat + a * d_lat, home_lon + b * d_lon) for a, b in
             ((0.3, 0.3), (1, 0.3), (1, 1), (0.3, 1), (0.3, 0.3))]
-
-
-def _dist_to_polyline(p: np.ndarray, poly: np.ndarray) -> float:
-    best = math.inf
-    for a, b in itertools.pairwise(poly):
-        ab = b - a
-        t = 0.0 if not ab.any() else float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0, 1))
-        best = min(best, float(np.linalg.norm(p - (a + t * ab))))
-    return best
 
 
 def test_mavsdk_full_flight(tmp_path: Path) -> None:
@@ -136,11 +127,9 @@ async def _flight(tmp_path: Path) -> None:
     poly = np.array([(0.0, 0.0, 0.0), (0.0, 0.0, ALT_M), *pts])
     in_mission = [r for r in rows if r["mode"] == "AUTO_MISSION" and float(r["up_m"]) > 0.5]
     assert len(in_mission) > 20
-    worst = max(
-        _dist_to_polyline(
-            np.array([float(r["east_m"]), float(r["north_m"]), float(r["up_m"])]), poly)
-        for r in in_mission
-    )
+    flown = np.array([[float(r["east_m"]), float(r["north_m"]), float(r["up_m"])]
+                      for r in in_mission])
+    worst = float(distance_to_polyline(flown, poly).max())
     print(f"worst distance of the flown path from the mission polyline: {worst:.3f} m")
     assert worst < TOLERANCE_M, f"flown path left the mission polyline by {worst:.2f} m"
     assert any(r["mode"] == "AUTO_RTL" for r in rows)
