@@ -1,4 +1,5 @@
-"""The swarm flown as one: connect, upload and synchronized start (`fleet`), one flight of planned
+"""The swarm flown as one: connect, upload and synchronized start (`fleet`), the missions watched to
+their end with the drop-out policy (`monitor`, on the vehicles' `tracks`), one flight of planned
 missions from start to summary (`flight`, what `dronepaint fly` runs, in steps: `fly_options`,
 `fly_run`, `fly_checks`, `fly_mission`, `fly_offboard`, `fly_wrap_up`, `fly_report`), how a
 stroke is streamed on PX4 (`execution`), the swarm-wide live guard (`separation_guard`), what
