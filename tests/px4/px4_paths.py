@@ -1,9 +1,10 @@
 """Judging a flown stroke from the vehicle's side: PX4's true path against the plan's stroke.
 
-Independent of the ground station's own code (numpy and pymap3d only): the stroke is the lit part
-of `vehicle_<id>.trajectory.csv` that `dronepaint plan` wrote (the trajectory the plan's checks
-were verified on, ENU metres from the plan's origin); the flown path is SIH's ground truth or
-PX4's own estimate (GLOBAL_POSITION_INT), both (t, lat, lon, alt AMSL) samples.
+Independent of the ground station's own code (numpy, pymap3d and the tests' geometry oracle): the
+stroke is the lit part of `vehicle_<id>.trajectory.csv` that `dronepaint plan` wrote (the
+trajectory the plan's checks were verified on, ENU metres from the plan's origin); the flown path
+is SIH's ground truth or PX4's own estimate (GLOBAL_POSITION_INT), both (t, lat, lon, alt AMSL)
+samples.
 
 Checked against the recorded PX4 flights: on `rtk_O_smooth_posvelacc_drag1_v1` (EKF estimate)
 this scoring gives 4.88 / 18.4 cm and 26.3 s where the data README states 4.9 / 18 and 26 s (the
@@ -25,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 import pymap3d
+
+from tests.geometry_oracle import distance_to_polyline
 
 START_RADIUS_M = 0.5   # progress is tracked once the vehicle is this close to the stroke start
 SEARCH_M = 1.0         # a projection moves at most this far along the stroke per sample
@@ -106,13 +109,6 @@ def _nearest(pts: np.ndarray, a: np.ndarray, ab: np.ndarray, len2: np.ndarray,
     k = np.argmin(d, axis=1)
     rows = np.arange(len(pts))
     return k, f[rows, k], d[rows, k]
-
-
-def distance_to_polyline(pts: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    """Distance of each point to the whole polyline (3-D), in chunks of 256 points."""
-    a, ab, len2, _ = _segments(verts)
-    out = [_nearest(pts[i:i + 256], a, ab, len2)[2] for i in range(0, len(pts), 256)]
-    return np.concatenate(out) if out else np.zeros(0)
 
 
 def _progress(pts: np.ndarray, verts: np.ndarray) -> np.ndarray:
