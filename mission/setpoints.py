@@ -237,11 +237,10 @@ def _split_at_kinks(pos: np.ndarray, seg_len: np.ndarray, a: int, b: int, v_top:
     return parts if duration(parts) < duration(whole) else whole
 
 
-def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_deg: float,
-                  corner_window_m: float) -> tuple[np.ndarray, ...]:
-    pos, light = traj.pos_enu_m, traj.light_on
+def _cut_indices(pos: np.ndarray, light: np.ndarray, seg_len: np.ndarray,
+                 corner_angle_deg: float, corner_window_m: float) -> np.ndarray:
+    """Sample indices where the drone stops: ends, light changes, holds and corners."""
     n = len(pos)
-    seg_len = np.linalg.norm(np.diff(pos, axis=0), axis=1)
     still = np.flatnonzero(seg_len == 0)
     change = np.flatnonzero(light[1:-1] != light[2:]) + 1 if n > 2 else np.zeros(0, np.int64)
     cuts = [np.array([0, n - 1]), change, still, still + 1]
@@ -249,11 +248,17 @@ def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_d
     idx = np.flatnonzero(moving)
     if len(idx) >= 3:
         cuts.append(idx[corner_indices(pos[idx], corner_window_m, corner_angle_deg)])
-    cuts_i = np.unique(np.concatenate(cuts)).astype(np.int64)
+    return np.unique(np.concatenate(cuts)).astype(np.int64)
+
+
+def _timed_pieces(traj: Trajectory, seg_len: np.ndarray, cuts_i: np.ndarray, rate_hz: float,
+                  a_max: float) -> tuple[list[tuple], list[np.ndarray]]:
+    """([(a, b, L, V, Tr, Tc, duration)], flown path of each piece (a hold: its one point))."""
+    pos = traj.pos_enu_m
     u, _ = discrete_kinematics(traj.t_s, pos)
     speed = np.linalg.norm(u, axis=1)
     pieces = []  # (a, b, L, V, Tr, Tc, duration)
-    paths = []  # flown path of each piece (smoothed, dense), None for a hold
+    paths = []  # flown path of each piece (smoothed, dense), one point for a hold
     for a, b in itertools.pairwise(cuts_i.tolist()):
         L = float(seg_len[a:b].sum())
         if L == 0:
@@ -264,6 +269,11 @@ def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_d
                                                        a_max, rate_hz, KINK_SPLIT_DEPTH):
             paths.append(path)
             pieces.append((aa, bb, *_piece_timing(float(arc_length(path)[-1]), V, a_ramp)))
+    return pieces, paths
+
+
+def _along_track(pieces: list[tuple], rate_hz: float) -> tuple[np.ndarray, ...]:
+    """(t, piece index j, distance along the piece, speed, tangential acceleration) on the grid."""
     starts = np.concatenate([[0.0], np.cumsum([p[6] for p in pieces])])
     t = _grid(0.0, float(starts[-1]), rate_hz)
     j = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
@@ -285,9 +295,14 @@ def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_d
     dec = tau > Tr + Tc
     s3, v3, a3 = ramp(np.clip(2 * Tr + Tc - tau, 0.0, None))
     s_loc[dec], v[dec], at[dec] = (L - s3)[dec], v3[dec], -a3[dec]
-    s_loc = np.clip(s_loc, 0.0, L)
+    return t, j, np.clip(s_loc, 0.0, L), v, at
+
+
+def _on_paths(pieces: list[tuple], paths: list[np.ndarray], j: np.ndarray, s_loc: np.ndarray,
+              v: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(position, velocity, acceleration) at distance s_loc along piece j's flown path."""
     # path geometry per piece, so that tangents and curvature never smear across a corner
-    out_p, out_t, out_k = (np.zeros((len(t), 3)) for _ in range(3))
+    out_p, out_t, out_k = (np.zeros((len(j), 3)) for _ in range(3))
     for jj, ((_a, _b, Lj, *_rest), sub) in enumerate(zip(pieces, paths, strict=True)):
         sel = j == jj
         if not sel.any():
@@ -304,6 +319,18 @@ def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_d
     out_t /= np.maximum(np.linalg.norm(out_t, axis=1, keepdims=True), 1e-12)
     vel = out_t * v[:, None]
     acc = out_t * at[:, None] + out_k * (v * v)[:, None]
+    return out_p, vel, acc
+
+
+def _rest_to_rest(traj: Trajectory, rate_hz: float, a_max: float, corner_angle_deg: float,
+                  corner_window_m: float) -> tuple[np.ndarray, ...]:
+    """(t, pos, vel, acc, light) of the rest-to-rest schedule (see module doc)."""
+    pos, light = traj.pos_enu_m, traj.light_on
+    seg_len = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+    cuts_i = _cut_indices(pos, light, seg_len, corner_angle_deg, corner_window_m)
+    pieces, paths = _timed_pieces(traj, seg_len, cuts_i, rate_hz, a_max)
+    t, j, s_loc, v, at = _along_track(pieces, rate_hz)
+    out_p, vel, acc = _on_paths(pieces, paths, j, s_loc, v, at)
     b_idx = np.array([p[1] for p in pieces])[j]
     return t, out_p, vel, acc, light[b_idx]
 
