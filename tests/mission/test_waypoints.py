@@ -1,6 +1,9 @@
+from itertools import pairwise
+
 import numpy as np
 
-from mission.waypoints import choose_waypoints, corner_indices, polyline_deviation
+from mission.waypoints import choose_waypoints, corner_indices
+from tests.geometry_oracle import distance_to_polyline
 from tests.mission.helpers import SQUARE_ENU, circle_enu, timed
 
 
@@ -21,7 +24,9 @@ def test_circle_denser_but_never_closer_than_acceptance_radius():
         gaps = np.linalg.norm(np.diff(wp.pos_enu_m, axis=0), axis=1)
         assert gaps.min() >= 0.3 - 1e-9
         assert wp.max_deviation_m <= max(tol, 0.3**2 / (8 * 2.0)) + 1e-9
-        dev = polyline_deviation(traj.pos_enu_m, wp.index).max()
+        # each sample from the segment between the waypoints around it (measured independently)
+        p, k = traj.pos_enu_m, wp.index
+        dev = max(distance_to_polyline(p[i:j + 1], p[[i, j]]).max() for i, j in pairwise(k))
         assert np.isclose(dev, wp.max_deviation_m)
     few = choose_waypoints(traj, 0.3, 0.2)
     many = choose_waypoints(traj, 0.3, 0.02)
