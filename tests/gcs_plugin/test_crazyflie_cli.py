@@ -3,7 +3,6 @@
 import json
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -89,17 +88,18 @@ def test_cli_sim_and_fly_two_crazyflies(tmp_path):
         write_trajectory_csv(tmp_path / "vehicle_1.trajectory.csv", line(-0.6, 1.0))
         write_trajectory_csv(tmp_path / "vehicle_2.trajectory.csv", line(0.4, 1.0))
         uris = f"udp://127.0.0.1:{base},udp://127.0.0.1:{base + 1}"
-        t = time.time()
         rc = main(["fly", str(tmp_path), "--crazyflie", uris,
                    "--cf-broadcast", f"udp://127.0.0.1:{base - 1}",
                    "--mocap", "mock:cf1(0,0,0,1,0,0,0);cf2(1,0,0,1,0,0,0)"])  # fmt: skip
         assert rc == 0
-        assert time.time() - t < 40
         s = json.loads((tmp_path / "fly_summary.json").read_text())
         assert s["synchronized_start"] == "broadcast" and s["mocap_lost"] == []
         for v in s["vehicles"]:
             assert v["fit_error_max_m"] < 0.01
-            assert v["deviation_mean_m"] < 0.05
+            # on time, not just on the path: the deviation compares each sample with where the
+            # trajectory is at that instant after the common start (a 1 m line in 1.45 s: a
+            # drone 50 ms late is ~5 cm off; measured 1.2 cm)
+            assert v["deviation_mean_m"] < 0.05 and v["deviation_max_m"] < 0.05
         assert s["safety"]["min_separation_m"] == pytest.approx(1.0, abs=0.01)
         # an unsafe plan (separation) is refused before anything flies: exit 2
         write_trajectory_csv(tmp_path / "vehicle_2.trajectory.csv", line(-0.5, 1.0))

@@ -4,7 +4,6 @@ import errno
 import itertools
 import struct
 import threading
-import time
 
 import cflib.crtp
 import pytest
@@ -191,11 +190,35 @@ def test_server_rejects_duplicate_ports():
         CrazyflieSimServer([p], broadcast_port=p)
 
 
-def test_server_steps_in_real_time(server):
-    t0 = server.vehicles[0].t_s
-    w0 = time.monotonic()
-    assert server.wait_until(lambda: server.vehicles[0].t_s - t0 >= 0.5, 5)
-    assert time.monotonic() - w0 >= 0.45
+class _HandClock:
+    """A clock the test moves by hand (binary fractions, so every sum below is exact)."""
+
+    def __init__(self) -> None:
+        self.now_s = 0.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def test_server_steps_with_its_clock_and_catches_up_at_most_max_lag():
+    """Simulated time follows the injected clock (time.monotonic in use): one step per dt_s
+    of it, none while it stands still; after a stall it catches up max_lag_s, then lags."""
+    dt = 1 / 128
+    clock = _HandClock()
+    srv = CrazyflieSimServer(free_udp_ports(1), dt_s=dt, clock=clock, max_lag_s=0.25)
+    v = srv.vehicles[0]
+    with srv:
+        assert srv.wait_until(lambda: v.t_s >= dt, 5)  # the step due at the start
+        for k in range(1, 5):  # the clock moves 0.125 s at a time: 16 steps each
+            clock.now_s = k * 0.125
+            assert srv.wait_until(lambda k=k: v.t_s >= (1 + 16 * k) * dt, 5)
+        assert not srv.wait_step(0.3)  # the clock stands still, and so does the simulation
+        assert v.t_s == 65 * dt
+        clock.now_s = 1.5  # a 1 s stall: it runs from 1.5 − 0.25 s on, 33 steps
+        assert srv.wait_until(lambda: v.t_s >= 98 * dt, 5)
+        assert not srv.wait_step(0.3)
+        assert v.t_s == 98 * dt
+    assert srv.error is None
 
 
 def test_broadcast_start_respects_group_masks():
