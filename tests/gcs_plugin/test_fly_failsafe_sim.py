@@ -12,7 +12,6 @@ import json
 import os
 import signal
 import subprocess
-import time
 
 import pytest
 
@@ -67,6 +66,15 @@ def _last_log_row(simlog, vid: int) -> dict:
     rows = list(csv.DictReader((simlog / f"vehicle_{vid}.csv").open()))
     assert rows, f"sim flight log of vehicle {vid} is empty"
     return rows[-1]
+
+
+def _rows_on_disk(path) -> int:
+    """Complete data rows of a CSV as the disk has it now (0 before the file exists)."""
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        return 0
+    return max(text.count("\n") - 1, 0)
 
 
 def _inject(ft: FleetThread, index: int, **faults) -> None:
@@ -151,17 +159,23 @@ def test_kill_9_leaves_records_and_the_next_fly_restores_the_vehicles_own_params
         proc = _fly(plan_dir, ft, log1)
         assert _wait(ft, lambda: _mid_show(ap) and ap.params.get("MPC_XY_P") != own["MPC_XY_P"],
                      90.0)
-        t_kill = time.time()
+        # rows reach the disk as they are recorded (not at the end): wait for the file to grow
+        # while fly runs, and kill it right then
+        record = log1 / "flight_1.csv"
+        rows_seen = _rows_on_disk(record)
+        assert _wait(ft, lambda: _rows_on_disk(record) > rows_seen, 10.0)
+        rows_seen = _rows_on_disk(record)
         os.kill(proc.pid, signal.SIGKILL)
         proc.communicate(timeout=30)
         tuned_left = {n: ap.params.get(n) for n in TUNED}
         seq_at_kill = ap.mission_current_seq
 
-        # the records up to the kill: a valid CSV, every row complete, up to ~1 s before it
-        rows = list(csv.DictReader((log1 / "flight_1.csv").open()))
-        assert len(rows) > 50
+        # the records up to the kill: a valid CSV, every row complete, none that was on the
+        # disk a moment before the kill lost, the last one mid-show
+        rows = list(csv.DictReader(record.open()))
+        assert len(rows) >= rows_seen > 50
         assert all(None not in r.values() and r["t_unix_s"] for r in rows)
-        assert t_kill - float(rows[-1]["t_unix_s"]) < 2.0
+        assert rows[-1]["flight_mode"] == "AUTO.MISSION"
         assert any(r["flight_mode"] == "AUTO.MISSION" for r in rows)
         partial = json.loads((log1 / "fly_summary.json").read_text())
         assert partial["complete"] is False
