@@ -16,26 +16,32 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import re
 import sys
 from pathlib import Path
 
+from gcs_plugin.cli.flight_args import (
+    add_battery_check_arguments,
+    add_rtk_arguments,
+    battery_check_options,
+    parse_urls,
+    rtk_session,
+)
+from gcs_plugin.cli.fly_interrupt import interruptible
+from gcs_plugin.cli.fly_plans import load_plans, skip_slots
 from gcs_plugin.cli.indoor_args import add_indoor_arguments
-from gcs_plugin.errors import DRONEPAINT_ERRORS, GcsError, UsageError
+from gcs_plugin.errors import DRONEPAINT_ERRORS, UsageError
 from gcs_plugin.flight_defaults import (
     DRAG_PER_S,
-    FIX_WAIT_S,
     MIN_SEPARATION_M,
+    MISSION_TIMEOUT_S,
     MODE,
-    REQUIRE_FIX,
+    OFFBOARD_RATE_HZ,
     SEPARATION_BUFFER_M,
     TIMING_TOLERANCE_S,
     corridor_for,
 )
 from gcs_plugin.preflight.home_check import DEFAULT_HOME_TOLERANCE_M
 from gcs_plugin.swarm.fleet import DropoutPolicy
-
-PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
 
 
 def register(subparsers) -> None:
@@ -57,6 +63,23 @@ def register(subparsers) -> None:
     p.add_argument("--no-land", action="store_true", help="Crazyflie: hover at the end")
     p.add_argument("--mode", choices=("mission", "offboard"), default=MODE,
                    help="mission (default; survives link loss) or offboard (most precise)")
+    _add_end_options(p)
+    _add_slot_options(p)
+    _add_guard_options(p)
+    _add_timing_options(p)
+    add_rtk_arguments(p)
+    p.add_argument("--mavsdk", choices=("auto", "per_vehicle", "pooled"), default="auto",
+                   help="MAVSDK instances: one per vehicle up to 12 vehicles, else a pool of 8 "
+                        "shared ones (auto, default); pooled links take the plans' ids in order "
+                        "as system ids")
+    add_battery_check_arguments(
+        p, "before arming, a vehicle whose reported charge cannot cover the planned flight plus "
+           "the reserve is refused")
+    p.set_defaults(func=run)
+
+
+def _add_end_options(p: argparse.ArgumentParser) -> None:
+    """How the flight ends: --land-at-end, --on-abort, --abort-hold, --low-battery."""
     p.add_argument("--land-at-end", action="store_true",
                    help="land every vehicle still in the air at the end (finished or not)")
     p.add_argument("--on-abort", choices=("land", "rtl", "hold"), default="land",
@@ -69,6 +92,11 @@ def register(subparsers) -> None:
     p.add_argument("--low-battery", choices=("rtl", "land"), default="rtl",
                    help="mid-flight, a vehicle whose charge falls below --battery-reserve "
                         "returns (default) or lands; the others follow --policy")
+
+
+def _add_slot_options(p: argparse.ArgumentParser) -> None:
+    """Which vehicle flies which plan, where parameters and logs go: --params-dir,
+    --home-tolerance, --skip-slots, --log."""
     p.add_argument("--params-dir", metavar="DIR", type=Path,
                    help="where each vehicle's own PX4 parameters are saved before tuning, "
                         "params_saved_sys<ID>.json (default PLAN_DIR)")
@@ -79,6 +107,10 @@ def register(subparsers) -> None:
     p.add_argument("--skip-slots", metavar="ID[,ID...]",
                    help="plan vehicle ids to leave out when fewer vehicles fly than the plan has")
     p.add_argument("--log", metavar="DIR", type=Path, help="where to write logs (default PLAN_DIR)")
+
+
+def _add_guard_options(p: argparse.ArgumentParser) -> None:
+    """What holds the swarm: --policy, --corridor, --separation-buffer, --timing-tolerance."""
     p.add_argument("--policy", default="hold_all",
                    help="when a vehicle drops out: hold_all (default), return_all or continue")
     p.add_argument("--corridor", type=float, default=None, metavar="M",
@@ -86,48 +118,28 @@ def register(subparsers) -> None:
                         "min(1, (separation - buffer) / 2): 0.6 m for the outdoor 1.5 m)")
     p.add_argument("--separation-buffer", type=float, default=SEPARATION_BUFFER_M, metavar="M",
                    help="the live guard holds every vehicle when two close below the plan's "
-                        "minimum separation less M metres (default 0.3)")
+                        f"minimum separation less M metres (default {SEPARATION_BUFFER_M:g})")
     p.add_argument("--timing-tolerance", type=float, default=TIMING_TOLERANCE_S, metavar="S",
                    help="mission mode: separation is verified for every timing within S seconds "
                         "of PX4's own timing model, and the swarm is held live when a vehicle "
-                        "drifts further (default 3)")
-    p.add_argument("--timeout", type=float, default=600.0, metavar="S",
-                   help="give up on a mission after S seconds (default 600)")
-    p.add_argument("--offboard-rate", type=float, default=20.0, metavar="HZ",
-                   help="offboard setpoint rate, 20..50 Hz (default 20)")
+                        f"drifts further (default {TIMING_TOLERANCE_S:g})")
+
+
+def _add_timing_options(p: argparse.ArgumentParser) -> None:
+    """The flight's timing and stream: --timeout, --offboard-rate, --drag, --start-lead,
+    --no-tune."""
+    p.add_argument("--timeout", type=float, default=MISSION_TIMEOUT_S, metavar="S",
+                   help=f"give up on a mission after S seconds (default {MISSION_TIMEOUT_S:g})")
+    p.add_argument("--offboard-rate", type=float, default=OFFBOARD_RATE_HZ, metavar="HZ",
+                   help=f"offboard setpoint rate, 20..50 Hz (default {OFFBOARD_RATE_HZ:g})")
     p.add_argument("--drag", type=float, default=DRAG_PER_S, metavar="PER_S",
                    help="offboard: drag feed-forward coefficient of the vehicle type, "
-                        "acc += PER_S * vel, stroke and transit (default 1.0, for SIH-like "
-                        "quadrotors; set 0 for other airframes)")
+                        "acc += PER_S * vel, stroke and transit (default "
+                        f"{DRAG_PER_S:g}, for SIH-like quadrotors; set 0 for other airframes)")
     p.add_argument("--start-lead", type=float, default=0.5, metavar="S",
                    help="start every mission S seconds after arming, all at one instant")
     p.add_argument("--no-tune", action="store_true",
                    help="mission mode: do not set (and restore) the PX4 parameters for the stroke")
-    add_rtk_arguments(p)
-    p.add_argument("--mavsdk", choices=("auto", "per_vehicle", "pooled"), default="auto",
-                   help="MAVSDK instances: one per vehicle up to 12 vehicles, else a pool of 8 "
-                        "shared ones (auto, default); pooled links take the plans' ids in order "
-                        "as system ids")
-    add_battery_check_arguments(
-        p, "before arming, a vehicle whose reported charge cannot cover the planned flight plus "
-           "the reserve is refused")
-    p.set_defaults(func=run)
-
-
-def add_rtk_arguments(p: argparse.ArgumentParser) -> None:
-    """--rtk / --require-fix / --fix-wait, shared by fly and run (gcs_plugin.rtk)."""
-    p.add_argument("--rtk", metavar="SOURCE",
-                   help="RTK corrections for every vehicle: ntrip://USER:PASS@HOST:PORT/MOUNT"
-                        "[?version=1|2&gga=auto|on|off] or serial:DEVICE[:BAUD] "
-                        "(forwarded as GPS_RTCM_DATA while the show flies)")
-    p.add_argument("--require-fix", choices=("rtk-fixed", "rtk-float", "3d"),
-                   default=REQUIRE_FIX,
-                   help="GPS fix every vehicle must report before anything is armed, and keep "
-                        "during the show (default rtk-fixed, for outdoor shows); below it: "
-                        "exit 2 before the flight, the swarm held during it")
-    p.add_argument("--fix-wait", type=float, default=FIX_WAIT_S, metavar="S",
-                   help="wait up to S seconds for the required fix while corrections converge "
-                        f"(default {FIX_WAIT_S:g})")
 
 
 async def wait_for_fix(args, links, ids, console) -> dict:
@@ -148,139 +160,6 @@ async def wait_for_fix(args, links, ids, console) -> dict:
             with contextlib.suppress(Exception):
                 await link.close()
         raise
-
-
-def rtk_session(args, links, gga_position, report, every_s: float = 5.0):
-    """The RtkSession for --rtk (None without it); `report(line)` every `every_s` seconds."""
-    if not getattr(args, "rtk", None):
-        return None
-    from gcs_plugin.rtk.session import RtkSession
-    from gcs_plugin.rtk.spec import parse_rtk_spec
-
-    return RtkSession(parse_rtk_spec(args.rtk), links, gga_position=gga_position,
-                      report_every_s=every_s, report=report)
-
-
-def add_battery_check_arguments(p: argparse.ArgumentParser, what: str) -> None:
-    """--endurance-s / --battery-reserve of the fly-time battery checks (`preflight.battery`),
-    shared by `dronepaint fly` and `dronepaint run`; `what`: when the check refuses."""
-    p.add_argument("--endurance-s", type=float, default=900.0, metavar="S",
-                   help=f"flight time of a full battery (default 900); {what} "
-                        f"(0: no battery check)")
-    p.add_argument("--battery-reserve", type=float, default=0.25, metavar="FRAC",
-                   help="fraction of a full battery left at touchdown (default 0.25)")
-
-
-def battery_check_options(args: argparse.Namespace) -> tuple[float | None, float]:
-    """(endurance_s or None = no check, reserve fraction) from the flags; UsageError if bad."""
-    if not (0.0 <= args.endurance_s < float("inf")):
-        raise UsageError(f"--endurance-s must be >= 0 s (0: no battery check), got "
-                         f"{args.endurance_s}")
-    if not 0.0 <= args.battery_reserve < 1.0:
-        raise UsageError(f"--battery-reserve must be a fraction in [0, 1), got "
-                         f"{args.battery_reserve}")
-    return (args.endurance_s if args.endurance_s > 0 else None), args.battery_reserve
-
-
-def parse_urls(connect: str | None, ports: str | None) -> list[str]:
-    if connect:
-        urls = [u.strip() for u in connect.split(",") if u.strip()]
-        for u in urls:
-            if "://" not in u:
-                raise UsageError(f"--connect: {u!r} is not a URL like udpin://0.0.0.0:14540")
-        if not urls:
-            raise UsageError("--connect: no URL given")
-        return urls
-    m = re.fullmatch(r"(\d+)(?:-(\d+))?", (ports or "").strip())
-    if not m:
-        raise UsageError(f"--ports: expected A or A-B (e.g. 14540-14542), got {ports!r}")
-    a, b = int(m.group(1)), int(m.group(2) or m.group(1))
-    if not (0 < a <= b < 65536):
-        raise UsageError(f"--ports: {ports!r} is not an increasing range of UDP ports")
-    if b - a >= 256:
-        raise UsageError(f"--ports: {b - a + 1} ports is more than this tool flies (256)")
-    return [f"udpin://0.0.0.0:{p}" for p in range(a, b + 1)]
-
-
-def load_plans(plan_dir: Path):
-    """{vehicle id: VehiclePlan} from PLAN_DIR/vehicle_<id>.plan."""
-    from gcs_plugin.plan_io.trajectory_files import plan_light, plan_origin
-    from gcs_plugin.swarm.flight import VehiclePlan
-    from mission.files import read_plan
-    from mission.items import fence_items
-
-    if not plan_dir.is_dir():
-        raise UsageError(f"{plan_dir}: not a directory (expected the output of dronepaint plan)")
-    light, origin = plan_light(plan_dir), plan_origin(plan_dir)
-    plans = {}
-    for f in sorted(plan_dir.iterdir()):
-        m = PLAN_RE.match(f.name)
-        if not m:
-            continue
-        try:
-            pf = read_plan(f)
-        except (UnicodeDecodeError, RecursionError, ValueError, TypeError) as exc:
-            raise UsageError(f"{f}: not a readable .plan file ({type(exc).__name__})") from None
-        vid = int(m.group(1))
-        cruise = pf.cruise_speed_m_s or 1.0  # 0: not in the file (NaN stays and fails)
-        check_loaded_plan(vid, pf, cruise)
-        fence = ()
-        if pf.fence_polygons:
-            fence = fence_items(pf.fence_polygons[0])
-        plans[vid] = VehiclePlan(vid, tuple(pf.items), pf.home, cruise, tuple(fence),
-                                 light=light, trajectory=_trajectory_file(plan_dir, vid),
-                                 plan_origin=origin)
-    if not plans:
-        raise UsageError(f"{plan_dir}: no vehicle_<id>.plan files")
-    if len(plans) > MAX_VEHICLES:
-        raise UsageError(f"{plan_dir}: {len(plans)} plans is more than this tool flies "
-                         f"({MAX_VEHICLES})")
-    return dict(sorted(plans.items()))
-
-
-MAX_VEHICLES = 256
-
-
-def _trajectory_file(plan_dir: Path, vehicle_id: int):
-    """The plan's verified trajectory for the vehicle, or None when the file is not there."""
-    from gcs_plugin.plan_io.trajectory_files import read_trajectory_csv, trajectory_path
-
-    f = trajectory_path(plan_dir, vehicle_id)
-    return read_trajectory_csv(f) if f.is_file() else None
-
-
-def check_loaded_plan(vehicle_id: int, pf, cruise_speed_m_s: float) -> dict:
-    """The `dronepaint plan` safety checks that apply to a mission read from a file
-    (`mission.plan_checks`: home, counts, finite numbers, commands PX4 runs, altitudes above
-    home, distance from home, speeds, geofence). Raises SafetyError (exit 2) naming the vehicle
-    and the item; nothing is connected before every plan passed."""
-    from mission.config import SafetyLimits
-    from mission.plan_checks import check_plan_items
-
-    if not (1 <= vehicle_id <= 255):
-        raise UsageError(f"vehicle_{vehicle_id}.plan: a MAVLink system id is 1..255")
-    fence = pf.fence_polygons[0] if pf.fence_polygons else None
-    return check_plan_items(pf.items, pf.home, SafetyLimits(), vehicle_id, cruise_speed_m_s,
-                            fence)
-
-
-def _skip_slots(text: str | None) -> list[int]:
-    """--skip-slots 2,5 → [2, 5]."""
-    if not text:
-        return []
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise UsageError(f"--skip-slots must be plan vehicle ids like 2,5, got {text!r}") from None
-
-
-def match_plans(plans: dict, system_ids: list[int]) -> list[int]:
-    """Plan id for each connected vehicle: by system id if all match, else in order."""
-    if len(system_ids) > len(plans):
-        raise UsageError(f"{len(system_ids)} vehicles but only {len(plans)} plans")
-    if len(set(system_ids)) == len(system_ids) and all(s in plans for s in system_ids):
-        return list(system_ids)
-    return list(plans)[: len(system_ids)]
 
 
 async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
@@ -329,7 +208,7 @@ async def _fly_links(args, links, plans: dict, log_dir: Path, console, rtk) -> d
         state = "connected" if st.connected else f"down: {st.last_error}"
         raise FixTooLow(f"{exc} [RTK source {st.source}: {st.frames} frames, {state}]") from None
     pairs, slots = await pair_by_position(
-        links, plans, tolerance_m=args.home_tolerance, skip=_skip_slots(args.skip_slots),
+        links, plans, tolerance_m=args.home_tolerance, skip=skip_slots(args.skip_slots),
         connect_timeout_s=args.connect_timeout)
     for plan, link in pairs:
         console.print(f"{link.name} stands {slots.distance_m[link.name]:.2f} m from the home "
@@ -427,43 +306,6 @@ def _safety_options(args) -> dict:
             "params_dir": args.params_dir or args.plan_dir}
 
 
-class FlightInterrupted(GcsError):
-    """SIGINT/SIGTERM stopped `fly`; the vehicles in the air got the end action (exit 1)."""
-
-
-async def _interruptible(coro):
-    """Run `coro` with SIGTERM and SIGINT cancelling it once: fly_swarm's wrap-up then brings the
-    vehicles down (gcs_plugin.swarm.end_action) before the process exits. A second signal is left to
-    its default (SIGINT: KeyboardInterrupt, SIGTERM: termination)."""
-    import signal
-
-    loop = asyncio.get_running_loop()
-    task = asyncio.current_task()
-    caught: list[str] = []
-
-    def on_signal(sig: signal.Signals) -> None:
-        caught.append(sig.name)
-        for s in (signal.SIGTERM, signal.SIGINT):
-            loop.remove_signal_handler(s)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        print(f"dronepaint fly: {sig.name}: ending the flight (--on-abort)…", file=sys.stderr)
-        task.cancel()
-
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        loop.add_signal_handler(sig, on_signal, sig)
-    try:
-        return await coro
-    except asyncio.CancelledError:
-        if not caught:
-            raise
-        task.uncancel()
-        raise FlightInterrupted(f"interrupted by {caught[0]}; the vehicles still in the air "
-                                f"were given the end action (see fly_summary.json)") from None
-    finally:
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            loop.remove_signal_handler(sig)
-
-
 def run(args) -> int:
     if getattr(args, "crazyflie", None):
         from gcs_plugin.indoor.crazyflie_fly import run_fly
@@ -482,18 +324,23 @@ def run(args) -> int:
     route_mavsdk_log("WARN")  # MAVSDK's own lines go to Python logging, not stdout
     args.connect_timeout = getattr(args, "connect_timeout", 30.0)
     log_dir = args.log or args.plan_dir
-    summary = asyncio.run(_interruptible(_fly(args, urls, plans, log_dir)))
+    summary = asyncio.run(interruptible(_fly(args, urls, plans, log_dir)))
     for v in summary["vehicles"]:
-        dev = v["deviation_mean_m"]
-        line = f"vehicle {v['id']}: {v['state']}"
-        if v["items_reached"] is not None:
-            line += f", items {v['items_reached']}/{v['items_total']}"
-        if dev is not None:
-            line += f", deviation mean {dev:.3f} m max {v['deviation_max_m']:.3f} m"
-        if v.get("end") and v["end"]["steps"]:
-            line += f", end: {' → '.join(v['end']['steps'])} ({v['end']['result']})"
-        if not v["ok"]:
-            line += f" — FAILED: {v['reason']}"
-        print(line, file=sys.stderr if not v["ok"] else sys.stdout)
+        print(_vehicle_line(v), file=sys.stderr if not v["ok"] else sys.stdout)
     print(f"start spread {summary['start_spread_s']} s; summary in {log_dir / 'fly_summary.json'}")
     return 1 if summary["failed"] else 0
+
+
+def _vehicle_line(v: dict) -> str:
+    """One vehicle's outcome as `fly` prints it (fly_summary.json's "vehicles" entry)."""
+    dev = v["deviation_mean_m"]
+    line = f"vehicle {v['id']}: {v['state']}"
+    if v["items_reached"] is not None:
+        line += f", items {v['items_reached']}/{v['items_total']}"
+    if dev is not None:
+        line += f", deviation mean {dev:.3f} m max {v['deviation_max_m']:.3f} m"
+    if v.get("end") and v["end"]["steps"]:
+        line += f", end: {' → '.join(v['end']['steps'])} ({v['end']['result']})"
+    if not v["ok"]:
+        line += f" — FAILED: {v['reason']}"
+    return line

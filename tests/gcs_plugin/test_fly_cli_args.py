@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from gcs_plugin.cli.fly_cmd import load_plans, match_plans, parse_urls
+from gcs_plugin.cli.flight_args import parse_urls
+from gcs_plugin.cli.fly_plans import load_plans, match_plans
 from gcs_plugin.cli.main import main
 from gcs_plugin.errors import UsageError
 

@@ -114,7 +114,7 @@ def test_waypoint_outside_the_plans_geofence_is_refused(tmp_path, good_plan, cap
 
 
 def test_the_unmodified_plan_passes_the_checks(good_plan):
-    from gcs_plugin.cli.fly_cmd import load_plans
+    from gcs_plugin.cli.fly_plans import load_plans
 
     plans = load_plans(good_plan)
     assert sorted(plans) == [1, 2]
