@@ -38,10 +38,10 @@ from mission.model import Drawing, GeoPoint, MissionItem, Trajectory, VehicleMis
 from mission.pipeline import PlanResult, trajectories_for_drawing
 from mission.px4_tuning import px4_params_for, px4_stroke_time_s, speed_capped_legs
 from mission.safety import _check_fence, check_mission
-from mission.show_plan import Family, Progress, ShowPlan, _no_progress, copy_offsets, plan_show
+from mission.show_plan import Family, Progress, ShowPlan, _no_progress, plan_show
 from mission.simplify import fit_item_budget
 from mission.start_sync import synchronize_starts
-from mission.swarm import SwarmConfig
+from mission.swarm import SwarmConfig, copy_offsets
 from mission.swarm_pipeline import default_homes_enu, field_within_limits
 
 

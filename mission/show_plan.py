@@ -45,7 +45,6 @@ from scipy.spatial import cKDTree
 from mission.assignment import assign, chain, offset_trajectory, transit_leg
 from mission.deconflict import deconflict
 from mission.errors import PlanError, SeparationError
-from mission.formation import custom_offsets, formation_offsets
 from mission.model import Trajectory
 from mission.separation import (
     SeparationReport,
@@ -53,7 +52,7 @@ from mission.separation import (
     raise_if_violated,
     resample_on_grid,
 )
-from mission.swarm import SwarmConfig, _compose, _with_transit
+from mission.swarm import SwarmConfig, _compose, _with_transit, copy_offsets
 
 #: Progress callback: (stage, done, total).
 Progress = Callable[[str, int, int], None]
@@ -134,13 +133,6 @@ def check_layout(slots_enu_m: np.ndarray, homes_enu_m: np.ndarray, lands_enu_m: 
                 limit=min_separation_m)
         out[f"min_{name}_separation_m"] = None if not math.isfinite(d) else round(d, 4)
     return out
-
-
-def copy_offsets(cfg: SwarmConfig, n: int) -> np.ndarray:
-    if cfg.formation == "custom":
-        return custom_offsets(cfg.custom_offsets_enu_m, n, cfg.min_separation_m)
-    return formation_offsets(cfg.formation, n, cfg.spacing_m, cfg.heading_deg,
-                             cfg.formation_plane)
 
 
 def _family_keys(starts: np.ndarray, ends: np.ndarray, homes: np.ndarray,

@@ -213,10 +213,8 @@ def _compose(ref: Trajectory, t_grid: np.ndarray, dev: np.ndarray) -> Trajectory
     return Trajectory(t, pos, light, ref.color_rgb[kk])
 
 
-def _copy_offsets(cfg: SwarmConfig, n: int) -> np.ndarray | None:
-    """Formation slot offsets for ``copy`` sharing (None for ``split``)."""
-    if cfg.share != "copy":
-        return None
+def copy_offsets(cfg: SwarmConfig, n: int) -> np.ndarray:
+    """The (n, 3) ENU slot offsets of `cfg.formation` for ``copy`` sharing ("custom": its own)."""
     if cfg.formation == "custom":
         return custom_offsets(cfg.custom_offsets_enu_m, n, cfg.min_separation_m)
     return formation_offsets(cfg.formation, n, cfg.spacing_m, cfg.heading_deg,
@@ -302,9 +300,9 @@ def plan_swarm(
     n = int(n_vehicles)
     if n < 1:
         raise PlanError(f"swarm: n_vehicles must be >= 1, got {n_vehicles!r}")
-    work = share_work(list(trajectories), n, cfg.share, _copy_offsets(cfg, n),
-                      cfg.transit_speed_m_s, retime=cfg.retime,
-                      transit_acc_m_s2=cfg.transit_acc_m_s2)
+    offsets = copy_offsets(cfg, n) if cfg.share == "copy" else None
+    work = share_work(list(trajectories), n, cfg.share, offsets, cfg.transit_speed_m_s,
+                      retime=cfg.retime, transit_acc_m_s2=cfg.transit_acc_m_s2)
     if homes_enu_m is None:
         order, refs = np.arange(n), list(work)
     else:
