@@ -36,14 +36,19 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from sim_harness import fidelity as fid
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' measuring helpers
+
+from tests.geometry_oracle import distance_to_polyline
+from tests.sim_harness import fidelity as fid
 
 RECORDED_MISSION_PARAMS = ("MPC_Z_V_AUTO_UP", "MPC_Z_V_AUTO_DN", "NAV_MC_ALT_RAD")
 HOVER_ENU_M = (0.0, 0.0, 8.0)  # where the harness' take-off ends (home, first corner's height)
@@ -147,7 +152,7 @@ def offboard_gcs(speed: float, dynamics: str) -> fid.StrokeResult:
     lit0 = t_start + float(sch.t_s[np.flatnonzero(sch.light_on)[0]])
     lit1 = t_start + float(sch.t_s[-1])
     m = (r.t_s >= lit0) & (r.t_s <= lit1)
-    d = fid.polyline_distance(r.pos_ned_m[m], fid.square_ned())
+    d = distance_to_polyline(r.pos_ned_m[m], fid.square_ned())
     arrived = float(r.t_s[-1])  # fly_schedule stops recording on arrival at the last point
     return replace(
         r, mean_err_m=float(d.mean()), max_err_m=float(d.max()), stroke_time_s=arrived - lit0,

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from sim_harness import fidelity as fid
 from sim_harness.autopilot import PX4Mode
 from sim_harness.dynamics import make_dynamics
 from sim_harness.dynamics.jsbsim_backend import LBF_PER_N, JSBSimQuad
 from sim_harness.dynamics.pointmass import G_M_S2, PointMass
+from tests.sim_harness import fidelity as fid
 from tests.sim_harness.autopilot_helpers import Run, make_ap
 
 HOVER = (0.0, 0.0, -G_M_S2)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim_harness import fidelity as fid
+from tests.sim_harness import fidelity as fid
 
 TUNED = {"MPC_Z_V_AUTO_UP": 1.0, "MPC_Z_V_AUTO_DN": 1.0, "NAV_MC_ALT_RAD": 0.2}
 SQ = fid.square_ned()

@@ -173,7 +173,7 @@ def test_mission_upload_validation():
 
 def test_large_acceptance_radius_cuts_corners():
     """param2 1 m cuts the square's corners (PX4: ~40 cm; the sim cuts at least that)."""
-    from sim_harness import fidelity as fid
+    from tests.sim_harness import fidelity as fid
 
     sq = fid.square_ned()
     cut = {}

@@ -12,8 +12,9 @@ from mission.model import Trajectory
 from mission.px4_tuning import px4_params_for, px4_stroke_time_s
 from mission.setpoints import offboard_setpoints
 from mission.waypoints import choose_waypoints
-from sim_harness import fidelity as fid
 from sim_harness.params import PX4_PARAMS
+from tests.geometry_oracle import distance_to_polyline
+from tests.sim_harness import fidelity as fid
 
 SPEED = 1.0
 SIDE_M = 6.0
@@ -67,7 +68,7 @@ def _fly_offboard(traj, seed=7, **kw):
     t_start = float(r.t_s[0])
     lit = np.flatnonzero(sch.light_on)
     m = (r.t_s >= t_start + sch.t_s[lit[0]]) & (r.t_s <= t_start + sch.t_s[-1])
-    d = fid.polyline_distance(r.pos_ned_m[m], fid.square_ned())
+    d = distance_to_polyline(r.pos_ned_m[m], fid.square_ned())
     return float(d.mean()), float(d.max())
 
 

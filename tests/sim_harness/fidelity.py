@@ -9,9 +9,10 @@ is reached; for offboard over the stroke's scheduled window [t_stroke0, t_stroke
 The stroke time of offboard flights is measured until the vehicle is back within 0.3 m of the
 closing corner (after the schedule ended) - the lag shows there.
 
-Used by tests/sim_harness/test_fidelity_px4.py and bench/bench_fidelity.py. Pure computation on
-numpy arrays plus an in-process Autopilot; reading the recorded CSV/JSON is the caller's job
-(`load_recorded`).
+Used by tests/sim_harness/test_fidelity_px4.py and bench/bench_fidelity.py. Test support, not
+part of the simulator: it only measures the simulator (and was `sim_harness.fidelity`), with the
+tests' own distance to a polyline (tests/geometry_oracle.py). Pure computation on numpy arrays
+plus an in-process Autopilot; reading the recorded CSV/JSON is the caller's job (`load_recorded`).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from sim_harness.autopilot import Autopilot, PX4Mode, SimMissionItem
 from sim_harness.errors import SimConfigError
 from sim_harness.geodesy import geodetic2ned, ned2geodetic
 from sim_harness.mission_items import DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT_INT, NAV_WAYPOINT
+from tests.geometry_oracle import distance_to_polyline
 
 HOME = (47.397742, 8.545594, 488.0)
 SQUARE_EU_M = ((-3.0, 8.0), (3.0, 8.0), (3.0, 14.0), (-3.0, 14.0), (-3.0, 8.0))
@@ -37,19 +39,6 @@ SQUARE_NORTH_M = 10.0
 def square_ned(north_m: float = SQUARE_NORTH_M, corners_eu=SQUARE_EU_M) -> np.ndarray:
     """The square's corners as NED metres from home, shape (5, 3)."""
     return np.array([(north_m, e, -u) for e, u in corners_eu], dtype=float)
-
-
-def polyline_distance(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """3-D distance of each point (N, 3) to the polyline through `vertices` (M, 3)."""
-    pts = np.asarray(points, dtype=float)
-    best = np.full(len(pts), np.inf)
-    for a, b in pairwise(vertices):
-        ab = b - a
-        den = float(ab @ ab)
-        t = np.zeros(len(pts)) if den == 0.0 else np.clip((pts - a) @ ab / den, 0.0, 1.0)
-        c = a + t[:, None] * ab
-        best = np.minimum(best, np.linalg.norm(pts - c, axis=1))
-    return best
 
 
 def densify(corners_ned: np.ndarray, step_m: float) -> np.ndarray:
@@ -186,7 +175,7 @@ def _measure(t, p, t0, t1, stroke_time_s, planned_s, corners=None) -> StrokeResu
     m = (t >= t0) & (t <= t1)
     if not np.any(m):
         return StrokeResult(math.inf, math.inf, stroke_time_s, planned_s, t, p)
-    d = polyline_distance(p[m], corners)
+    d = distance_to_polyline(p[m], corners)
     return StrokeResult(float(d.mean()), float(d.max()), float(stroke_time_s), planned_s, t, p)
 
 
