@@ -219,44 +219,12 @@ class OffboardStreamer:
         watcher = asyncio.create_task(self._watch_positions())
         events = schedule.light_events() if self.lights else []
         lights = LightSwitcher(self.link, events, self._clock) if events else None
-        period = 1.0 / self.rate_hz
-        sent, worst_late = 0, 0.0
         try:
-            p0, _, _ = schedule.at(float(schedule.t_s[0]))
-            zero = (0.0, 0.0, 0.0)
             if lights is not None:
                 await lights.measure_lead()         # the light starts off
-            t_pre_end = self._clock() + self.pre_stream_s
-            while self._clock() < t_pre_end:
-                await self._send(p0, zero, zero)
-                sent += 1
-                await asyncio.sleep(period)
-            await self.link.start_offboard(start_timeout_s)
-            if start_at_unix_s is not None:
-                while self._clock() < start_at_unix_s:
-                    if self.stop is not None and self.stop.is_set():
-                        await self._abort("the swarm was held by the live guard")
-                    await self._send(p0, zero, zero)
-                    sent += 1
-                    await asyncio.sleep(min(period, max(0.0, start_at_unix_s - self._clock())))
-            t0 = self._clock()
-            self._last_heard_s = self._last_heard_s or t0
-            duration = float(schedule.t_s[-1] - schedule.t_s[0])
-            k = 0
-            while True:
-                now = self._clock()
-                worst_late = max(worst_late, await self._check_health(now, t0 + k * period))
-                t_rel = min(now - t0, duration)
-                pos, vel, acc = schedule.at(float(schedule.t_s[0]) + t_rel)
-                await self._send(pos, vel, acc)
-                sent += 1
-                if lights is not None:
-                    lights.due(t_rel)
-                if now - t0 >= duration:
-                    break
-                k += 1
-                await asyncio.sleep(max(0.0, t0 + k * period - self._clock()))
-            t1 = self._clock()
+            pre_sent = await self._pre_stream(schedule, start_timeout_s, start_at_unix_s)
+            sent, worst_late, t0, t1 = await self._stream(schedule, lights)
+            sent += pre_sent
             if lights is not None:
                 await lights.finish()
             if hold_at_end:
@@ -270,6 +238,54 @@ class OffboardStreamer:
                 await watcher
             if lights is not None and not lights.finished:
                 await lights.abort()
+
+    async def _pre_stream(self, schedule: Schedule, start_timeout_s: float,
+                          start_at_unix_s: float | None) -> int:
+        """The first setpoint for `pre_stream_s`, the switch to OFFBOARD, then the first setpoint
+        on until `start_at_unix_s` (a live guard's stop aborts the wait); the setpoints sent."""
+        p0, _, _ = schedule.at(float(schedule.t_s[0]))
+        zero = (0.0, 0.0, 0.0)
+        period = 1.0 / self.rate_hz
+        sent = 0
+        t_pre_end = self._clock() + self.pre_stream_s
+        while self._clock() < t_pre_end:
+            await self._send(p0, zero, zero)
+            sent += 1
+            await asyncio.sleep(period)
+        await self.link.start_offboard(start_timeout_s)
+        if start_at_unix_s is not None:
+            while self._clock() < start_at_unix_s:
+                if self.stop is not None and self.stop.is_set():
+                    await self._abort("the swarm was held by the live guard")
+                await self._send(p0, zero, zero)
+                sent += 1
+                await asyncio.sleep(min(period, max(0.0, start_at_unix_s - self._clock())))
+        return sent
+
+    async def _stream(self, schedule: Schedule,
+                      lights: LightSwitcher | None) -> tuple[int, float, float, float]:
+        """The schedule on the clock at `rate_hz`, the health checked before every setpoint and
+        the light changes started when due; (setpoints sent, worst lateness s, start, end)."""
+        period = 1.0 / self.rate_hz
+        sent, worst_late = 0, 0.0
+        t0 = self._clock()
+        self._last_heard_s = self._last_heard_s or t0
+        duration = float(schedule.t_s[-1] - schedule.t_s[0])
+        k = 0
+        while True:
+            now = self._clock()
+            worst_late = max(worst_late, await self._check_health(now, t0 + k * period))
+            t_rel = min(now - t0, duration)
+            pos, vel, acc = schedule.at(float(schedule.t_s[0]) + t_rel)
+            await self._send(pos, vel, acc)
+            sent += 1
+            if lights is not None:
+                lights.due(t_rel)
+            if now - t0 >= duration:
+                break
+            k += 1
+            await asyncio.sleep(max(0.0, t0 + k * period - self._clock()))
+        return sent, worst_late, t0, self._clock()
 
     async def _check_health(self, now: float, due: float) -> float:
         """Abort on a late loop, silent telemetry or a corridor breach; returns the lateness."""
