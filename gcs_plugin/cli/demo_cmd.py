@@ -55,7 +55,9 @@ def run(args) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from gcs_plugin.demo.show import DemoConfig, run_demo, table_rows
+    from gcs_plugin.demo.config import DemoConfig
+    from gcs_plugin.demo.report import table_rows
+    from gcs_plugin.demo.show import run_demo
 
     if args.console_port is not None and not 0 <= args.console_port < 65536:
         raise UsageError(f"--console-port must be 0..65535, got {args.console_port}")

@@ -71,7 +71,7 @@ def _strokes(args) -> list[tuple[str, object, tuple[int, int], dict]]:
 
 def _target_px(args, stroke, meta: dict) -> np.ndarray | None:
     """The target polyline in pixels, or None when it must be fitted."""
-    from gcs_plugin.demo.show import shape_path_px
+    from gcs_plugin.demo.virtual_operator import shape_path_px
     from mission.evaluation import SHAPES
 
     if args.target not in SHAPES:

@@ -88,14 +88,16 @@ class LiveConfig:
 
 def outdoor_live_config(origin: GeoPoint, *, speed_m_s: float = fd.PAINT_SPEED_M_S,
                         canvas_width_m: float = fd.CANVAS_WIDTH_M, mode: str = fd.MODE,
-                        formation: str = fd.FORMATION,
-                        spacing_m: float = fd.FORMATION_SPACING_M, **live: object) -> LiveConfig:
+                        formation: str = fd.FORMATION, spacing_m: float = fd.FORMATION_SPACING_M,
+                        transit_speed_m_s: float = fd.TRANSIT_SPEED_M_S,
+                        **live: object) -> LiveConfig:
     """The live configuration of PX4 vehicles outdoors, as `run`, `demo` and `replay --sim` fly:
     paint from the hover (no take-off item, hold at the end), formation copies `spacing_m`
-    apart, light-off transits at `flight_defaults.TRANSIT_SPEED_M_S`; `live`: further
-    `LiveConfig` fields."""
+    apart, light-off transits (the planner's and the lead-in to the start) at
+    `transit_speed_m_s`; `live`: further `LiveConfig` fields."""
     plan = PlanConfig(origin=origin, speed_m_s=speed_m_s, canvas_width_m=canvas_width_m,
                       takeoff=False, end_action="hold")
     swarm = SwarmConfig(formation=formation, spacing_m=spacing_m,
-                        transit_speed_m_s=fd.TRANSIT_SPEED_M_S)
-    return LiveConfig(plan=plan, swarm=swarm, mode=mode, **live)  # type: ignore[arg-type]
+                        transit_speed_m_s=transit_speed_m_s)
+    return LiveConfig(plan=plan, swarm=swarm, mode=mode,  # type: ignore[arg-type]
+                      transit_speed_m_s=transit_speed_m_s, **live)

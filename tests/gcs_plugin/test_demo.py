@@ -13,7 +13,9 @@ import json
 import numpy as np
 import pytest
 
-from gcs_plugin.demo.show import DemoConfig, run_demo, table_rows
+from gcs_plugin.demo.config import DemoConfig
+from gcs_plugin.demo.report import table_rows
+from gcs_plugin.demo.show import run_demo
 from gcs_plugin.operator.journal import read_journal, replay
 from gcs_plugin.operator.session import SessionState
 

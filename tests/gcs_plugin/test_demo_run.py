@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.demo.show import points_along, shape_path_px
+from gcs_plugin.demo.virtual_operator import points_along, shape_path_px
 from gcs_plugin.operator.journal import read_journal, replay
 from gcs_plugin.operator.session import SessionState
 from gesture.sources import RecordingWriter

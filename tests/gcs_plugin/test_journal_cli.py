@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.demo.show import shape_path_px
+from gcs_plugin.demo.virtual_operator import shape_path_px
 from gcs_plugin.operator.commands import OperatorCommand
 from gcs_plugin.operator.journal import Journal
 from gcs_plugin.operator.session import Session

@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from gcs_plugin.cli.main import main
-from gcs_plugin.demo.show import points_along, shape_path_px
+from gcs_plugin.demo.virtual_operator import points_along, shape_path_px
 from gcs_plugin.operator.journal import read_journal, replay
 from gcs_plugin.operator.session import SessionState
 from tests.conftest import consecutive_free_udp_ports
