@@ -10,15 +10,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mission.errors import MissionFileError, PlanError, SeparationError
+from mission.indoor import check_indoor
 from mission.model import Trajectory
 from mission.obstacle_files import load_obstacles
 from mission.obstacles import Box, GeofenceWalls, Ground, Sphere, VerticalCylinder
+from mission.resample import resample_equidistant
 from mission.separation import (
     INDOOR_MIN_SEPARATION_M,
     OUTDOOR_MIN_SEPARATION_M,
     check_separation,
     resample_on_grid,
 )
+from mission.swarm import SwarmConfig, plan_swarm
+from mission.timing import time_path
 
 
 def _tr(t, p) -> Trajectory:
@@ -36,8 +40,28 @@ def _fine_min(trajs, dt=1e-3):
     return best
 
 
-def test_defaults():
-    assert OUTDOOR_MIN_SEPARATION_M == 1.5 and INDOOR_MIN_SEPARATION_M == 0.3
+def _side_by_side(gap_m: float) -> list[Trajectory]:
+    """Two Crazyflies flying 2 m along x at 1 m height, `gap_m` apart in y, timed from rest."""
+    out = []
+    for y in (-gap_m / 2, gap_m / 2):
+        p, _ = resample_equidistant(np.array([[-1.0, y, 1.0], [1.0, y, 1.0]]), 0.05)
+        out.append(Trajectory(time_path(p, 0.5, 1.0), p, np.ones(len(p), bool)))
+    return out
+
+
+def test_the_documented_minimums_are_what_the_default_checks_hold():
+    """0.3 m indoors (the default of `check_indoor`), 1.5 m outdoors (of `plan_swarm`), as the
+    module doc and README say: judged by what the checks accept and refuse."""
+    assert 0.3 <= check_indoor(_side_by_side(0.31))["min_separation_m"] <= 0.31  # a lower bound
+    with pytest.raises(SeparationError) as e:
+        check_indoor(_side_by_side(0.29))
+    assert e.value.limit == INDOOR_MIN_SEPARATION_M == 0.3
+    # a head-on swap outdoors: the default plan keeps them 1.5 m apart (measured here at 1 ms)
+    a = _tr([0, 20], [[-15, 0, 10], [15, 0, 10]])
+    b = _tr([0, 20], [[15, 0, 10], [-15, 0, 10]])
+    plan = plan_swarm([a, b], 2, cfg=SwarmConfig(share="split"))
+    assert plan.min_separation_limit_m == OUTDOOR_MIN_SEPARATION_M == 1.5
+    assert _fine_min(plan.trajectories) >= 1.5 - 1e-6
 
 
 def test_a_crossing_between_samples_is_caught():
