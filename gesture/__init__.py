@@ -2,8 +2,9 @@
 
 Pipeline: `sources` (frames) -> `tracking` (MediaPipe -> `HandLandmarks`) -> `features` ->
 `classifier` (`GestureReading`) -> `commands` (`CommandRecognizer` -> `Command`).
-Training and measuring the classifier: `datasets` (the labelled CSVs), `training`, `label_audit`
-(rows whose label contradicts their fingers), `stream_eval` (labelled rows replayed as a stream
+Training and measuring the classifier: `datasets` (the labelled CSVs), `training`,
+`cross_validation` (held-out recordings and people), `label_audit` (rows whose label contradicts
+their fingers), `stream_eval` (labelled rows replayed as a stream
 through the recognizer); `synthetic_hands` is the demo's virtual operator.
 
 Exports load lazily (PEP 562), as in `sim_harness`: `gcs_plugin.errors` imports

@@ -122,14 +122,9 @@ def run_train(args: argparse.Namespace) -> int:
 
     import torch
 
+    from gesture.cross_validation import blocked_cross_validation, leave_one_out
     from gesture.datasets import read_shared_data
-    from gesture.training import (
-        TrainConfig,
-        blocked_cross_validation,
-        leave_one_out,
-        train,
-        validation_mask,
-    )
+    from gesture.training import TrainConfig, train, validation_mask
 
     cfg = TrainConfig(seed=args.seed, epochs=args.epochs, threads=args.threads)
     data, hashes = read_shared_data(args.data)

@@ -108,8 +108,9 @@ def test_an_operator_never_seen_in_training_gets_no_false_command():
     """One training (about 30 s) without Kazuhito's 4450 frames: 84 % of them are then read
     right frame by frame (202 of his fists as thumbs up), yet streamed through the recognizer
     they fire no false command at all: the wrong readings are neither confident nor held."""
+    from gesture.cross_validation import leave_one_out
     from gesture.datasets import read_shared_data
-    from gesture.training import TrainConfig, leave_one_out
+    from gesture.training import TrainConfig
 
     data, _ = read_shared_data(GESTURE_DATA)
     meta = GestureClassifier.load_default().metadata

@@ -3,17 +3,15 @@
 import numpy as np
 import pytest
 
+from gesture.cross_validation import leave_one_out, leave_one_out_units, webcam_blocks
 from gesture.datasets import LandmarkSet, read_landmark_csv
 from gesture.training import (
     WEBCAM_FILE,
     TrainConfig,
     augment,
-    leave_one_out,
-    leave_one_out_units,
     sample_weights,
     train,
     validation_mask,
-    webcam_blocks,
 )
 from tests.gesture.helpers import GESTURE_DATA
 
