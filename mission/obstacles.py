@@ -24,6 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from mission.errors import PlanError
+from mission.polyline import nearest_on_polyline
 
 _UP = np.array([0.0, 0.0, 1.0])
 
@@ -195,16 +196,8 @@ def _signed_polygon_distance(xy: np.ndarray, poly: np.ndarray) -> tuple[np.ndarr
     """Signed distance (positive inside) of (M, 2) points to a closed polygon, with gradient."""
     a = poly
     b = np.roll(poly, -1, axis=0)
-    ab = b - a  # (E, 2)
-    ap = xy[:, None, :] - a[None, :, :]  # (M, E, 2)
-    t = np.clip((ap * ab).sum(axis=2) / (ab * ab).sum(axis=1), 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    diff = xy[:, None, :] - closest
-    dist = np.linalg.norm(diff, axis=2)
-    k = np.argmin(dist, axis=1)
-    rows = np.arange(len(xy))
-    dmin = dist[rows, k]
-    away = diff[rows, k] / np.maximum(dmin, 1e-12)[:, None]  # from the wall toward the point
+    dmin, closest, _ = nearest_on_polyline(xy, np.vstack([poly, poly[:1]]))
+    away = (xy - closest) / np.maximum(dmin, 1e-12)[:, None]  # from the wall toward the point
     # even-odd crossing test
     ya, yb = a[:, 1][None], b[:, 1][None]
     y = xy[:, 1:2]

@@ -3,6 +3,8 @@
 - `distance_to_polyline(points, vertices)`: (N,) distance of each point to the closest point of
   the polyline through `vertices` (M, D): the segments between consecutive vertices (a
   zero-length segment is its point; a single vertex is a point).
+- `nearest_on_polyline(points, vertices)`: the same distance with the nearest point itself and
+  the index of its segment (for directions away from a wall).
 - `segment_distance(points, a, b)`: (N,) distance of point i to the segment a[i]→b[i] (paired
   rows), for callers that already know which segment each point belongs to.
 
@@ -31,13 +33,17 @@ def _as_points(a: np.ndarray, what: str) -> np.ndarray:
     return p
 
 
-def _segment_sq_dist(p: np.ndarray, a: np.ndarray, ab: np.ndarray,
-                     inv_len2: np.ndarray) -> np.ndarray:
-    """(P, S) squared distance of points p (P, D) to segments a→a+ab (S, D)."""
+def _block_nearest(p: np.ndarray, a: np.ndarray, ab: np.ndarray,
+                   inv_len2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For points p (P, D) and segments a→a+ab (S, D): each point's smallest squared distance,
+    the index of that segment and the fraction t along it, all (P,)."""
     rel = p[:, None, :] - a[None, :, :]
     t = np.clip(np.einsum("psd,sd->ps", rel, ab) * inv_len2, 0.0, 1.0)
     rel -= t[..., None] * ab[None, :, :]
-    return np.einsum("psd,psd->ps", rel, rel)
+    d2 = np.einsum("psd,psd->ps", rel, rel)
+    k = np.argmin(d2, axis=1)
+    rows = np.arange(len(p))
+    return d2[rows, k], k, t[rows, k]
 
 
 def _box_gap2(lo: np.ndarray, hi: np.ndarray, los: np.ndarray, his: np.ndarray) -> np.ndarray:
@@ -46,36 +52,62 @@ def _box_gap2(lo: np.ndarray, hi: np.ndarray, los: np.ndarray, his: np.ndarray) 
     return np.einsum("kd,kd->k", gap, gap)
 
 
-def distance_to_polyline(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """(N,) distance of each point (N, D) to the polyline through `vertices` (M ≥ 1, D).
-
-    Blocks of `BLOCK` points × `BLOCK` segments; for each block of points the blocks of segments
-    are visited nearest bounding box first and skipped once their box is farther than every
-    point's best distance so far (exact: the box distance is a lower bound)."""
+def _checked(points: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     p = _as_points(points, "points")
     v = _as_points(vertices, "polyline vertices")
     if len(v) == 0:
         raise PlanError("polyline vertices: needs at least 1 vertex, got 0")
     if p.shape[1] != v.shape[1]:
         raise PlanError(f"points are {p.shape[1]}-D but the polyline is {v.shape[1]}-D")
-    if len(v) == 1 or len(p) == 0:
-        return np.linalg.norm(p - v[0], axis=1)
+    return p, v
+
+
+def _scan(p: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(squared distance, segment index, fraction along it) of each point's nearest point, over
+    blocks of `BLOCK` points × `BLOCK` segments: for each block of points the blocks of segments
+    are visited nearest bounding box first and skipped once their box is farther than every
+    point's best so far (exact: the box distance is a lower bound). Needs ≥ 2 vertices."""
     a, ab = v[:-1], np.diff(v, axis=0)
     len2 = np.einsum("sd,sd->s", ab, ab)
     inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0)
     starts = np.arange(0, len(a), BLOCK)
     seg_lo = np.minimum.reduceat(np.minimum(a, v[1:]), starts)
     seg_hi = np.maximum.reduceat(np.maximum(a, v[1:]), starts)
-    best2 = np.full(len(p), np.inf)
+    best2, seg, frac = np.full(len(p), np.inf), np.zeros(len(p), np.int64), np.zeros(len(p))
     for i in range(0, len(p), BLOCK):
-        pp, b2 = p[i:i + BLOCK], best2[i:i + BLOCK]  # b2: a view, updated in place
+        rows = slice(i, i + BLOCK)
+        pp = p[rows]
         gap2 = _box_gap2(pp.min(axis=0), pp.max(axis=0), seg_lo, seg_hi)
         for k in np.argsort(gap2, kind="stable"):
-            if gap2[k] > b2.max():
+            if gap2[k] > best2[rows].max():
                 break
             s = slice(starts[k], starts[k] + BLOCK)
-            np.minimum(b2, _segment_sq_dist(pp, a[s], ab[s], inv_len2[s]).min(axis=1), out=b2)
-    return np.sqrt(best2)
+            d2, kk, t = _block_nearest(pp, a[s], ab[s], inv_len2[s])
+            better = d2 < best2[rows]
+            best2[rows] = np.where(better, d2, best2[rows])
+            seg[rows] = np.where(better, kk + starts[k], seg[rows])
+            frac[rows] = np.where(better, t, frac[rows])
+    return best2, seg, frac
+
+
+def distance_to_polyline(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """(N,) distance of each point (N, D) to the polyline through `vertices` (M ≥ 1, D)."""
+    p, v = _checked(points, vertices)
+    if len(v) == 1 or len(p) == 0:
+        return np.linalg.norm(p - v[0], axis=1)
+    return np.sqrt(_scan(p, v)[0])
+
+
+def nearest_on_polyline(points: np.ndarray,
+                        vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each point's nearest point of the polyline: (distance (N,), that point (N, D), index of
+    its segment (N,), i.e. it lies on vertices[k] → vertices[k + 1]; 0 for a single vertex)."""
+    p, v = _checked(points, vertices)
+    if len(v) == 1 or len(p) == 0:
+        return (np.linalg.norm(p - v[0], axis=1), np.broadcast_to(v[0], p.shape).copy(),
+                np.zeros(len(p), np.int64))
+    d2, k, t = _scan(p, v)
+    return np.sqrt(d2), v[k] + t[:, None] * (v[k + 1] - v[k]), k
 
 
 def segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from hypothesis.extra.numpy import arrays
 
 from mission import polyline
 from mission.errors import PlanError
-from mission.polyline import distance_to_polyline, segment_distance
+from mission.polyline import distance_to_polyline, nearest_on_polyline, segment_distance
 from tests.geometry_oracle import distance_to_polyline as oracle
 
 coord = st.floats(-100, 100, allow_nan=False, allow_infinity=False)
@@ -58,7 +58,22 @@ def test_blocks_give_the_same_answer_as_one_block(monkeypatch):
     np.testing.assert_array_equal(distance_to_polyline(pts, verts), whole)
     monkeypatch.setattr(polyline, "BLOCK", 7)  # partial last blocks (500 = 71·7 + 3)
     np.testing.assert_array_equal(distance_to_polyline(pts, verts), whole)
+    d, q, _ = nearest_on_polyline(pts, verts)
+    np.testing.assert_array_equal(d, whole)
+    np.testing.assert_allclose(np.linalg.norm(pts - q, axis=1), whole, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(whole, oracle(pts, verts), rtol=1e-9, atol=1e-9)
+
+
+@settings(max_examples=100, deadline=None)
+@given(cases())
+def test_nearest_point_lies_on_its_segment_at_the_distance(case):
+    pts, verts = case
+    d, q, k = nearest_on_polyline(pts, verts)
+    np.testing.assert_allclose(d, oracle(pts, verts), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(pts - q, axis=1), d, rtol=1e-9, atol=1e-9)
+    for qi, ki in zip(q, k, strict=True):
+        seg = verts[[ki, min(ki + 1, len(verts) - 1)]]
+        assert oracle(qi[None], seg)[0] <= 1e-9 * (1 + np.abs(seg).max())
 
 
 @settings(max_examples=100, deadline=None)
