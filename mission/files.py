@@ -4,6 +4,10 @@ Text is produced and parsed by pure `*_to_text` / `*_from_text` functions; `read
 wrap them with a path. Every parse error is a MissionFileError naming the file and the key or
 line.
 
+Why one module of ~430 lines: its one job is the mission files' text, and the four formats share
+the validators (`_req`, `_f`, `_list_at`, `_is_number`) that make every error name the file and
+the key; a geofence is also read from a .plan's polygon. Split it by format if it grows further.
+
 Drawing JSON::
 
     {"image_size_px": [W, H],
