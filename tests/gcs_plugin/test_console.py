@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
 from pathlib import Path
 
 import cv2
@@ -53,9 +54,27 @@ async def _pump(server: ConsoleServer, session: Session) -> None:
         session.handle(cmd)
 
 
+def require_chromium() -> None:
+    """Chromium is needed: in CI (CI=true, which .ci/run's caller sets) its absence is a
+    failure, since .ci/run installs it; on a developer's machine it skips, saying how to get it."""
+    missing = None if Path(CHROMIUM).exists() else f"{CHROMIUM} is missing"
+    if missing is None:
+        try:
+            import playwright.async_api  # noqa: F401
+        except ImportError as exc:
+            missing = f"playwright is not installed ({exc})"
+    if missing is None:
+        return
+    if os.environ.get("CI", "").strip().lower() in ("true", "1", "yes"):
+        pytest.fail(f"browser test in CI: {missing}; .ci/run installs Debian's chromium "
+                    "(apt-get install -y chromium) and make setup installs playwright")
+    pytest.skip(f"{missing}: run `bash tools/ensure_chromium.sh` as root "
+                "(apt-get install chromium) to run the browser test")
+
+
 @pytest.mark.browser
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium not installed")
 def test_console_in_headless_chromium():
+    require_chromium()
     asyncio.run(asyncio.wait_for(_browser_session(), timeout=120))
 
 
