@@ -25,6 +25,7 @@ import numpy as np
 
 from gcs_plugin.cli.arg_types import float_in, int_in
 from gcs_plugin.errors import SessionError, UsageError
+from gcs_plugin.flight_defaults import MEASURED_MODE, PAINT_SPEED_M_S, TELEMETRY_HZ
 
 
 def register(subparsers) -> None:
@@ -35,10 +36,11 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, metavar="DIR", help="write the rebuilt drawings here")
     p.add_argument("--sim", type=int_in(1, 50), metavar="N", help="re-fly on N simulated vehicles")
     p.add_argument("--speed", type=float_in(0, 5, unit="m/s", lo_open=True),
-                   default=1.0, metavar="M_S",
-                   help="painting speed when re-flying (default 1 m/s)")
-    p.add_argument("--mode", choices=("offboard", "mission"), default="offboard",
-                   help="how to re-fly: offboard (default) or mission")
+                   default=PAINT_SPEED_M_S, metavar="M_S",
+                   help=f"painting speed when re-flying (default {PAINT_SPEED_M_S:g} m/s)")
+    p.add_argument("--mode", choices=("offboard", "mission"), default=MEASURED_MODE,
+                   help=f"how to re-fly: offboard or mission (default {MEASURED_MODE}: the "
+                        "streamed strokes are what the flight is measured against)")
     p.set_defaults(func=run)
 
 
@@ -102,50 +104,58 @@ def _same(a, b) -> bool:
 async def _refly(drawing, n: int, speed_m_s: float, mode: str) -> dict:
     """Take off, paint `drawing`, land on n simulated vehicles; flown-vs-processed errors."""
     from gcs_plugin.links.px4 import PX4Link
-    from gcs_plugin.operator.commands import OperatorCommand
-    from gcs_plugin.operator.effects import PlanAndFly
     from gcs_plugin.operator.executor import SwarmExecutor
-    from gcs_plugin.operator.live_config import LiveConfig
+    from gcs_plugin.operator.live_config import outdoor_live_config
     from gcs_plugin.operator.session import Session
     from gcs_plugin.preflight.lights import px4_light_kwargs
     from gcs_plugin.sim_fleet import ThreadedFleet
-    from mission.config import PlanConfig
-    from mission.evaluation import path_errors
     from mission.model import GeoPoint
-    from mission.swarm import SwarmConfig
-    from sim_harness.fleet import free_udp_ports
+    from sim_harness.ports import free_udp_ports
 
     ports = free_udp_ports(n)
-    with ThreadedFleet(n_vehicles=n, ports=ports, speedup=1.0, telemetry_hz=20.0) as fleet:
-        cfg = LiveConfig(plan=PlanConfig(origin=GeoPoint(*fleet.homes[0]), speed_m_s=speed_m_s,
-                                         takeoff=False, end_action="hold"),
-                         swarm=SwarmConfig(formation="line", spacing_m=7.0,
-                                           transit_speed_m_s=1.0), drag_coeff=1.0,
-                         mode=mode)
+    with ThreadedFleet(n_vehicles=n, ports=ports, speedup=1.0,
+                       telemetry_hz=TELEMETRY_HZ) as fleet:
+        cfg = outdoor_live_config(GeoPoint(*fleet.homes[0]), speed_m_s=speed_m_s, mode=mode)
         session = Session(drawing.image_size_px)
-        links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=20.0,
+        links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=TELEMETRY_HZ,
                          **px4_light_kwargs(cfg.plan.light)) for p in ports]
         ex = SwarmExecutor(links, cfg, session)
         try:
             await ex.connect()
-            session.handle(OperatorCommand("takeoff", 0.0, source="replay"))
-            await ex.takeoff()
-            t = 0.0
-            for st in drawing.strokes:  # redraw it, sample by sample, as the operator did
-                depth = [None] * len(st) if st.depth_m is None else st.depth_m.tolist()
-                for tt, p, d in zip(st.t_s, st.points_px, depth, strict=True):
-                    t = float(tt)
-                    session.handle(OperatorCommand("draw", t, (float(p[0]), float(p[1])), d,
-                                                   source="replay"))
-                session.handle(OperatorCommand("pen_up", t, source="replay"))
-            eff = session.handle(OperatorCommand("confirm", t + 0.1, source="replay"))
-            if not eff or not isinstance(eff[0], PlanAndFly):
-                raise SessionError(f"re-fly: the drawing was not accepted: {session.last_refusal}")
-            await ex.plan_and_fly(eff[0])
-            session.handle(OperatorCommand("land", t + 0.2, source="replay"))
-            await ex.land()
+            await _paint_again(ex, session, drawing)
         finally:
             await ex.close()
+    return _refly_errors(ex)
+
+
+async def _paint_again(ex, session, drawing) -> None:
+    """Take off, redraw `drawing` sample by sample as the operator did, confirm, fly, land."""
+    from gcs_plugin.operator.commands import OperatorCommand
+    from gcs_plugin.operator.effects import PlanAndFly
+
+    session.handle(OperatorCommand("takeoff", 0.0, source="replay"))
+    await ex.takeoff()
+    t = 0.0
+    for st in drawing.strokes:
+        depth = [None] * len(st) if st.depth_m is None else st.depth_m.tolist()
+        for tt, p, d in zip(st.t_s, st.points_px, depth, strict=True):
+            t = float(tt)
+            session.handle(OperatorCommand("draw", t, (float(p[0]), float(p[1])), d,
+                                           source="replay"))
+        session.handle(OperatorCommand("pen_up", t, source="replay"))
+    eff = session.handle(OperatorCommand("confirm", t + 0.1, source="replay"))
+    if not eff or not isinstance(eff[0], PlanAndFly):
+        raise SessionError(f"re-fly: the drawing was not accepted: {session.last_refusal}")
+    await ex.plan_and_fly(eff[0])
+    session.handle(OperatorCommand("land", t + 0.2, source="replay"))
+    await ex.land()
+
+
+def _refly_errors(ex) -> dict:
+    """The last painting per vehicle: the painted runs it reported against those it was sent
+    (offboard), or its whole flight against its path (mission)."""
+    from mission.evaluation import path_errors
+
     painting = ex.paintings[-1]
     result = {"ok": painting.ok, "vehicles": {}}
     for name, vf in painting.vehicles.items():
