@@ -13,8 +13,9 @@ demo share (`FlyOptions`, `LiveConfig` and the CLI options read them from here).
   light painting needs RTK fixed: stock GPS puts strokes 0.5-1 m off) and how long fly waits for
   it while corrections converge (gcs_plugin.rtk.fix).
 - The offboard stream and schedule (rate, acceleration limit, drag feed-forward), the light-off
-  transit speed, the battery model (endurance, reserve, how long to wait for a first report) and
-  the mission time-out: `fly`'s options, `FlyOptions` and `LiveConfig`.
+  transit speed, the battery model (endurance and reserve: `mission.config.SafetyLimits`'; how
+  long to wait for a first report) and the mission time-out: `fly`'s options, `FlyOptions` and
+  `LiveConfig`.
 - The live painting outdoors (`run`, `demo`, `replay --sim`): painting speed and canvas width
   (`mission.config.PlanConfig`'s), formation and its spacing, hover altitude after take-off,
   the telemetry rate asked of PX4. MEASURED_MODE: the mode `demo` and `replay --sim` fly, the
@@ -26,7 +27,7 @@ read these values.
 
 from __future__ import annotations
 
-from mission.config import PlanConfig
+from mission.config import PlanConfig, SafetyLimits
 from mission.separation import OUTDOOR_MIN_SEPARATION_M
 
 MIN_SEPARATION_M = OUTDOOR_MIN_SEPARATION_M
@@ -42,8 +43,8 @@ FIX_WAIT_S = 60.0
 OFFBOARD_RATE_HZ = 20.0        # offboard setpoints (fly --offboard-rate, LiveConfig.rate_hz)
 MAX_ACC_M_S2 = 2.0             # the offboard schedule's acceleration limit
 TRANSIT_SPEED_M_S = 1.0        # light-off leg from the take-off / hover point to the first point
-ENDURANCE_S = 900.0            # a full battery's flight time (--endurance-s)
-BATTERY_RESERVE_FRAC = 0.25    # fraction of a full battery left at touchdown (--battery-reserve)
+ENDURANCE_S = SafetyLimits.endurance_s     # a full battery's flight time (--endurance-s)
+BATTERY_RESERVE_FRAC = SafetyLimits.battery_reserve_frac   # left at touchdown (--battery-reserve)
 BATTERY_TIMEOUT_S = 10.0       # wait this long for a vehicle's first battery report
 MISSION_TIMEOUT_S = 600.0      # give up on a mission after this long (fly --timeout)
 

@@ -21,6 +21,7 @@ from pathlib import Path
 from gcs_plugin.cli.arg_types import float_in, int_in
 from gcs_plugin.cli.stage_progress import StageProgress
 from gcs_plugin.errors import UsageError
+from gcs_plugin.flight_defaults import BATTERY_RESERVE_FRAC, ENDURANCE_S, MIN_SEPARATION_M
 from gcs_plugin.plan_io.show_files import ROUNDING_BOUND_M, write_show_files
 from gcs_plugin.plan_io.trajectory_files import trajectory_path, write_trajectory_csv
 from mission.config import (
@@ -62,73 +63,104 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "DIR/vehicle_<id>.trajectory.csv (the verified timed trajectory: t_s, "
                     "ENU metres from --origin, light) and DIR/summary.json.")
     p.add_argument("drawing", help="drawing JSON file")
-    p.add_argument("--origin", required=True, metavar="LAT,LON,ALT_AMSL",
-                   help="geodetic origin of the canvas (degrees, degrees, metres AMSL)")
-    p.add_argument("--home", metavar="LAT,LON,ALT_AMSL", help="home position (default: origin)")
-    p.add_argument("--heading", type=float_in(-360, 360, unit="deg"), default=180.0, metavar="DEG",
-                   help="compass direction the drawing faces (default 180: seen from the south)")
-    p.add_argument("--canvas-width", type=CANVAS_WIDTH, default=6.0, metavar="M")
-    p.add_argument("--base-alt", type=float_in(-MAX_ALT_M, MAX_ALT_M, unit="m"),
-                   default=5.0, metavar="M",
-                   help="height of the canvas bottom above the origin")
-    p.add_argument("--speed", type=SPEED, default=1.0, metavar="M_S",
-                   help=f"painting speed, at most the safety limit {MAX_SPEED_M_S:g} m/s")
-    p.add_argument("--spacing", type=SPACING, default=0.05, metavar="M",
-                   help="trajectory resampling spacing")
-    p.add_argument("--max-acc", type=float_in(0, SafetyLimits().max_acc_m_s2, unit="m/s²",
-                                             lo_open=True), default=1.5, metavar="M_S2")
-    p.add_argument("--acceptance-radius", type=float_in(0, 100, unit="m", lo_open=True),
-                   default=0.3, metavar="M")
-    p.add_argument("--max-deviation", type=float_in(0, 10, unit="m", lo_open=True),
-                   default=0.05, metavar="M",
-                   help="allowed distance between the trajectory and the waypoint polyline")
-    p.add_argument("--alt-frame", choices=("amsl", "relative"), default="amsl",
-                   help="mission altitude frame (default amsl: immune to PX4's home-altitude "
-                        "re-estimation)")
-    p.add_argument("--end", choices=("land", "rtl", "hold"), default="land")
-    p.add_argument("--no-takeoff", action="store_true", help="no NAV_TAKEOFF item")
-    p.add_argument("--light-command", choices=("actuator", "servo"), default="actuator",
-                   help="actuator (default): MAV_CMD_DO_SET_ACTUATOR, PX4's payload outputs; "
-                        "servo: MAV_CMD_DO_SET_SERVO, only for autopilots that accept it (PX4 "
-                        "rejects it in missions)")
-    p.add_argument("--light-output", type=int_in(1, 16), default=9, metavar="N",
-                   help="autopilot output wired to the LED controller (default 9; PX4: fly sets "
-                        "PWM_MAIN_FUNC<N> to 300 + --light-set)")
-    p.add_argument("--light-set", type=int_in(1, 6), default=1, metavar="N",
-                   help="DO_SET_ACTUATOR parameter 1..6 of the light (default 1)")
-    p.add_argument("--pwm-on", type=int_in(800, 2200, unit="µs"), default=1900,
-                   help="servo command: PWM on, µs")
-    p.add_argument("--pwm-off", type=int_in(800, 2200, unit="µs"), default=1100,
-                   help="servo command: PWM off, µs")
-    p.add_argument("--rgb-sets", metavar="R,G,B",
-                   help="three actuator sets (or servo outputs) driven with the stroke colour")
-    p.add_argument("--transition-speed", type=SPEED, metavar="M_S",
-                   help="pen-up speed between strokes (default: --speed)")
-    p.add_argument("--pen-hold", type=float_in(0, 600, unit="s"), default=0.0, metavar="S",
-                   help="hold at each stroke start before painting")
-    p.add_argument("--corner-hold", type=float_in(0, 60, unit="s"), default=0.1, metavar="S",
-                   help="hold at every interior corner so PX4 stops there instead of cutting "
-                        "it (default 0.1; 0 flies through)")
-    p.add_argument("--depth-span", type=float_in(0, 100, unit="m"), default=1.0, metavar="M",
-                   help="canvas depth the hand distance maps onto (0: flat)")
-    p.add_argument("--geofence", metavar="FILE",
-                   help="geofence JSON ({polygon_latlon_deg, min/max_alt_rel_home_m}) or .plan")
+    _add_placement_options(p)
+    _add_path_options(p)
+    _add_light_options(p)
+    _add_stroke_options(p)
     add_battery_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR")
     add_swarm_arguments(p)
     p.set_defaults(func=run)
 
 
+# The defaults are the mission pipeline's own (`mission.config`), read from its dataclasses.
+_PLAN, _LIGHT = PlanConfig, LightConfig
+
+
+def _add_placement_options(p: argparse.ArgumentParser) -> None:
+    """Where the canvas is: --origin, --home, --heading, --canvas-width, --base-alt."""
+    p.add_argument("--origin", required=True, metavar="LAT,LON,ALT_AMSL",
+                   help="geodetic origin of the canvas (degrees, degrees, metres AMSL)")
+    p.add_argument("--home", metavar="LAT,LON,ALT_AMSL", help="home position (default: origin)")
+    p.add_argument("--heading", type=float_in(-360, 360, unit="deg"), default=_PLAN.heading_deg,
+                   metavar="DEG", help=f"compass direction the drawing faces (default "
+                                       f"{_PLAN.heading_deg:g}: seen from the south)")
+    p.add_argument("--canvas-width", type=CANVAS_WIDTH, default=_PLAN.canvas_width_m, metavar="M")
+    p.add_argument("--base-alt", type=float_in(-MAX_ALT_M, MAX_ALT_M, unit="m"),
+                   default=_PLAN.base_alt_m, metavar="M",
+                   help="height of the canvas bottom above the origin")
+
+
+def _add_path_options(p: argparse.ArgumentParser) -> None:
+    """The trajectory and its mission: --speed, --spacing, --max-acc, --acceptance-radius,
+    --max-deviation, --alt-frame, --end, --no-takeoff."""
+    p.add_argument("--speed", type=SPEED, default=_PLAN.speed_m_s, metavar="M_S",
+                   help=f"painting speed, at most the safety limit {MAX_SPEED_M_S:g} m/s")
+    p.add_argument("--spacing", type=SPACING, default=_PLAN.spacing_m, metavar="M",
+                   help="trajectory resampling spacing")
+    p.add_argument("--max-acc", type=float_in(0, SafetyLimits().max_acc_m_s2, unit="m/s²",
+                                             lo_open=True), default=_PLAN.max_acc_m_s2,
+                   metavar="M_S2")
+    p.add_argument("--acceptance-radius", type=float_in(0, 100, unit="m", lo_open=True),
+                   default=_PLAN.acceptance_radius_m, metavar="M")
+    p.add_argument("--max-deviation", type=float_in(0, 10, unit="m", lo_open=True),
+                   default=_PLAN.max_deviation_m, metavar="M",
+                   help="allowed distance between the trajectory and the waypoint polyline")
+    p.add_argument("--alt-frame", choices=("amsl", "relative"), default="amsl",
+                   help="mission altitude frame (default amsl: immune to PX4's home-altitude "
+                        "re-estimation)")
+    p.add_argument("--end", choices=("land", "rtl", "hold"), default=_PLAN.end_action)
+    p.add_argument("--no-takeoff", action="store_true", help="no NAV_TAKEOFF item")
+
+
+def _add_light_options(p: argparse.ArgumentParser) -> None:
+    """How the light is driven: --light-command, --light-output, --light-set, --pwm-on/off,
+    --rgb-sets."""
+    p.add_argument("--light-command", choices=("actuator", "servo"), default=_LIGHT.command,
+                   help="actuator (default): MAV_CMD_DO_SET_ACTUATOR, PX4's payload outputs; "
+                        "servo: MAV_CMD_DO_SET_SERVO, only for autopilots that accept it (PX4 "
+                        "rejects it in missions)")
+    p.add_argument("--light-output", type=int_in(1, 16), default=_LIGHT.output, metavar="N",
+                   help=f"autopilot output wired to the LED controller (default {_LIGHT.output}; "
+                        "PX4: fly sets PWM_MAIN_FUNC<N> to 300 + --light-set)")
+    p.add_argument("--light-set", type=int_in(1, 6), default=_LIGHT.actuator_set, metavar="N",
+                   help=f"DO_SET_ACTUATOR parameter 1..6 of the light (default "
+                        f"{_LIGHT.actuator_set})")
+    p.add_argument("--pwm-on", type=int_in(800, 2200, unit="µs"), default=_LIGHT.pwm_on_us,
+                   help="servo command: PWM on, µs")
+    p.add_argument("--pwm-off", type=int_in(800, 2200, unit="µs"), default=_LIGHT.pwm_off_us,
+                   help="servo command: PWM off, µs")
+    p.add_argument("--rgb-sets", metavar="R,G,B",
+                   help="three actuator sets (or servo outputs) driven with the stroke colour")
+
+
+def _add_stroke_options(p: argparse.ArgumentParser) -> None:
+    """Between and inside strokes, and the fence: --transition-speed, --pen-hold,
+    --corner-hold, --depth-span, --geofence."""
+    p.add_argument("--transition-speed", type=SPEED, metavar="M_S",
+                   help="pen-up speed between strokes (default: --speed)")
+    p.add_argument("--pen-hold", type=float_in(0, 600, unit="s"), default=_PLAN.pen_hold_s,
+                   metavar="S", help="hold at each stroke start before painting")
+    p.add_argument("--corner-hold", type=float_in(0, 60, unit="s"), default=_PLAN.corner_hold_s,
+                   metavar="S",
+                   help="hold at every interior corner so PX4 stops there instead of cutting "
+                        f"it (default {_PLAN.corner_hold_s:g}; 0 flies through)")
+    p.add_argument("--depth-span", type=float_in(0, 100, unit="m"), default=_PLAN.depth_span_m,
+                   metavar="M", help="canvas depth the hand distance maps onto (0: flat)")
+    p.add_argument("--geofence", metavar="FILE",
+                   help="geofence JSON ({polygon_latlon_deg, min/max_alt_rel_home_m}) or .plan")
+
+
 def add_battery_arguments(p: argparse.ArgumentParser) -> None:
     """Battery margin (`mission.safety.check_battery`), shared with `dronepaint fly`."""
     p.add_argument("--endurance-s", type=float_in(0, 86400, unit="s", lo_open=True),
-                   default=900.0, metavar="S",
-                   help="flight time of a full battery, seconds (default 900: a typical "
-                        "light-painting quad; use your airframe's measured hover time)")
+                   default=ENDURANCE_S, metavar="S",
+                   help=f"flight time of a full battery, seconds (default {ENDURANCE_S:g}: a "
+                        "typical light-painting quad; use your airframe's measured hover time)")
     p.add_argument("--battery-reserve", type=float_in(0, 1, hi_open=True),
-                   default=0.25, metavar="FRAC",
+                   default=BATTERY_RESERVE_FRAC, metavar="FRAC",
                    help="fraction of a full battery that must be left at touchdown "
-                        "(default 0.25)")
+                        f"(default {BATTERY_RESERVE_FRAC:g})")
 
 
 def battery_limits(args: argparse.Namespace, limits: SafetyLimits | None = None) -> SafetyLimits:
@@ -164,7 +196,7 @@ def add_swarm_arguments(p: argparse.ArgumentParser) -> None:
                    help="copy: every vehicle flies the whole drawing at its slot; split: the "
                         "vehicles share the strokes (cut by length) and draw together")
     g.add_argument("--min-separation", type=float_in(0, 100, unit="m", lo_open=True),
-                   default=1.5, metavar="M",
+                   default=MIN_SEPARATION_M, metavar="M",
                    help="verified minimum distance between vehicles (1.5 outdoors, 0.3 indoors)")
     g.add_argument("--obstacles", metavar="FILE.json",
                    help="obstacles in ENU metres (spheres, cylinders, boxes, ground, geofence)")
