@@ -33,27 +33,27 @@ class VehiclePlan:
 
 @dataclass(frozen=True)
 class FlyOptions:
-    mode: str = "mission"                 # "mission" | "offboard"
+    mode: str = flight_defaults.MODE      # "mission" | "offboard"
     land_at_end: bool = False
     policy: DropoutPolicy = DropoutPolicy.HOLD_ALL
     corridor_m: float = flight_defaults.CORRIDOR_M    # ≤ (separation − buffer) / 2
-    timeout_s: float = 600.0
+    timeout_s: float = flight_defaults.MISSION_TIMEOUT_S
     start_lead_s: float = 0.5             # arm, then start this long after (all together)
     connect_timeout_s: float = 30.0
     ready_timeout_s: float = 60.0
     tune: bool = True                     # mission mode: set/restore PX4 params
-    offboard_rate_hz: float = 20.0
-    offboard_max_acc_m_s2: float = 2.0
-    transit_speed_m_s: float = 1.0        # offboard: take-off point -> first point
+    offboard_rate_hz: float = flight_defaults.OFFBOARD_RATE_HZ
+    offboard_max_acc_m_s2: float = flight_defaults.MAX_ACC_M_S2
+    transit_speed_m_s: float = flight_defaults.TRANSIT_SPEED_M_S  # take-off point -> first point
     # offboard: acc feed-forward += drag_coeff * vel (1/s), stroke and transit alike. 1.0 suits
     # SIH-like quadrotors (the sim leaves ~14 cm mean without it); set 0 for other airframes.
     drag_coeff: float = flight_defaults.DRAG_PER_S
     dropout_after_s: float = 3.0
     # Battery margin before arming (`mission.safety.check_battery`): a vehicle whose reported
     # charge cannot cover the planned flight plus the reserve is refused. endurance_s None = off.
-    endurance_s: float | None = 900.0
-    battery_reserve_frac: float = 0.25
-    battery_timeout_s: float = 10.0       # wait this long for the first battery report
+    endurance_s: float | None = flight_defaults.ENDURANCE_S
+    battery_reserve_frac: float = flight_defaults.BATTERY_RESERVE_FRAC
+    battery_timeout_s: float = flight_defaults.BATTERY_TIMEOUT_S  # for the first battery report
     # The end of every flight (gcs_plugin.swarm.end_action): the vehicles still in the air are held,
     # then after abort_hold_s landed / returned (on_abort; land_at_end on a normal end lands
     # at once); wait at most land_wait_s for them to be on the ground.
