@@ -1,9 +1,16 @@
 import json
+import subprocess
+import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gcs_plugin.cli.main import main
 from tests.gesture.helpers import GESTURE_DATA, PHOTOS
+
+#: the installed entry point, run as a user runs it (README: `dronepaint gesture ...`)
+DRONEPAINT = str(Path(sys.executable).parent / "dronepaint")
 
 
 def _subset_csv(src, dst, n):
@@ -41,10 +48,13 @@ def test_classify_landmarks_one_json_line_per_row(tmp_path, capsys):
     assert all(set(r) >= {"input", "hand_found", "gesture", "confidence"} for r in lines)
 
 
-def test_classify_images(capsys):
+def test_classify_images():
     names = ["rock.png", "like.png"]
-    assert main(["gesture", "classify", *[str(GESTURE_DATA / "images" / n) for n in names]]) == 0
-    lines = [json.loads(s) for s in capsys.readouterr().out.strip().splitlines()]
+    r = subprocess.run([DRONEPAINT, "gesture", "classify",
+                        *[str(GESTURE_DATA / "images" / n) for n in names]],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = [json.loads(s) for s in r.stdout.strip().splitlines()]
     assert [r["gesture"] for r in lines] == [PHOTOS[n] for n in names]
     assert all(r["hand_found"] and 0 < r["confidence"] <= 1 for r in lines)
 
@@ -66,21 +76,32 @@ def test_eval_wrong_columns_exits_2(tmp_path, capsys):
     assert "missing column" in capsys.readouterr().err
 
 
-def test_train_writes_model_and_metadata(tmp_path, capsys):
+def test_train_writes_model_and_metadata_and_eval_scores_it(tmp_path):
+    from gesture.classifier import GestureClassifier
+    from gesture.datasets import read_landmark_csv
+
     out = tmp_path / "m.pt"
-    assert main(["gesture", "train", "--data", str(GESTURE_DATA), "--out", str(out),
-                 "--epochs", "3"]) == 0
+    r = subprocess.run([DRONEPAINT, "gesture", "train", "--data", str(GESTURE_DATA), "--out",
+                        str(out), "--epochs", "3"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
     meta = json.loads(out.with_suffix(".json").read_text())
     assert len(meta["data_files"]) == 4 and meta["config"]["epochs"] == 3
     assert set(meta["reject_thresholds"]) == set(meta["classes"])
     assert meta["metrics_validation"]["accuracy"] > 0.8
-    assert main(["gesture", "eval", "--model", str(out), "--landmarks",
-                 str(GESTURE_DATA / "hagrid512_landmarks_trainval.csv")]) == 0
+    csv_path = GESTURE_DATA / "hagrid512_landmarks_trainval.csv"
+    r = subprocess.run([DRONEPAINT, "gesture", "eval", "--model", str(out), "--landmarks",
+                        str(csv_path)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout.strip().splitlines()[-1])
+    # what eval reports is the trained file's own decisions on those rows, counted here
+    data = read_landmark_csv(csv_path)
+    pred = GestureClassifier.load(out).predict_points(data.points)
+    assert rep["n"] == len(data) == 748
+    assert rep["accuracy"] == pytest.approx(float(np.mean(pred == data.label_idx())), abs=1e-12)
 
 
-def test_record_a_video_then_replay(tmp_path, capsys):
+def test_record_a_video_then_replay(tmp_path):
     import cv2
-    import numpy as np
 
     from gesture.sources import read_recording
 
@@ -92,8 +113,10 @@ def test_record_a_video_then_replay(tmp_path, capsys):
         w.write(np.roll(frame, 4 * i, axis=1) if i < 4 else np.zeros_like(frame))
     w.release()
     out = tmp_path / "r.jsonl"
-    assert main(["gesture", "record", "--video", str(path), "--out", str(out)]) == 0
-    assert json.loads(capsys.readouterr().out)["frames"] == 6
+    r = subprocess.run([DRONEPAINT, "gesture", "record", "--video", str(path), "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["frames"] == 6
     rec = list(read_recording(out))
     assert [len(h) for _, h in rec] == [1, 1, 1, 1, 0, 0]
     assert rec[1][0] > rec[0][0]
