@@ -8,9 +8,10 @@ import pytest
 
 from gcs_plugin.errors import LinkError, LinkTimeout, MissionRejected
 from gcs_plugin.links.base import VehicleLink
-from gcs_plugin.links.px4 import PX4Link, battery_remaining_frac
+from gcs_plugin.links.px4 import PX4Link
+from gcs_plugin.links.px4_telemetry import battery_remaining_frac
 from gcs_plugin.swarm.fleet import SwarmController
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 from tests.gcs_plugin.sim_helpers import async_test, sim_links, waypoint_items
 
 pytestmark = pytest.mark.timeout(90)
