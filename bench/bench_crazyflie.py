@@ -146,7 +146,7 @@ def _led_errors(vehicles: list, plans: list, starts: list[float]) -> list[float]
 async def _flight(start_mode: str) -> dict:
     from gcs_plugin.links.crazyflie import CrazyflieLink
     from sim_harness.crazyflie.server import CrazyflieSimServer
-    from tests.conftest import free_udp_ports
+    from sim_harness.ports import free_udp_ports
 
     ports = free_udp_ports(3)
     srv = CrazyflieSimServer(ports[:2], broadcast_port=ports[2],

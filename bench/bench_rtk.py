@@ -33,7 +33,8 @@ from gcs_plugin.links.mavsdk_bridge import route_mavsdk_log
 from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
 from gcs_plugin.rtk.session import RtkSession
 from gcs_plugin.rtk.spec import parse_rtk_spec
-from tests.conftest import REPO, consecutive_free_udp_ports
+from sim_harness.ports import consecutive_free_udp_ports
+from tests.conftest import REPO
 from tests.gcs_plugin.rtk_testkit import Caster, epoch_frames
 
 DRONEPAINT = str(REPO / ".venv" / "bin" / "dronepaint")

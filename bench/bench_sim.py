@@ -24,25 +24,13 @@ import asyncio
 import json
 import math
 import os
-import socket
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from sim_harness.autopilot import Autopilot, SimMissionItem
 from sim_harness.fleet import Fleet
-
-
-def _free_ports(n: int) -> list[int]:
-    socks, ports = [], []
-    for _ in range(n):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        socks.append(s)
-        ports.append(s.getsockname()[1])
-    for s in socks:
-        s.close()
-    return ports
+from sim_harness.ports import free_udp_ports
 
 
 def _fly_square(ap: Autopilot, dt_s: float) -> None:
@@ -79,7 +67,7 @@ def baseline_cpu_s(n: int, seconds: float, dt_s: float) -> float:
 async def fleet_run(n: int, seconds: float, speedup: float,
                     dt_s: float | None = None) -> dict[str, float]:
     kw = {"dt_s": dt_s} if dt_s else {}
-    fleet = Fleet(n, ports=_free_ports(n), speedup=speedup, telemetry_hz=10.0, **kw)
+    fleet = Fleet(n, ports=free_udp_ports(n), speedup=speedup, telemetry_hz=10.0, **kw)
     for v in fleet.vehicles:
         _fly_square(v.autopilot, fleet.dt_s)
     t_start = fleet.t_s

@@ -27,7 +27,7 @@ from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
 from gcs_plugin.swarm.fleet import SwarmController
 from mission.model import GeoPoint, MissionItem
 from sim_harness.fleet import Fleet
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 
 
 def mission(home: GeoPoint, n_items: int) -> list[MissionItem]:

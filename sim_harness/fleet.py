@@ -47,7 +47,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-import socket
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -57,31 +56,14 @@ import numpy as np
 from sim_harness.errors import SimConfigError
 from sim_harness.faults import VehicleFaults, faults_for, parse_fault_spec
 from sim_harness.geodesy import ned2geodetic
+from sim_harness.ports import free_udp_ports
 from sim_harness.sim_vehicle import SimVehicle, VehicleSettings, build_vehicle
 from sim_harness.transport import open_vehicle_transport
 
-__all__ = ["DEFAULT_ORIGIN", "Fleet", "SimVehicle", "free_udp_ports", "grid_homes"]
+__all__ = ["DEFAULT_ORIGIN", "Fleet", "SimVehicle", "grid_homes"]
 
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 DEFAULT_BASE_PORT = 14540
-
-
-def free_udp_ports(n: int, host: str = "127.0.0.1") -> list[int]:
-    """n distinct UDP ports that were free a moment ago (bound, then released, by the OS).
-
-    For `Fleet(ports="free")`: the client then binds them (`udpin://host:port`). Another program
-    could take one in between; tests accept that race, as every free-port helper does.
-    """
-    socks: list[socket.socket] = []
-    try:
-        for _ in range(n):
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            socks.append(s)
-            s.bind((host, 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def grid_homes(

@@ -32,7 +32,7 @@ from gesture.errors import SourceError
 from gesture.sources import CameraSource
 from sim_harness.crazyflie.server import CrazyflieSimServer
 from sim_harness.mocap_feed import SimMocapFeed
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 
 hardware = pytest.mark.hardware
 

@@ -146,7 +146,7 @@ def run(args) -> int:
         datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + ".jsonl")
     if args.sim:
         from gcs_plugin.sim_fleet import ThreadedFleet
-        from sim_harness.fleet import free_udp_ports
+        from sim_harness.ports import free_udp_ports
 
         ports = free_udp_ports(args.sim)
         with ThreadedFleet(n_vehicles=args.sim, ports=ports, speedup=1.0,

@@ -40,7 +40,7 @@ from gesture.classifier import GestureClassifier
 from gesture.commands import CommandConfig, CommandRecognizer
 from mission.evaluation import target_polyline
 from mission.model import GeoPoint
-from sim_harness.fleet import free_udp_ports
+from sim_harness.ports import free_udp_ports
 
 
 @dataclass

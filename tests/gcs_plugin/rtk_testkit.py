@@ -20,6 +20,8 @@ import numpy as np
 from pygnssutils.socket_server import ClientHandler, SocketServer
 from pyrtcm import RTCMMessage, RTCMReader
 
+from sim_harness.ports import free_tcp_port
+
 USER, PASSWORD, MOUNT = "show", "s3cret", "pygnssutils"
 
 
@@ -131,9 +133,7 @@ class Caster:
 
     def __post_init__(self) -> None:
         if not self.port:
-            with socket.socket() as s:
-                s.bind(("127.0.0.1", 0))
-                self.port = s.getsockname()[1]
+            self.port = free_tcp_port()
         self._server = None
         self._lock = threading.Lock()
 

@@ -13,7 +13,7 @@ from gcs_plugin.links.mavsdk_bridge import route_mavsdk_log
 from gcs_plugin.links.px4 import PX4Link
 from mission.model import GeoPoint, MissionItem
 from sim_harness.fleet import Fleet
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 
 route_mavsdk_log("ERROR")
 

@@ -17,7 +17,8 @@ import aiohttp
 import pytest
 
 from sim_harness.flight_log import read_flight_log
-from tests.conftest import REPO, free_tcp_port
+from sim_harness.ports import free_tcp_port
+from tests.conftest import REPO
 from tests.gcs_plugin.sim_helpers import FleetThread
 from tests.gcs_plugin.test_demo_run import Script
 

@@ -16,7 +16,7 @@ from gcs_plugin.indoor.crazyflie_fly import (
 from mission.files import plan_from_text
 from mission.model import Trajectory
 from mission.timing import time_path
-from tests.conftest import consecutive_free_udp_ports
+from sim_harness.ports import consecutive_free_udp_ports
 
 
 def line(x0, z0, length=0.6, speed=0.5):

@@ -13,7 +13,7 @@ from gcs_plugin.links.crazyflie import CrazyflieBroadcaster, CrazyflieLink
 from mission.crazyflie_trajectory import plan_crazyflie_trajectory
 from mission.model import GeoPoint
 from sim_harness.crazyflie.server import CrazyflieSimServer
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 from tests.geometry_oracle import distance_to_polyline
 from tests.mission.test_crazyflie_trajectory import polyline_trajectory
 

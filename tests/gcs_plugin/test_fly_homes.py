@@ -19,7 +19,8 @@ from gcs_plugin.errors import WorldMismatch
 from gcs_plugin.preflight.home_check import assign_slots
 from mission.model import GeoPoint
 from sim_harness.flight_log import read_flight_log
-from tests.conftest import REPO, consecutive_free_udp_ports
+from sim_harness.ports import consecutive_free_udp_ports
+from tests.conftest import REPO
 
 pytestmark = pytest.mark.timeout(180)
 

@@ -11,7 +11,8 @@ import subprocess
 import pytest
 
 from gcs_plugin.cli.main import main
-from tests.conftest import REPO, free_udp_ports
+from sim_harness.ports import free_udp_ports
+from tests.conftest import REPO
 
 pytestmark = pytest.mark.timeout(60)
 

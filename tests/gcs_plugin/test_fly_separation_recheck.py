@@ -20,7 +20,8 @@ from mission.errors import SeparationError
 from mission.files import read_plan
 from mission.model import Trajectory
 from mission.timing import time_path
-from tests.conftest import REPO, free_udp_ports
+from sim_harness.ports import free_udp_ports
+from tests.conftest import REPO
 from tests.gcs_plugin.sim_helpers import FleetThread
 
 pytestmark = pytest.mark.timeout(120)

@@ -10,7 +10,7 @@ from gcs_plugin.links.crazyflie import CrazyflieLink
 from gcs_plugin.links.mocap import MocapBridge, MocapReader, parse_mocap_spec
 from sim_harness.crazyflie.server import CrazyflieSimServer
 from sim_harness.mocap_feed import SimMocapFeed
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 
 
 async def until(condition, timeout_s: float) -> None:

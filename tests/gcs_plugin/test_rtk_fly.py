@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import REPO, consecutive_free_udp_ports
+from sim_harness.ports import consecutive_free_udp_ports
+from tests.conftest import REPO
 from tests.gcs_plugin.rtk_testkit import Caster, epoch_frames
 from tests.sim_log_checks import light_coverage, lit_stroke_points, read_rows
 

@@ -13,7 +13,7 @@ from gcs_plugin.cli.main import main
 from gcs_plugin.demo.virtual_operator import points_along, shape_path_px
 from gcs_plugin.operator.journal import read_journal, replay
 from gcs_plugin.operator.session import SessionState
-from tests.conftest import consecutive_free_udp_ports
+from sim_harness.ports import consecutive_free_udp_ports
 from tests.gcs_plugin.test_demo_run import FPS, Script
 
 pytestmark = pytest.mark.timeout(120)

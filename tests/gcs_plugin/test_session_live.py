@@ -18,7 +18,7 @@ from gcs_plugin.sim_fleet import ThreadedFleet
 from mission.canvas import canvas_to_enu, pixels_to_canvas
 from mission.config import PlanConfig
 from mission.model import GeoPoint
-from sim_harness.fleet import free_udp_ports
+from sim_harness.ports import free_udp_ports
 
 pytestmark = pytest.mark.timeout(120)
 

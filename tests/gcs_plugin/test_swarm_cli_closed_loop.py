@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import REPO, consecutive_free_udp_ports
+from sim_harness.ports import consecutive_free_udp_ports
+from tests.conftest import REPO
 from tests.sim_log_checks import (
     light_coverage,
     lit_stroke_points,

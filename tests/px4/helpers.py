@@ -204,7 +204,7 @@ class SimVehicles:
     flown the same way as PX4 for the comparison); SIGTERM at exit flushes its flight logs."""
 
     def __init__(self, plan_dir: Path, log: Path, *extra: str) -> None:
-        from tests.conftest import free_udp_ports
+        from sim_harness.ports import free_udp_ports
 
         n = len(list(plan_dir.glob("vehicle_*.plan")))
         self.ports = free_udp_ports(n)

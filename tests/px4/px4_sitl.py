@@ -21,11 +21,12 @@ import contextlib
 import os
 import re
 import signal
-import socket
 import subprocess
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+
+from sim_harness.ports import udp_port_free
 
 REPO = Path(__file__).resolve().parents[2]
 #: `<repo>/../shared/px4_sitl`; DRONEPAINT_PX4_SITL points elsewhere (another PX4 SITL package
@@ -105,7 +106,7 @@ def check_free(n: int) -> None:
                 f"PX4 instance {i} is already running on this machine ({lock} is locked): "
                 "another run.sh holds the fixed SITL ports; stop it and re-run the px4 tier")
         for port in (14580 + i, 18570 + i, 19450 + i, 14540 + i, 19410 + i):
-            if not _udp_free(port):
+            if not udp_port_free(port):
                 raise Px4SitlError(
                     f"UDP port {port} (PX4 instance {i}'s fixed SITL port) is taken by another "
                     "program on this machine; free it and re-run the px4 tier")
@@ -116,15 +117,6 @@ def _locked(lock: Path) -> bool:
     locks = Path("/proc/locks").read_text()
     return re.search(rf"POSIX\s+ADVISORY\s+WRITE\s+\d+\s+[0-9a-f]+:[0-9a-f]+:{inode}\s",
                      locks) is not None
-
-
-def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("0.0.0.0", port))
-        except OSError:
-            return False
-    return True
 
 
 class Px4Sitl:

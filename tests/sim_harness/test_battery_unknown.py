@@ -13,7 +13,7 @@ from sim_harness.autopilot import PX4Mode
 from sim_harness.errors import SimConfigError
 from sim_harness.faults import VehicleFaults, format_fault_spec, parse_fault_spec
 from sim_harness.fleet import Fleet
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 from tests.sim_harness.autopilot_helpers import Run, make_ap
 from tests.sim_harness.endpoint_helpers import M, MavutilGcs
 

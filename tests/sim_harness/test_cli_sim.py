@@ -12,7 +12,8 @@ import pytest
 
 from gcs_plugin.cli.main import main
 from sim_harness.flight_log import read_flight_log
-from tests.conftest import REPO, consecutive_free_udp_ports
+from sim_harness.ports import consecutive_free_udp_ports
+from tests.conftest import REPO
 from tests.sim_harness.endpoint_helpers import MavutilGcs
 
 pytestmark = pytest.mark.timeout(60)

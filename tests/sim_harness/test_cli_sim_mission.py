@@ -31,7 +31,8 @@ from scipy.spatial import cKDTree
 
 from sim_harness.autopilot import Autopilot
 from sim_harness.mission_items import SimMissionItem
-from tests.conftest import REPO, consecutive_free_udp_ports
+from sim_harness.ports import consecutive_free_udp_ports
+from tests.conftest import REPO
 from tests.sim_log_checks import _enu, light_coverage, lit_stroke_points, read_rows
 
 DRONEPAINT = str(REPO / ".venv" / "bin" / "dronepaint")

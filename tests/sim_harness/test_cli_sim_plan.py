@@ -18,7 +18,8 @@ import pytest
 from pymavlink import mavutil
 
 from sim_harness.geodesy import geodetic2ned
-from tests.conftest import REPO, free_udp_ports
+from sim_harness.ports import free_udp_ports
+from tests.conftest import REPO
 from tests.geometry_oracle import distance_to_polyline
 
 DRONEPAINT = str(REPO / ".venv" / "bin" / "dronepaint")

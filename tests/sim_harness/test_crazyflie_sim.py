@@ -15,7 +15,7 @@ from cflib.crazyflie.mem.trajectory_memory import Poly4D
 from sim_harness.crazyflie import crtp
 from sim_harness.crazyflie.server import CrazyflieSimServer
 from sim_harness.crazyflie.vehicle import SimCrazyflie
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 
 
 @pytest.fixture

@@ -9,10 +9,8 @@ values they report, their state estimate log blocks and supervisor bits.
 
 from __future__ import annotations
 
-import random
 import re
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -25,30 +23,11 @@ from cflib.crazyflie.log import LogConfig
 from cflib.crazyflie.syncCrazyflie import SyncCrazyflie
 from cflib.crazyflie.syncLogger import SyncLogger
 
+from sim_harness.ports import free_loopback_address
 from tests.conftest import REPO
 
 DRONEPAINT = Path(sys.executable).parent / "dronepaint"
 CRAZYSIM_BASE_PORT = 19850
-
-
-def free_loopback_address(ports: range) -> str:
-    """A 127.x.y.z address on which every port of `ports` was free a moment ago."""
-    rng = random.Random()
-    for _ in range(100):
-        addr = f"127.{rng.randrange(1, 255)}.{rng.randrange(0, 256)}.{rng.randrange(1, 255)}"
-        socks = []
-        try:
-            for p in ports:
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind((addr, p))
-            return addr
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError(f"no loopback address with ports {ports} free")
 
 
 @pytest.fixture

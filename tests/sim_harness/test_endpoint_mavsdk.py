@@ -25,7 +25,7 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from sim_harness.fleet import Fleet
 from sim_harness.flight_log import read_flight_log
 from sim_harness.geodesy import geodetic2ned
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 from tests.geometry_oracle import distance_to_polyline
 from tests.sim_harness.endpoint_helpers import first_matching
 

@@ -17,7 +17,7 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 from sim_harness.fleet import Fleet
 from sim_harness.geodesy import ned2geodetic
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 from tests.sim_harness.endpoint_helpers import first_matching
 
 pytestmark = pytest.mark.timeout(120)

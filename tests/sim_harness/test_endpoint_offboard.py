@@ -15,7 +15,7 @@ import pytest
 
 from sim_harness.fleet import Fleet
 from sim_harness.flight_log import read_flight_log
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 from tests.sim_harness.endpoint_helpers import M, MavutilGcs
 
 pytestmark = pytest.mark.timeout(90)

@@ -9,7 +9,7 @@ import pytest
 
 from sim_harness.faults import VehicleFaults
 from sim_harness.fleet import Fleet
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 from tests.sim_harness.endpoint_helpers import M, MavutilGcs
 
 pytestmark = pytest.mark.timeout(90)

@@ -13,7 +13,7 @@ import pytest
 from sim_harness.errors import SimConfigError
 from sim_harness.fleet import DEFAULT_ORIGIN, Fleet, grid_homes
 from sim_harness.flight_log import COLUMNS, read_flight_log
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 from tests.sim_harness.endpoint_helpers import MavutilGcs
 
 pytestmark = pytest.mark.timeout(60)

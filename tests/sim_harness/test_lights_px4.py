@@ -13,7 +13,7 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from sim_harness.fleet import Fleet
-from tests.conftest import free_udp_ports
+from sim_harness.ports import free_udp_ports
 from tests.sim_harness.endpoint_helpers import Item, M, MavutilGcs, first_matching
 
 pytestmark = pytest.mark.timeout(120)
