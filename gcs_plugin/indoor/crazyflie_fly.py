@@ -158,7 +158,8 @@ async def fly_crazyflies(
     log: Callable[[str], None] = lambda s: None,
 ) -> dict:
     """Fly `trajectories` (vehicle id → trajectory, matched to `uris` in order); a summary."""
-    from gcs_plugin.links.crazyflie import CrazyflieBroadcaster, CrazyflieLink
+    from gcs_plugin.links.crazyflie import CrazyflieLink
+    from gcs_plugin.links.crazyflie_broadcast import CrazyflieBroadcaster
     from mission.crazyflie_trajectory import plan_crazyflie_trajectory
     from mission.indoor import FlightBox, IndoorLimits, check_indoor
 

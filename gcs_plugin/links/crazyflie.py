@@ -1,5 +1,10 @@
 """Crazyflies through cflib: `CrazyflieLink` implements `VehicleLink` for the indoor setup.
 
+Kept as one module of ~430 lines (30 of them this docstring) for one job, the link itself:
+its connection, telemetry log blocks and commands share one cflib handle and the state they
+report together (mode, flying, locked, light); a split would scatter that state. The trajectory
+runner and the broadcast, which stand on their own, are modules of their own.
+
 URIs: `radio://0/80/2M/E7E7E7E7E7` (Crazyradio) and `udp://HOST:PORT` (CrazySim or the simulated
 Crazyflies of `sim_harness.crazyflie`), both served by stock cflib's own drivers (≥ 0.1.34: its UDP
 driver speaks raw CRTP, one packet per datagram). cflib is threaded: its
@@ -11,15 +16,9 @@ Frame: the motion-capture world frame, metres, x/y horizontal, z up (reported as
 there is no GPS, so `home()`, `goto(GeoPoint)` and MAVLink missions are refused (`CommandDenied`) —
 use `goto_m`, `upload_trajectory` / `fly_trajectory`.
 
-Flying a drawing: `upload_trajectory(plan)` writes the first two chunks of a
-`mission.crazyflie_trajectory.CrazyflieTrajectoryPlan` into the two halves of the 4 KB trajectory
-memory (15 poly4d pieces each) and defines them as trajectories 1 and 2. `start_mission(at_unix_s)`
-then starts chunk 0 at that time (or `mark_started(at_unix_s)` when a broadcast already started
-it, see `CrazyflieBroadcaster`), starts every later chunk when the previous one ends (uploading
-chunk k+1 into the half chunk k-1 used, while chunk k flies), and drives the LED ring from the
-plan's light events: colour on (`ring.solidRed/Green/Blue`, then `ring.effect` = 7 solid) while
-drawing, `ring.effect` = 0 between strokes. `light_lead_s` sends each change that much earlier to
-cover the parameter write latency.
+Flying a drawing (`upload_trajectory`, `start_mission`, `mark_started`, `fly_trajectory`) is
+`crazyflie_trajectories`' mixin; a synchronized start by broadcast and cflib's driver set-up are
+`crazyflie_broadcast`'s (`CrazyflieBroadcaster`, also importable from here).
 
 Telemetry: log blocks `stateEstimate.x/y/z/vx/vy/vz` every `telemetry_period_ms` and
 `pm.vbat`, `pm.batteryLevel`, `supervisor.info` every 500 ms; link quality is cflib's link
@@ -30,17 +29,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import threading
 import time
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
 
-import cflib.crtp
 from cflib.crazyflie import Crazyflie
-from cflib.crazyflie.high_level_commander import HighLevelCommander
 from cflib.crazyflie.log import LogConfig
-from cflib.crazyflie.mem import MemoryElement
-from cflib.crazyflie.mem.trajectory_memory import Poly4D
 
 from gcs_plugin.errors import CommandDenied, LinkError, LinkTimeout
 from gcs_plugin.links.base import (
@@ -50,15 +44,13 @@ from gcs_plugin.links.base import (
     VehicleStatus,
     VelocitySample,
 )
+from gcs_plugin.links.crazyflie_broadcast import CrazyflieBroadcaster, init_cflib_drivers
+from gcs_plugin.links.crazyflie_trajectories import CrazyflieTrajectories
 from gcs_plugin.links.mavsdk_bridge import Broadcast, _post
-from mission.crazyflie_trajectory import (
-    DEFAULT_PIECES_PER_CHUNK,
-    POLY4D_BYTES,
-    CrazyflieTrajectoryPlan,
-    PolyTrajectory,
-    plan_crazyflie_trajectory,
-)
-from mission.model import GeoPoint, MissionItem, Trajectory
+from mission.crazyflie_trajectory import CrazyflieTrajectoryPlan
+from mission.model import GeoPoint, MissionItem
+
+__all__ = ["CrazyflieBroadcaster", "CrazyflieLink", "LinkQualitySample", "init_cflib_drivers"]
 
 SOLID_EFFECT = 7
 _SUP_IS_FLYING = 1 << 4
@@ -72,16 +64,6 @@ class LinkQualitySample:
     t_s: float
     latency_ms: float | None
     quality_percent: float | None
-
-
-_drivers_lock = threading.Lock()
-
-
-def init_cflib_drivers() -> None:
-    """cflib's link drivers, once per process (`cflib.crtp.init_drivers` appends on every call)."""
-    with _drivers_lock:
-        if not cflib.crtp.CLASSES:
-            cflib.crtp.init_drivers()
 
 
 def _link_error_summary(msg: str) -> str:
@@ -98,7 +80,9 @@ def _uri_name(uri: str) -> str:
     return f"cf:{tail}"
 
 
-class CrazyflieLink:
+class CrazyflieLink(CrazyflieTrajectories):
+    """One Crazyflie; see the module docstring for URIs, the frame and the telemetry."""
+
     def __init__(
         self,
         uri: str,
@@ -419,126 +403,7 @@ class CrazyflieLink:
         self._require("stop_offboard").commander.send_notify_setpoint_stop()
         self._mode = "HOVER"
 
-    # ----- trajectories -----
-    async def upload_trajectory(
-        self, plan: CrazyflieTrajectoryPlan, timeout_s: float = 30.0
-    ) -> None:
-        """Upload chunks 0 and 1 into the memory halves and define them (ids 1 and 2)."""
-        self._require("upload_trajectory")
-        if any(len(c.pieces) > DEFAULT_PIECES_PER_CHUNK for c in plan.chunks):
-            why = f"chunks must hold ≤ {DEFAULT_PIECES_PER_CHUNK} pieces"
-            raise CommandDenied(self.name, "upload_trajectory", why)
-        self._cancel_runner()
-        self._plan = plan
-        self._uploaded = {}
-        for k in range(min(2, len(plan.chunks))):
-            await self._upload_chunk(k, timeout_s)
-
-    async def _upload_chunk(self, k: int, timeout_s: float) -> None:
-        cf = self._require("upload_trajectory")
-        assert self._plan is not None
-        chunk: PolyTrajectory = self._plan.chunks[k]
-        mems = cf.mem.get_mems(MemoryElement.TYPE_TRAJ)
-        if not mems:
-            raise CommandDenied(self.name, "upload_trajectory", "no trajectory memory")
-        mem = mems[0]
-        half = k % 2
-        offset = half * DEFAULT_PIECES_PER_CHUNK * POLY4D_BYTES
-        data = b"".join(
-            Poly4D(p.duration_s, *(Poly4D.Poly([float(v) for v in row]) for row in p.coeffs)).pack()
-            for p in chunk.pieces
-        )
-        fut: asyncio.Future = asyncio.get_running_loop().create_future()
-        self._mem_waiters[offset] = fut
-        # Not TrajectoryMemory.write_data: its done-callback is cleared *after* it is called, so a
-        # next write started from that callback loses its own callback (a race, still in 0.1.34).
-        cf.mem.write(mem, offset, data, flush_queue=True)
-        try:
-            ok = await asyncio.wait_for(fut, timeout_s)
-        except TimeoutError:
-            raise LinkTimeout(self.name, f"upload_trajectory chunk {k}", timeout_s) from None
-        finally:
-            self._mem_waiters.pop(offset, None)
-        if not ok:
-            raise LinkError(self.name, f"upload_trajectory chunk {k}", "memory write failed")
-        cf.high_level_commander.define_trajectory(1 + half, offset, len(chunk.pieces))
-        self._uploaded[k] = half
-
-    async def start_mission(self, at_unix_s: float | None = None, timeout_s: float = 10.0) -> None:
-        """Start the uploaded trajectory at `at_unix_s` (now if None) and follow it to its end."""
-        self._start(at_unix_s, send_first=True)
-
-    def mark_started(self, at_unix_s: float) -> None:
-        """Chunk 0 was started by a broadcast at `at_unix_s`: run the rest (chunks, light)."""
-        self._start(at_unix_s, send_first=False)
-
-    def _start(self, at_unix_s: float | None, send_first: bool) -> None:
-        self._require("start_mission")
-        if self._plan is None or 0 not in self._uploaded:
-            raise CommandDenied(self.name, "start_mission", "no trajectory uploaded")
-        self._cancel_runner()
-        t0 = self._clock() if at_unix_s is None else at_unix_s
-        gen = self._generation
-        self._runner = asyncio.get_running_loop().create_task(self._run_plan(t0, send_first, gen))
-
-    async def wait_finished(self, timeout_s: float) -> None:
-        if self._runner is None:
-            return
-        try:
-            await asyncio.wait_for(asyncio.shield(self._runner), timeout_s)
-        except TimeoutError:
-            raise LinkTimeout(self.name, "trajectory", timeout_s) from None
-
-    def _cancel_runner(self) -> None:
-        # The generation guards every command of a cancelled runner too: Python 3.11's wait_for
-        # can swallow a cancellation that coincides with its future completing.
-        self._generation += 1
-        if self._runner is not None and not self._runner.done():
-            self._runner.cancel()
-        self._runner = None
-
-    async def _sleep_until(self, t_unix_s: float) -> None:
-        delay = t_unix_s - self._clock()
-        if delay > 0:
-            await asyncio.sleep(delay)
-
-    async def _run_plan(self, t0_unix_s: float, send_first: bool, gen: int) -> None:
-        plan = self._plan
-        assert plan is not None
-        lights = asyncio.get_running_loop().create_task(self._run_lights(plan, t0_unix_s, gen))
-        try:
-            done_pieces = 0
-            for k, chunk in enumerate(plan.chunks):
-                await self._sleep_until(t0_unix_s + chunk.t0_s - plan.t0_s)
-                if gen != self._generation:
-                    return
-                if k > 0 or send_first:
-                    if k not in self._uploaded:
-                        raise LinkError(self.name, "trajectory", f"chunk {k} not uploaded in time")
-                    cf = self._require("trajectory")
-                    cf.high_level_commander.start_trajectory(1 + self._uploaded[k], 1.0, False,
-                                                             group_mask=0)  # fmt: skip
-                self._mode = "TRAJECTORY"
-                progress = MissionProgress(self._clock(), done_pieces, plan.n_pieces)
-                self.progress_hub.publish(progress)
-                done_pieces += len(chunk.pieces)
-                if k + 1 < len(plan.chunks) and k + 1 not in self._uploaded:
-                    self._uploaded.pop(k - 1, None)
-                    await self._upload_chunk(k + 1, max(chunk.duration_s - 0.1, 0.5))
-            await self._sleep_until(t0_unix_s + plan.duration_s)
-            self.progress_hub.publish(MissionProgress(self._clock(), plan.n_pieces, plan.n_pieces))
-            self._mode = "HOVER"
-            await lights
-        finally:
-            lights.cancel()
-
-    async def _run_lights(self, plan: CrazyflieTrajectoryPlan, t0_unix_s: float, gen: int) -> None:
-        for ev in plan.light_events:
-            await self._sleep_until(t0_unix_s + ev.t_s - plan.t0_s - self.light_lead_s)
-            if gen != self._generation:
-                return
-            await self._set_light(ev.color_rgb)
-
+    # ----- LED ring -----
     async def set_light(self, on: bool, color_rgb: tuple[int, int, int] | None = None,
                         rgb_sets: tuple[int, int, int] | None = None,
                         timeout_s: float = 5.0) -> None:
@@ -566,74 +431,3 @@ class CrazyflieLink:
             raise LinkError(self.name, "light", f"LED ring parameters: {exc}") from exc
         self._light_on = rgb is not None
         self._publish_status()
-
-    async def fly_trajectory(self, trajectory: Trajectory, timeout_s: float = 30.0) -> None:
-        """Fit, upload and start `trajectory` now (the drone should hover at its start)."""
-        plan = plan_crazyflie_trajectory(trajectory, vehicle=self.name)
-        await self.upload_trajectory(plan, timeout_s)
-        await self.start_mission()
-
-
-class _BroadcastTarget:
-    """What cflib's `HighLevelCommander` needs of a Crazyflie: `send_packet` and the protocol
-    version (it picks the v1 or v2 packet of a command by it)."""
-
-    def __init__(self, link, protocol_version: int) -> None:
-        self._link = link
-        self.platform = self
-        self._version = protocol_version
-
-    def get_protocol_version(self) -> int:
-        return self._version
-
-    def send_packet(self, pk) -> None:
-        self._link.send_packet(pk)
-
-
-class CrazyflieBroadcaster:
-    """Unanswered high-level commands to all Crazyflies at once (the radio's broadcast address,
-    or the simulator's broadcast port for `udp://`): a synchronized start costs one packet.
-
-    The packets are cflib's own (`HighLevelCommander` on cflib's `udp://` link driver), in the
-    version of `protocol_version`: give the lowest version the drones reported
-    (`CrazyflieLink.protocol_version`); 12 (current firmware) by default. Nothing answers, so
-    there is no connection setup. For `radio://` URIs cflib has no broadcast sender; use
-    per-link starts then.
-    """
-
-    def __init__(self, uri: str, protocol_version: int = 12) -> None:
-        if not uri.startswith("udp://"):
-            raise CommandDenied("cf:broadcast", "open", f"broadcast needs a udp:// URI, got {uri}")
-        self.uri = uri
-        self.protocol_version = protocol_version
-        self._link = None
-        self._hlc: HighLevelCommander | None = None
-        self.link_errors: list[str] = []
-
-    def open(self) -> None:
-        init_cflib_drivers()
-        try:
-            link = cflib.crtp.get_link_driver(self.uri, None, self.link_errors.append)
-        except OSError as exc:
-            raise LinkError("cf:broadcast", "open", str(exc)) from exc
-        if link is None:
-            raise LinkError("cf:broadcast", "open", f"no cflib driver for {self.uri}")
-        self._link = link
-        self._hlc = HighLevelCommander(_BroadcastTarget(link, self.protocol_version))
-
-    def start_trajectory(self, trajectory_id: int, group_mask: int = 0, time_scale: float = 1.0,
-                         relative: bool = False) -> None:  # fmt: skip
-        if self._hlc is None:
-            raise LinkError("cf:broadcast", "start_trajectory", "not open")
-        self._hlc.start_trajectory(trajectory_id, time_scale, relative_position=relative,
-                                   group_mask=group_mask)
-
-    def close(self) -> None:
-        """Blocks up to 1 s: cflib's driver joins its receive thread (1 s socket timeout)."""
-        link, self._link, self._hlc = self._link, None, None
-        if link is not None:
-            link.close()
-
-    async def aclose(self) -> None:
-        """`close` off the event loop, so that nothing scheduled right after a start waits."""
-        await asyncio.get_running_loop().run_in_executor(None, self.close)
