@@ -1,50 +1,52 @@
 """The PX4 parameters a painted stroke needs in mission mode (the link sets and restores them),
-and the time PX4 will really take to fly the waypoints with them.
+and the planner's own model of the time PX4 takes to fly the waypoints with them.
 
-From the PX4 SITL measurements in DESIGN.md and the simulator calibrated against them
-(bench/bench_fidelity.py; PX4 parameter ranges as in sim_harness/params.py / PX4's parameter
-reference):
+Parameters (PX4 parameter reference; ranges as PX4 documents them):
 
 - DO_CHANGE_SPEED sets the horizontal speed only; vertical legs fly at MPC_Z_V_AUTO_UP/DN
   (defaults 3 / 1.5 m/s) and overshoot: both are set to the fastest lit leg's speed, clipped to
   [0.5, 3] m/s (the documented minimum is 0.5; 3 is PX4's own climb default).
 - The vertical acceptance is NAV_MC_ALT_RAD (0.8 m default): 0.2 m for painting (range 0.05–5).
 - MPC_XY_CRUISE is the speed used before the first DO_CHANGE_SPEED: the plan's fastest leg.
-- MPC_XY_P (horizontal position gain, default 0.95, range 0–2) → 1.8. After every corner the
-  cross-track error decays at this rate; with 0.95 it stays ~10 cm for seconds (sim at 1 m/s:
-  10.0/21.4 cm → 5.1/12.8 cm with this and the two below). Only the outer position loop is
-  changed: the velocity loop (MPC_XY_VEL_*_ACC) and the attitude loops — the airframe-specific
-  tuning — are left alone, and 1.8 keeps a margin below the documented maximum of 2.
-- MPC_ACC_HOR (default 3, range 2–15) → 4: below MPC_ACC_HOR_MAX's default 5, so it never
-  asks more of the airframe than its own manual-mode limit.
-- MPC_JERK_AUTO (default 4, range 1–80) → at least `base_jerk_m_s3` = 6: each stop at a corner
-  costs ~√(v/j) s, so 4 → 6 brings the square at 1 m/s from 1.34× to 1.19× of length/speed.
-  PX4 also caps the horizontal speed at a waypoint so that it could stop at the next one:
-  v_max(d) = (−b + sqrt(b² + 8·a·d)) / 2 with b = 4a²/j, a = MPC_ACC_HOR, j = MPC_JERK_AUTO
-  (0.16 m/s at 0.25 m, 0.62 at 1 m, 3.0 at 6 m with the defaults a = 3, j = 4 — the measured
-  figures). For every leg that does not end at a forced stop (corner, pen change, end) the jerk
-  needed to reach the leg's planned speed is j = 4a²v / (2ad − v²); MPC_JERK_AUTO is raised to
-  the largest such value, up to `max_jerk_m_s3` = 8 (a conservative cap: no airframe should be
-  made twice as jerky as PX4's default without a test flight). Legs that still cannot reach
-  their speed are counted in `speed_capped_legs` (informational: PX4 flies them slower).
-  Stiffer settings (velocity gain 4, jerk 20, acc 5) fly the sim a little tighter but change
-  the airframe's velocity-loop tuning: not used.
+- MPC_XY_P (horizontal position gain, default 0.95, range 0–2) → 1.8: after every corner the
+  cross-track error decays at this rate. Only the outer position loop is changed: the velocity
+  loop (MPC_XY_VEL_*_ACC) and the attitude loops — the airframe-specific tuning — are left
+  alone, and 1.8 keeps a margin below the documented maximum of 2.
+- MPC_ACC_HOR (default 3, range 2–15) → 4: below MPC_ACC_HOR_MAX's default 5, so it never asks
+  more of the airframe than its own manual-mode limit.
+- MPC_JERK_AUTO (default 4, range 1–80) → at least `base_jerk_m_s3` = 6 (each stop costs less
+  with a higher jerk, see the model below), raised for legs that PX4 would otherwise fly slower
+  than planned, up to `max_jerk_m_s3` = 8 (no airframe is made twice as jerky as PX4's default
+  without a test flight). Legs that still cannot reach their speed are counted in
+  `speed_capped_legs` (informational: PX4 flies them slower).
 
-`px4_stroke_time_s` is the honest planned time of a waypoint stroke, modelled on how PX4's
-auto trajectory flies each run between forced waypoints (corners, pen changes, holds, ends):
-a jerk-limited ramp from rest to the leg speed (PX4's VelocitySmoothing), cruise, then braking
-along PX4's waypoint speed cap v_max(d) above (so braking is slower than the time-optimal
-profile: the approach to a corner takes (V − v_r)/a + b/(2a)·ln(V/v_r) with v_r the cap at the
-acceptance radius), until the acceptance radius (horizontal legs, param2) or NAV_MC_ALT_RAD
-(vertical legs, at MPC_Z_V_AUTO_UP/DN and MPC_ACC_UP/DOWN_MAX) is reached; the axes of a
-diagonal run are time-synchronized (the slower one counts). Waypoints inside a run (curves) are
-passed no faster than PX4 could still stop at the next one and than the turn allows
-(sqrt(MPC_XY_TRAJ_P·a·r·tan(α/2)), PX4's computeMaxSpeedInWaypoint), taken at each leg's
-middle. On the simulator calibrated against PX4 SITL: the 6 m square within 4 % (legs within
-~0.2 s: 7.2 s at 1 m/s, 5.4 s at 2 m/s), a horizontal 2 m circle within 6 %; a vertical circle
-is over-estimated by up to 25 % at 1 m/s (PX4 cuts those waypoints' corners).
-Use it for "time vs plan": length / speed ignores the stops (at 2 m/s on a 6 m square PX4
-needs ~1.7× that, whatever the tuning).
+The timing model is the planner's own, a closed-form per-run model whose constants were fitted
+to measured PX4 flights — not PX4's trajectory code (the simulator, `sim_harness`, re-implements
+that one; the two share no code and are checked against PX4 separately):
+
+- The stroke is cut into runs at forced stops (corners, pen changes, holds, the ends). A run
+  starts from rest with a jerk-limited ramp (jerk MPC_JERK_AUTO, acceleration MPC_ACC_HOR or
+  MPC_ACC_UP/DOWN_MAX), cruises, and brakes: at the acceleration limit down to the speed a·τ,
+  then as a first-order approach (speed = distance to go / τ) until the acceptance radius
+  (param2; NAV_MC_ALT_RAD vertically) is reached. τ = K·a/j, the only time a and j make; K is
+  fitted: K_XY = 2.25 horizontally, K_Z = 1.6 vertically.
+- Inside a run, a waypoint PX4 flies through (a curve) is passed no faster than this braking
+  model could stop within the leg after it, nor faster than a turn on the arc tangent to both
+  legs one acceptance radius from the waypoint allows at MPC_XY_TRAJ_P·MPC_ACC_HOR lateral
+  acceleration; vertical speeds are not capped there (PX4 climbs through them at
+  MPC_Z_V_AUTO_UP/DN). The axes of a diagonal run are time-synchronized (the slower counts).
+
+Checked against (tests/mission/test_px4_timing_traces.py, tests/px4/test_px4_single.py):
+the real PX4 SITL traces in ../shared/data/px4_sitl (PX4 main 2026-03, SIH quadrotor, defaults
+a 3, j 4), time from leaving the first corner to PX4 accepting the last waypoint (its mission
+progress): corner waypoints 32.5 s measured / 32.8 planned, 1 m waypoints with Z speeds 1 m/s
+37.6 / 37.9, 1 m waypoints with PX4's default Z speeds 31.6 / 30.0 (PX4 overshoots the climb at
+3 m/s; not modelled). Waypoints 0.25 m apart, closer than the acceptance radius (the planner
+never emits those), flew 61.8 s: that is outside the model. The data README's times (35/40/33/
+62 s) run until the vehicle has crept onto the last corner, after PX4 accepted it. On real PX4
+SITL with the painting parameters (the px4 tier's 5 m square at 1 m/s) see the tier's
+`mission_timing` record.
+Use it for "time vs plan": length / speed ignores the stops.
 """
 
 from __future__ import annotations
@@ -74,14 +76,65 @@ PX4_DEFAULTS: dict[str, float] = {
 PAINT_XY_P = 1.8
 PAINT_ACC_HOR_M_S2 = 4.0
 PAINT_JERK_M_S3 = 6.0
+#: the braking model's τ = K · a / j, fitted to the recorded PX4 flights (see module doc)
+APPROACH_K_XY = 2.2
+APPROACH_K_Z = 1.45
+#: what each stop costs beyond the braking model: the vehicle trails its own trajectory and
+#: PX4 accepts a waypoint on the vehicle's position (fitted with the K above)
+STOP_SETTLE_S = 0.4
+#: MPC_XY_TRAJ_P, PX4's default share of MPC_ACC_HOR used in turns
+TRAJ_P_DEFAULT = 0.5
 
 
-def px4_waypoint_speed_cap(distance_m: np.ndarray | float, acc_m_s2: float = 3.0,
-                           jerk_m_s3: float = 4.0) -> np.ndarray:
-    """PX4's horizontal speed cap at a waypoint `distance_m` before the next one (m/s)."""
-    d = np.asarray(distance_m, dtype=float)
-    b = 4.0 * acc_m_s2**2 / jerk_m_s3
-    return 0.5 * (-b + np.sqrt(b * b + 8.0 * acc_m_s2 * d))
+def approach_tau_s(acc_m_s2: float, jerk_m_s3: float, k: float = APPROACH_K_XY) -> float:
+    """τ of the braking model's first-order approach (s)."""
+    return k * acc_m_s2 / jerk_m_s3
+
+
+def braking_distance_m(speed_m_s: float, acc_m_s2: float, tau_s: float) -> float:
+    """Distance the braking model needs to stop from `speed_m_s`."""
+    if speed_m_s <= acc_m_s2 * tau_s:
+        return speed_m_s * tau_s
+    return (speed_m_s * speed_m_s + (acc_m_s2 * tau_s) ** 2) / (2.0 * acc_m_s2)
+
+
+def _stop_speed(distance_m: np.ndarray | float, acc_m_s2: float, tau_s: float) -> np.ndarray:
+    """The speed from which the braking model stops within `distance_m` (inverse of
+    `braking_distance_m`)."""
+    d = np.maximum(np.asarray(distance_m, dtype=float), 0.0)
+    decel = np.sqrt(np.maximum(2.0 * acc_m_s2 * d - (acc_m_s2 * tau_s) ** 2, 0.0))
+    return np.where(d <= acc_m_s2 * tau_s * tau_s, d / tau_s, decel)
+
+
+def pass_speed_m_s(next_leg_m: np.ndarray | float, acc_m_s2: float = 3.0,
+                   jerk_m_s3: float = 4.0, k: float = APPROACH_K_XY) -> np.ndarray:
+    """The fastest the planner expects PX4 to pass a waypoint `next_leg_m` before the next
+    one: the speed from which the braking model stops within that distance (m/s)."""
+    return _stop_speed(next_leg_m, acc_m_s2, approach_tau_s(acc_m_s2, jerk_m_s3, k))
+
+
+def turn_speed_m_s(deflection_rad: float, accept_m: float, lateral_acc_m_s2: float) -> float:
+    """Speed through a waypoint where the path turns by `deflection_rad` (0 = straight on), on
+    the arc tangent to both legs `accept_m` from the waypoint (radius accept / tan(θ/2))."""
+    half = 0.5 * min(max(deflection_rad, 0.0), math.pi)
+    if half < 1e-9:
+        return math.inf
+    return math.sqrt(lateral_acc_m_s2 * accept_m / math.tan(half))
+
+
+def _jerk_to_pass(next_leg_m: float, speed_m_s: float, acc_m_s2: float, k: float) -> float:
+    """Smallest MPC_JERK_AUTO with which the braking model passes at `speed_m_s` a waypoint
+    `next_leg_m` before the next one (inf: no jerk does)."""
+    v, d, a = speed_m_s, next_leg_m, acc_m_s2
+    if v <= 0.0:
+        return 0.0
+    if v * v <= a * d:
+        tau_max = d / v
+    elif 2.0 * a * d > v * v:
+        tau_max = math.sqrt(2.0 * a * d - v * v) / a
+    else:
+        return math.inf
+    return k * a / tau_max
 
 
 def px4_params_for(wp: WaypointPlan, alt_acceptance_m: float = 0.2,
@@ -103,30 +156,32 @@ def px4_params_for(wp: WaypointPlan, alt_acceptance_m: float = 0.2,
     }
     a = params["MPC_ACC_HOR"]
     j_needed = max(PX4_DEFAULTS["MPC_JERK_AUTO"], base_jerk_m_s3)
-    if len(wp) >= 3:
-        d_h = np.linalg.norm(np.diff(wp.pos_enu_m[:, :2], axis=0), axis=1)
-        v = wp.leg_speed_m_s
-        flowing = ~wp.corner[1:]  # legs ending at a waypoint PX4 may pass without stopping
-        den = 2 * a * d_h - v**2
-        ok = flowing & (den > 0) & (v > 0)
-        if ok.any():
-            j_needed = max(j_needed, float((4 * a * a * v[ok] / den[ok]).max()))
+    for leg, nxt in _flowing_legs(wp):
+        j_needed = max(j_needed, _jerk_to_pass(nxt, float(wp.leg_speed_m_s[leg]), a,
+                                               APPROACH_K_XY))
     j = float(min(j_needed, max(max_jerk_m_s3, base_jerk_m_s3)))
     if j != PX4_DEFAULTS["MPC_JERK_AUTO"]:
         params["MPC_JERK_AUTO"] = round(j, 2)
     return params
 
 
+def _flowing_legs(wp: WaypointPlan) -> list[tuple[int, float]]:
+    """(leg k, horizontal length of leg k+1) for every leg that ends at a waypoint PX4 flies
+    through (not a corner, pen change, hold or the end) with horizontal motion after it."""
+    if len(wp) < 3:
+        return []
+    h = np.linalg.norm(np.diff(wp.pos_enu_m[:, :2], axis=0), axis=1)
+    through = ~(wp.corner | (wp.hold_s > 0))
+    return [(k, float(h[k + 1])) for k in range(len(h) - 1)
+            if through[k + 1] and h[k] > 0 and h[k + 1] > 0]
+
+
 def speed_capped_legs(wp: WaypointPlan, params: dict[str, float]) -> int:
     """How many flowing legs PX4 will still fly slower than planned with `params`."""
-    if len(wp) < 3:
-        return 0
     a = params.get("MPC_ACC_HOR", PX4_DEFAULTS["MPC_ACC_HOR"])
     j = params.get("MPC_JERK_AUTO", PX4_DEFAULTS["MPC_JERK_AUTO"])
-    d_h = np.linalg.norm(np.diff(wp.pos_enu_m[:, :2], axis=0), axis=1)
-    cap = px4_waypoint_speed_cap(d_h, a, j)
-    flowing = ~wp.corner[1:] & (d_h > 0)
-    return int((flowing & (cap < wp.leg_speed_m_s * 0.999)).sum())
+    return sum(1 for leg, nxt in _flowing_legs(wp)
+               if float(pass_speed_m_s(nxt, a, j)) < wp.leg_speed_m_s[leg] * 0.999)
 
 
 def _ramp(v: float, acc: float, jerk: float) -> tuple[float, float]:
@@ -138,7 +193,7 @@ def _ramp(v: float, acc: float, jerk: float) -> tuple[float, float]:
 def rest_to_rest_time_s(length_m: float, speed_m_s: float, acc_m_s2: float,
                         jerk_m_s3: float) -> float:
     """Shortest time to move `length_m` from rest to rest under speed, acceleration and jerk
-    limits (PX4's VelocitySmoothing, one axis)."""
+    limits (one axis, symmetric S-curves)."""
     if length_m <= 0.0 or speed_m_s <= 0.0:
         return 0.0
     t, d = _ramp(speed_m_s, acc_m_s2, jerk_m_s3)
@@ -151,37 +206,102 @@ def rest_to_rest_time_s(length_m: float, speed_m_s: float, acc_m_s2: float,
     return 2.0 * _ramp(lo, acc_m_s2, jerk_m_s3)[0] if lo > 0 else 0.0
 
 
-def px4_run_time_s(length_m: float, speed_m_s: float, acc_m_s2: float, jerk_m_s3: float,
-                   accept_m: float) -> float:
-    """Time PX4's auto mode takes from rest to accepting a waypoint `length_m` away: S-curve
-    ramp to `speed_m_s`, cruise, braking along the waypoint speed cap down to the acceptance
-    radius `accept_m` (see module doc)."""
+def braking_s(speed_m_s: float, acc_m_s2: float, tau_s: float,
+              accept_m: float) -> tuple[float, float]:
+    """(time, distance) the braking model takes from `speed_m_s` until it is within
+    `accept_m` of the stop: at the acceleration limit down to a·τ, then the first-order
+    approach (see module doc)."""
+    a = acc_m_s2
+    d0 = braking_distance_m(speed_m_s, a, tau_s)
+    if d0 <= accept_m:
+        return 0.0, 0.0
+    d_tail = a * tau_s * tau_s  # below this distance to go the approach is first-order
+    t = 0.0
+    if d0 > d_tail:
+        v_end = float(_stop_speed(max(d_tail, accept_m), a, tau_s))
+        t += (speed_m_s - v_end) / a
+    if min(d0, d_tail) > accept_m:
+        t += tau_s * math.log(min(d0, d_tail) / accept_m)
+    return t, d0 - accept_m
+
+
+def stop_run_time_s(length_m: float, speed_m_s: float, acc_m_s2: float, jerk_m_s3: float,
+                    accept_m: float, k: float = APPROACH_K_XY) -> float:
+    """The model's time from rest to within `accept_m` of a stop `length_m` away at
+    `speed_m_s` (S-curve ramp, cruise, braking; see module doc)."""
     if length_m <= accept_m or speed_m_s <= 0.0:
         return 0.0
-    a, j = acc_m_s2, jerk_m_s3
-    b = 4.0 * a * a / j
-    v_r = float(px4_waypoint_speed_cap(accept_m, a, j))
-
-    def brake(v: float) -> tuple[float, float]:  # (time, distance) from v down to v_r
-        if v <= v_r:
-            return 0.0, 0.0
-        d_v = (v * v + b * v) / (2.0 * a)
-        return (v - v_r) / a + b / (2.0 * a) * math.log(v / v_r), d_v - accept_m
+    tau = approach_tau_s(acc_m_s2, jerk_m_s3, k)
 
     def run(v: float) -> tuple[float, float]:
-        t_a, d_a = _ramp(v, a, j)
-        t_b, d_b = brake(v)
-        return t_a + t_b, d_a + d_b
+        t_a, d_a = _ramp(v, acc_m_s2, jerk_m_s3)
+        t_b, d_b = braking_s(v, acc_m_s2, tau, accept_m)
+        return t_a + t_b, d_a + d_b + accept_m
 
-    span = length_m - accept_m
     t, d = run(speed_m_s)
-    if d <= span:
-        return t + (span - d) / speed_m_s
+    if d <= length_m:
+        return t + (length_m - d) / speed_m_s + STOP_SETTLE_S
     lo, hi = 0.0, speed_m_s  # too short to reach the speed: the peak speed it reaches
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if run(mid)[1] <= span else (lo, mid)
-    return run(lo)[0] + (span - run(lo)[1]) / max(lo, 1e-6)
+        lo, hi = (mid, hi) if run(mid)[1] <= length_m else (lo, mid)
+    t, d = run(lo)
+    return t + max(length_m - d, 0.0) / max(lo, 1e-6) + STOP_SETTLE_S
+
+
+def _run_overhead_s(length_m: float, v_in: float, v_out: float, acc: float, jerk: float,
+                    accept_m: float, k: float) -> float:
+    """Time a run costs beyond its legs' length / speed: the ramp from rest at `v_in`, the
+    braking from `v_out`, less the acceptance radius; a run too short for both is flown as one
+    rest-to-rest run at the slower speed."""
+    if length_m <= accept_m:
+        return 0.0
+    tau = approach_tau_s(acc, jerk, k)
+    t_a, d_a = _ramp(v_in, acc, jerk)
+    t_b, d_b = braking_s(v_out, acc, tau, accept_m)
+    if d_a + d_b + accept_m <= length_m:
+        return (t_a - d_a / v_in) + (t_b - (d_b + accept_m) / v_out) + STOP_SETTLE_S
+    v = min(v_in, v_out)
+    return stop_run_time_s(length_m, v, acc, jerk, accept_m, k) - length_m / v
+
+
+def _flown_speeds(pts: np.ndarray, speeds: np.ndarray, a_h: float, j: float,
+                  turn_acc: float, accept_m: float) -> np.ndarray:
+    """Horizontal speed of each leg of a run: the planned speed, no faster than the model
+    passes the waypoint the leg ends at when it is flown through (all but the last)."""
+    h = np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1)
+    v = np.maximum(speeds.astype(float), 1e-3)
+    for k in range(len(h) - 1):
+        u, w = pts[k + 1, :2] - pts[k, :2], pts[k + 2, :2] - pts[k + 1, :2]
+        nu, nw = float(np.linalg.norm(u)), float(np.linalg.norm(w))
+        turn = math.inf
+        if nu > 1e-6 and nw > 1e-6:
+            theta = math.acos(float(np.clip(u @ w / (nu * nw), -1.0, 1.0)))
+            turn = turn_speed_m_s(theta, accept_m, turn_acc)
+        cap = float(pass_speed_m_s(h[k + 1], a_h, j)) if h[k + 1] > 0 else math.inf
+        v[k] = min(v[k], max(min(cap, turn), 1e-3))
+    return v
+
+
+def _run_time_s(pts: np.ndarray, speeds: np.ndarray, p: Mapping[str, float],
+                accept_m: float) -> float:
+    """The model's time for one run between forced stops (points `pts`, leg speeds)."""
+    j, a_h, alt_r = p["MPC_JERK_AUTO"], p["MPC_ACC_HOR"], p["NAV_MC_ALT_RAD"]
+    d = np.diff(pts, axis=0)
+    h = np.linalg.norm(d[:, :2], axis=1)
+    v_h = _flown_speeds(pts, speeds, a_h, j, p.get("MPC_XY_TRAJ_P", TRAJ_P_DEFAULT) * a_h,
+                        accept_m)
+    v_z = np.where(d[:, 2] >= 0, p["MPC_Z_V_AUTO_UP"], p["MPC_Z_V_AUTO_DN"])
+    cruise = float(np.maximum(h / v_h, np.abs(d[:, 2]) / v_z).sum())
+    moving = np.flatnonzero(h > 1e-9)
+    over_h = (_run_overhead_s(float(h.sum()), float(v_h[moving[0]]), float(v_h[moving[-1]]),
+                              a_h, j, accept_m, APPROACH_K_XY) if moving.size else 0.0)
+    up = d[:, 2].sum() >= 0
+    vz = p["MPC_Z_V_AUTO_UP"] if up else p["MPC_Z_V_AUTO_DN"]
+    acc_z = p["MPC_ACC_UP_MAX"] if up else p["MPC_ACC_DOWN_MAX"]
+    over_z = _run_overhead_s(float(np.abs(d[:, 2]).sum()), vz, vz, acc_z, j, alt_r,
+                             APPROACH_K_Z)
+    return cruise + max(over_h, over_z, 0.0)
 
 
 def px4_stroke_time_s(wp: WaypointPlan, params: dict[str, float] | None = None,
@@ -192,45 +312,11 @@ def px4_stroke_time_s(wp: WaypointPlan, params: dict[str, float] | None = None,
     if len(wp) < 2:
         return float(wp.hold_s.sum()) if len(wp) else 0.0
     p = dict(PX4_DEFAULTS, **(px4_params_for(wp) if params is None else params))
-    j = p["MPC_JERK_AUTO"]
     stops = np.flatnonzero(wp.corner | (wp.hold_s > 0))
     stops = np.unique(np.concatenate([[0, len(wp) - 1], stops]))
     total = float(wp.hold_s.sum())
-    a_h, alt_r = p["MPC_ACC_HOR"], p["NAV_MC_ALT_RAD"]
-    turn_acc = p.get("MPC_XY_TRAJ_P", 0.5) * a_h
     for a, b in itertools.pairwise(stops.tolist()):
-        pts = wp.pos_enu_m[a:b + 1]
-        d = np.diff(pts, axis=0)
-        h = np.linalg.norm(d[:, :2], axis=1)
-        v_h = wp.leg_speed_m_s[a:b].astype(float).copy()
-        # flowing waypoints: PX4 passes them no faster than it could stop at the one after,
-        # and than the turn allows (computeMaxSpeedInWaypoint); along the leg the speed may
-        # rise above that: take it at the leg's middle
-        for k in range(len(h) - 1):
-            u, w = pts[k, :2] - pts[k + 1, :2], pts[k + 2, :2] - pts[k + 1, :2]
-            nu, nw = float(np.linalg.norm(u)), float(np.linalg.norm(w))
-            alpha = (math.acos(float(np.clip(u @ w / (nu * nw), -1.0, 1.0)))
-                     if nu > 1e-6 and nw > 1e-6 else math.pi)
-            turn = math.sqrt(max(turn_acc * accept_radius_m * math.tan(min(alpha, 3.1) / 2),
-                                 0.0))
-            at_wp = min(float(px4_waypoint_speed_cap(h[k + 1], a_h, j)), turn)
-            bb = 4.0 * a_h * a_h / j
-            mid = 0.5 * (-bb + math.sqrt(bb * bb + 4.0 * a_h * h[k] + 4.0 * at_wp * at_wp))
-            v_h[k] = min(v_h[k], max(mid, at_wp, 1e-3))
-        v_z = np.where(d[:, 2] >= 0, p["MPC_Z_V_AUTO_UP"], p["MPC_Z_V_AUTO_DN"])
-        legs_t = float(np.maximum(h / v_h, np.abs(d[:, 2]) / v_z).sum())
-        big_h, big_z = float(h.sum()), float(np.abs(d[:, 2]).sum())
-        vp = float(v_h.max())
-        over_h = px4_run_time_s(big_h, vp, a_h, j, accept_radius_m) - (
-            (big_h - accept_radius_m) / vp if big_h > accept_radius_m else 0.0)
-        up = d[:, 2].sum() >= 0
-        vz = p["MPC_Z_V_AUTO_UP"] if up else p["MPC_Z_V_AUTO_DN"]
-        acc_z = p["MPC_ACC_UP_MAX"] if up else p["MPC_ACC_DOWN_MAX"]
-        over_z = px4_run_time_s(big_z, vz, acc_z, j, alt_r) - (
-            (big_z - alt_r) / vz if big_z > alt_r else 0.0)
-        # the legs' own time counts the acceptance radius too: the overheads replace it
-        legs_t -= min(accept_radius_m / vp, legs_t) if big_h >= big_z else min(alt_r / vz, legs_t)
-        total += legs_t + max(over_h, over_z, 0.0)
+        total += _run_time_s(wp.pos_enu_m[a:b + 1], wp.leg_speed_m_s[a:b], p, accept_radius_m)
     return total
 
 

@@ -7,12 +7,14 @@ import pytest
 
 from mission.errors import PlanError
 from mission.px4_tuning import (
+    APPROACH_K_XY,
+    APPROACH_K_Z,
     PX4_DEFAULTS,
+    STOP_SETTLE_S,
     px4_params_for,
-    px4_run_time_s,
     px4_stroke_time_s,
-    px4_waypoint_speed_cap,
     rest_to_rest_time_s,
+    stop_run_time_s,
 )
 from mission.setpoints import offboard_setpoints
 from mission.waypoints import choose_waypoints
@@ -44,30 +46,39 @@ def test_rest_to_rest_short_runs_are_continuous_and_monotonic():
     assert rest_to_rest_time_s(0.0, 1.0, 3.0, 4.0) == 0.0
 
 
-def test_run_time_brakes_along_the_px4_speed_cap():
+def test_stop_run_is_ramp_cruise_and_first_order_approach():
     v, a, j, r = 1.0, 4.0, 6.0, 0.3
-    b = 4 * a * a / j
-    v_r = px4_waypoint_speed_cap(r, a, j)
-    d_brake = (v * v + b * v) / (2 * a)  # where the cap curve meets v
-    t_brake = (v - v_r) / a + b / (2 * a) * math.log(v / v_r)
-    t_ramp, d_ramp = 2 * math.sqrt(v / j), math.sqrt(v / j) * v
-    expect = t_ramp + (6.0 - d_ramp - d_brake) / v + t_brake
-    assert px4_run_time_s(6.0, v, a, j, r) == pytest.approx(expect)
+    tau = APPROACH_K_XY * a / j  # 1.47 s: a·τ > v, so the braking is the approach alone
+    t_ramp, d_ramp = 2 * math.sqrt(v / j), math.sqrt(v / j) * v  # v·j < a²
+    d_brake = v * tau  # speed = distance to go / τ from v down to the acceptance radius
+    expect = t_ramp + (6.0 - d_ramp - d_brake) / v + tau * math.log(d_brake / r) + STOP_SETTLE_S
+    assert stop_run_time_s(6.0, v, a, j, r) == pytest.approx(expect)
+    # fast: first at the acceleration limit down to a·τ, then the approach
+    v, a, j = 3.0, 2.0, 8.0
+    tau = APPROACH_K_XY * a / j
+    d0 = (v * v + (a * tau) ** 2) / (2 * a)
+    t_ramp, d_ramp = v / a + a / j, v * (v / a + a / j) / 2
+    t_brake = (v - a * tau) / a + tau * math.log(a * tau * tau / r)
+    assert stop_run_time_s(20.0, v, a, j, r) == pytest.approx(
+        t_ramp + (20.0 - d_ramp - d0) / v + t_brake + STOP_SETTLE_S)
     # slower than the time-optimal rest-to-rest profile, and continuous for short runs
-    assert px4_run_time_s(6.0, v, a, j, r) > rest_to_rest_time_s(6.0 - r, v, a, j)
+    v, a, j = 1.0, 4.0, 6.0
+    assert stop_run_time_s(6.0, v, a, j, r) > rest_to_rest_time_s(6.0 - r, v, a, j)
     d = np.linspace(0.31, 3.0, 200)
-    t = np.array([px4_run_time_s(x, v, a, j, r) for x in d])
+    t = np.array([stop_run_time_s(x, v, a, j, r) for x in d])
     assert np.all(np.diff(t) > 0) and np.max(np.diff(t)) < 0.2
-    assert px4_run_time_s(0.2, v, a, j, r) == 0.0  # already within the acceptance radius
+    assert stop_run_time_s(0.2, v, a, j, r) == 0.0  # already within the acceptance radius
 
 
 def test_square_stroke_time_counts_four_stops():
     wp = choose_waypoints(timed(SQUARE_ENU, speed=1.0))
     p = px4_params_for(wp)
     j, a, r_z = p["MPC_JERK_AUTO"], p["MPC_ACC_HOR"], p["NAV_MC_ALT_RAD"]
-    side = px4_run_time_s(6.0, 1.0, a, j, 0.3)
-    up = px4_run_time_s(6.0, p["MPC_Z_V_AUTO_UP"], PX4_DEFAULTS["MPC_ACC_UP_MAX"], j, r_z)
-    dn = px4_run_time_s(6.0, p["MPC_Z_V_AUTO_DN"], PX4_DEFAULTS["MPC_ACC_DOWN_MAX"], j, r_z)
+    side = stop_run_time_s(6.0, 1.0, a, j, 0.3)
+    up = stop_run_time_s(6.0, p["MPC_Z_V_AUTO_UP"], PX4_DEFAULTS["MPC_ACC_UP_MAX"], j, r_z,
+                         APPROACH_K_Z)
+    dn = stop_run_time_s(6.0, p["MPC_Z_V_AUTO_DN"], PX4_DEFAULTS["MPC_ACC_DOWN_MAX"], j, r_z,
+                         APPROACH_K_Z)
     assert px4_stroke_time_s(wp) == pytest.approx(2 * side + up + dn)
     # more than length / speed, and PX4's default jerk makes it slower still
     assert px4_stroke_time_s(wp) > 24.0

@@ -3,7 +3,14 @@ import pytest
 
 from mission.config import PlanConfig, SafetyLimits
 from mission.errors import InfeasibleError
-from mission.px4_tuning import px4_params_for, px4_waypoint_speed_cap, speed_capped_legs
+from mission.px4_tuning import (
+    APPROACH_K_XY,
+    approach_tau_s,
+    braking_distance_m,
+    pass_speed_m_s,
+    px4_params_for,
+    speed_capped_legs,
+)
 from mission.simplify import fit_item_budget
 from mission.waypoints import choose_waypoints
 from tests.mission.helpers import ORIGIN, SQUARE_ENU, circle_enu, timed
@@ -26,9 +33,15 @@ def test_item_budget_raises_deviation_never_truncates():
         fit_item_budget(traj, cfg.with_(limits=SafetyLimits(max_items=8)), ORIGIN)
 
 
-def test_speed_cap_matches_measured_px4_figures():
-    cap = px4_waypoint_speed_cap(np.array([0.25, 1.0, 6.0]))
-    assert np.allclose(cap, [0.16, 0.62, 3.0], atol=0.01)
+def test_pass_speed_is_the_speed_the_braking_model_stops_from():
+    """(Against PX4 itself: tests/mission/test_px4_timing_traces.py.)"""
+    d = np.array([0.25, 1.0, 6.0, 40.0])
+    v = pass_speed_m_s(d, 3.0, 4.0)
+    tau = approach_tau_s(3.0, 4.0, APPROACH_K_XY)
+    assert np.allclose([braking_distance_m(x, 3.0, tau) for x in v], d)
+    assert np.all(np.diff(v) > 0)
+    # a higher jerk limit shortens the approach: faster through the same spacing
+    assert np.all(pass_speed_m_s(d, 3.0, 8.0) > v)
 
 
 def test_params_for_square_and_dense_curve():
