@@ -39,13 +39,15 @@ that one; the two share no code and are checked against PX4 separately):
 Checked against (tests/mission/test_px4_timing_traces.py, tests/px4/test_px4_single.py):
 the real PX4 SITL traces in ../shared/data/px4_sitl (PX4 main 2026-03, SIH quadrotor, defaults
 a 3, j 4), time from leaving the first corner to PX4 accepting the last waypoint (its mission
-progress): corner waypoints 32.5 s measured / 32.8 planned, 1 m waypoints with Z speeds 1 m/s
-37.6 / 37.9, 1 m waypoints with PX4's default Z speeds 31.6 / 30.0 (PX4 overshoots the climb at
-3 m/s; not modelled). Waypoints 0.25 m apart, closer than the acceptance radius (the planner
-never emits those), flew 61.8 s: that is outside the model. The data README's times (35/40/33/
-62 s) run until the vehicle has crept onto the last corner, after PX4 accepted it. On real PX4
-SITL with the painting parameters (the px4 tier's 5 m square at 1 m/s) see the tier's
-`mission_timing` record.
+progress): corner waypoints 32.5 s measured / 32.1 planned, 1 m waypoints with Z speeds 1 m/s
+37.6 / 38.4, 1 m waypoints with PX4's default Z speeds 31.6 / 31.4; PX4 passed the 1 m
+waypoints at 0.61 m/s, the model 0.61. Waypoints 0.25 m apart, closer than the acceptance
+radius (the planner never emits those), flew 61.8 s: outside the model (it says 89). The data
+README's times (35/40/33/62 s) run until the vehicle has crept onto the last corner, after PX4
+accepted it. On real PX4 SITL with the painting parameters (the px4 tier's 5 m square at
+1 m/s, 0.1 s corner holds): the waypoints accepted at 7.3 / 13.7 / 20.0 / 26.0 s, the model
+6.8 / 13.2 / 20.0 / 26.0 s (PX4's first run starts with a turn-around); the tier records it
+as `mission_timing`.
 Use it for "time vs plan": length / speed ignores the stops.
 """
 
