@@ -27,8 +27,6 @@ _spec.loader.exec_module(long_functions_tool)
 # files with functions over LIMIT lines (committed tree) that engineers A, B (gcs_plugin) and D
 # (sim_harness) were still shortening when this test was added
 BEING_SHORTENED = frozenset({
-    "gcs_plugin/indoor/crazyflie_fly.py",
-    "gcs_plugin/links/px4.py",
     "sim_harness/autopilot.py",
     "sim_harness/flight_task.py",
 })

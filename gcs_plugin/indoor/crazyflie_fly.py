@@ -159,7 +159,50 @@ async def fly_crazyflies(
 ) -> dict:
     """Fly `trajectories` (vehicle id → trajectory, matched to `uris` in order); a summary."""
     from gcs_plugin.links.crazyflie import CrazyflieLink
-    from gcs_plugin.links.crazyflie_broadcast import CrazyflieBroadcaster
+
+    ids, trajs, plans, safety = _checked_plans(uris, trajectories, opts)
+    links = [CrazyflieLink(u) for u in uris]
+    results = await asyncio.gather(*(link.connect(opts.connect_timeout_s) for link in links),
+                                   return_exceptions=True)  # fmt: skip
+    failed = {link.name: str(r) for link, r in zip(links, results, strict=True)
+              if isinstance(r, BaseException)}  # fmt: skip
+    reader = bridge = None
+    tracks: dict[str, list] = {link.name: [] for link in links}
+    recorders: list[asyncio.Task] = []
+    try:
+        if failed:
+            raise SwarmError(f"cannot connect: {failed}", results=failed)
+        reader, bridge = await start_mocap(opts, links, mocap_connect)
+        await _take_off_to_start(links, trajs, opts, log)
+        log("uploading trajectories")
+        for link, plan in zip(links, plans, strict=True):
+            await link.upload_trajectory(plan)
+        recorders = [asyncio.create_task(_record(link, tracks[link.name])) for link in links]
+        t0 = await _start_together(links, opts)
+        log("drawing")
+        duration = max(p.duration_s for p in plans)
+        await asyncio.gather(*(link.wait_finished(duration + 30.0) for link in links))
+        for r in recorders:
+            r.cancel()
+        if opts.land_at_end:
+            await asyncio.gather(*(link.land() for link in links))
+        return _flight_summary(ids, links, trajs, plans, tracks, t0, safety, bridge, opts)
+    except (LinkError, SwarmError):
+        with contextlib.suppress(Exception):
+            await asyncio.gather(*(link.land() for link in links if link.is_connected),
+                                 return_exceptions=True)  # fmt: skip
+        raise
+    finally:
+        for r in recorders:
+            r.cancel()
+        await stop_mocap(reader, bridge)
+        await asyncio.gather(*(link.close() for link in links), return_exceptions=True)
+
+
+def _checked_plans(uris: Sequence[str], trajectories: dict[int, Trajectory],
+                   opts: CrazyflieFlyOptions) -> tuple[list[int], list[Trajectory], list, dict]:
+    """(ids, trajectories, poly7 plans, safety report) of the vehicles flown, after the indoor
+    safety check (`mission.indoor.check_indoor`: a violation raises, nothing is connected)."""
     from mission.crazyflie_trajectory import plan_crazyflie_trajectory
     from mission.indoor import FlightBox, IndoorLimits, check_indoor
 
@@ -175,85 +218,73 @@ async def fly_crazyflies(
     if opts.min_separation_m is not None:
         limits = replace(limits, min_separation_m=float(opts.min_separation_m))
     safety = check_indoor(trajs, limits, plans=plans, vehicle_ids=ids)
-    links = [CrazyflieLink(u) for u in uris]
-    results = await asyncio.gather(*(link.connect(opts.connect_timeout_s) for link in links),
-                                   return_exceptions=True)  # fmt: skip
-    failed = {link.name: str(r) for link, r in zip(links, results, strict=True)
-              if isinstance(r, BaseException)}  # fmt: skip
-    reader = bridge = None
-    tracks: dict[str, list] = {link.name: [] for link in links}
-    recorders: list[asyncio.Task] = []
-    try:
-        if failed:
-            raise SwarmError(f"cannot connect: {failed}", results=failed)
-        reader, bridge = await start_mocap(opts, links, mocap_connect)
-        await asyncio.gather(*(link.wait_ready(10.0) for link in links))
-        log("taking off")
-        await asyncio.gather(*(link.takeoff(float(t.pos_enu_m[0, 2])) for link, t in
-                               zip(links, trajs, strict=True)))  # fmt: skip
+    return ids, trajs, plans, safety
 
-        async def to_start(link, t: Trajectory) -> None:
-            here = np.array(link.position_m())
-            d = float(np.linalg.norm(t.pos_enu_m[0] - here))
-            await link.goto_m(t.pos_enu_m[0], max(d / opts.transit_speed_m_s, 1.0))
 
-        await asyncio.gather(*(to_start(link, t) for link, t in zip(links, trajs, strict=True)))
-        log("uploading trajectories")
-        for link, plan in zip(links, plans, strict=True):
-            await link.upload_trajectory(plan)
+async def _take_off_to_start(links: Sequence, trajs: Sequence[Trajectory],
+                             opts: CrazyflieFlyOptions, log: Callable[[str], None]) -> None:
+    """Every drone ready, up to its start height, then at its start point."""
+    await asyncio.gather(*(link.wait_ready(10.0) for link in links))
+    log("taking off")
+    await asyncio.gather(*(link.takeoff(float(t.pos_enu_m[0, 2])) for link, t in
+                           zip(links, trajs, strict=True)))  # fmt: skip
 
-        async def record(link) -> None:
-            async for s in link.positions():
-                tracks[link.name].append((s.t_s, s.pos_enu_m))
+    async def to_start(link, t: Trajectory) -> None:
+        here = np.array(link.position_m())
+        d = float(np.linalg.norm(t.pos_enu_m[0] - here))
+        await link.goto_m(t.pos_enu_m[0], max(d / opts.transit_speed_m_s, 1.0))
 
-        recorders = [asyncio.create_task(record(link)) for link in links]
-        t0 = time.time() + opts.start_lead_s
-        if opts.broadcast_uri:
-            bc = CrazyflieBroadcaster(opts.broadcast_uri,
-                                      min(link.protocol_version for link in links))
-            bc.open()
-            try:
-                await asyncio.sleep(max(t0 - time.time(), 0.0))
-                bc.start_trajectory(1)
-                for link in links:  # before closing: cflib's driver takes up to 1 s to close
-                    link.mark_started(t0)
-            finally:
-                await bc.aclose()
-        else:
-            await asyncio.gather(*(link.start_mission(t0) for link in links))
-        log("drawing")
-        duration = max(p.duration_s for p in plans)
-        await asyncio.gather(*(link.wait_finished(duration + 30.0) for link in links))
-        for r in recorders:
-            r.cancel()
-        if opts.land_at_end:
-            await asyncio.gather(*(link.land() for link in links))
-        vehicles = []
-        for i, link, t, p in zip(ids, links, trajs, plans, strict=True):
-            mean, mx = deviation_vs_trajectory(tracks[link.name], t, t0)
-            vehicles.append({"id": i, "uri": link.uri, "ok": True,
-                             "fit_error_max_m": round(p.fit_error_max_m, 5),
-                             "pieces": p.n_pieces, "chunks": len(p.chunks),
-                             "duration_s": round(p.duration_s, 3),
-                             "deviation_mean_m": None if mean is None else round(mean, 4),
-                             "deviation_max_m": None if mx is None else round(mx, 4)})  # fmt: skip
-        lost = [] if bridge is None else [e.body for e in bridge.events if e.kind == "lost"]
-        return {
-            "vehicles": vehicles,
-            "safety": safety,
-            "mocap_lost": lost,
-            "synchronized_start": "broadcast" if opts.broadcast_uri else "per-link",
-        }
-    except (LinkError, SwarmError):
-        with contextlib.suppress(Exception):
-            await asyncio.gather(*(link.land() for link in links if link.is_connected),
-                                 return_exceptions=True)  # fmt: skip
-        raise
-    finally:
-        for r in recorders:
-            r.cancel()
-        await stop_mocap(reader, bridge)
-        await asyncio.gather(*(link.close() for link in links), return_exceptions=True)
+    await asyncio.gather(*(to_start(link, t) for link, t in zip(links, trajs, strict=True)))
+
+
+async def _record(link, track: list) -> None:
+    """(t, position) of every telemetry sample, until cancelled."""
+    async for s in link.positions():
+        track.append((s.t_s, s.pos_enu_m))
+
+
+async def _start_together(links: Sequence, opts: CrazyflieFlyOptions) -> float:
+    """Start every uploaded trajectory `opts.start_lead_s` from now — one broadcast packet with
+    `opts.broadcast_uri`, else each link at that instant; the start (Unix s)."""
+    from gcs_plugin.links.crazyflie_broadcast import CrazyflieBroadcaster
+
+    t0 = time.time() + opts.start_lead_s
+    if opts.broadcast_uri:
+        bc = CrazyflieBroadcaster(opts.broadcast_uri,
+                                  min(link.protocol_version for link in links))
+        bc.open()
+        try:
+            await asyncio.sleep(max(t0 - time.time(), 0.0))
+            bc.start_trajectory(1)
+            for link in links:  # before closing: cflib's driver takes up to 1 s to close
+                link.mark_started(t0)
+        finally:
+            await bc.aclose()
+    else:
+        await asyncio.gather(*(link.start_mission(t0) for link in links))
+    return t0
+
+
+def _flight_summary(ids, links, trajs, plans, tracks: dict[str, list], t0: float, safety: dict,
+                    bridge, opts: CrazyflieFlyOptions) -> dict:
+    """fly_summary.json: per vehicle the fit, pieces and the flown deviation; the safety check,
+    lost mocap bodies and how the start was synchronized."""
+    vehicles = []
+    for i, link, t, p in zip(ids, links, trajs, plans, strict=True):
+        mean, mx = deviation_vs_trajectory(tracks[link.name], t, t0)
+        vehicles.append({"id": i, "uri": link.uri, "ok": True,
+                         "fit_error_max_m": round(p.fit_error_max_m, 5),
+                         "pieces": p.n_pieces, "chunks": len(p.chunks),
+                         "duration_s": round(p.duration_s, 3),
+                         "deviation_mean_m": None if mean is None else round(mean, 4),
+                         "deviation_max_m": None if mx is None else round(mx, 4)})  # fmt: skip
+    lost = [] if bridge is None else [e.body for e in bridge.events if e.kind == "lost"]
+    return {
+        "vehicles": vehicles,
+        "safety": safety,
+        "mocap_lost": lost,
+        "synchronized_start": "broadcast" if opts.broadcast_uri else "per-link",
+    }
 
 
 async def start_mocap(opts: CrazyflieFlyOptions, links: Sequence, mocap_connect=None):
