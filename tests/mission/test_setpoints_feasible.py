@@ -9,9 +9,10 @@ of samples of a smooth motion is a weighted average of its acceleration over the
 is ≤ max |a| (no tolerance needed). The streamed positions are not on the smooth curve but on
 its chords (the flown path is a polyline of vertices ≤ DENSE_SPACING_M apart): a chord of length
 ds on a curve of curvature κ is off the curve by at most its sagitta δ = κ·ds²/8, and the three
-positions of the stencil (weights 1, −2, 1 over h²) can add 4·δ/h² to the estimate. With the
-schedule's own bound v²·κ ≤ a_max, that is a_max·r²/2, r = ds/(v·h) (the vertex spacing over
-one stream step; v a lower bound of the speed within the stencil). So every interior sample is
+positions of the stencil (steps h₀, h₁; weights of absolute sum 4/(h₀·h₁)) can add 4·δ/(h₀·h₁)
+to the estimate. With the schedule's own bound v²·κ ≤ a_max, that is a_max·r²/2, r =
+ds/(v·√(h₀·h₁)) (the vertex spacing over one stream step; v a lower bound of the speed within
+the stencil). So every interior sample is
 held to a_max·(1 + r²/2): 0.5 % above a_max at 1 m/s and 20 Hz; near rest (r ≫ 1) the
 estimate says nothing. The schedule that allowed |a_tan + a_centripetal| = 1.2·a_max in its
 ramps failed this on the example drawing and on ~7 % of the noisy strokes.
@@ -40,15 +41,15 @@ FD_RTOL = 1e-9
 
 def _fd_acc_bound(t_s: np.ndarray, u: np.ndarray, a_max: float) -> np.ndarray:
     """(N,) bound on the finite-difference acceleration at each sample (module doc): a_max·(1 +
-    r²/2), r = DENSE_SPACING_M / (v_lo·h), v_lo = the slower adjacent step's mean speed less what
-    a_max can change it by within a step (inf at the ends, which are reached from rest)."""
+    r²/2), r = DENSE_SPACING_M / (v_lo·√(h₀·h₁)), v_lo = the slower adjacent step's mean speed
+    less what a_max can change it by within a step (inf at the ends, reached from rest)."""
     h = np.diff(t_s)
     sp = np.linalg.norm(u, axis=1)
     v_adj = np.minimum(np.concatenate([[0.0], sp]), np.concatenate([sp, [0.0]]))
-    h_adj = np.maximum(np.concatenate([h[:1], h]), np.concatenate([h, h[-1:]]))
-    v_lo = np.maximum(v_adj - a_max * h_adj, 0.0)
+    h0, h1 = np.concatenate([h[:1], h]), np.concatenate([h, h[-1:]])
+    v_lo = np.maximum(v_adj - a_max * np.maximum(h0, h1), 0.0)
     with np.errstate(divide="ignore"):
-        r = DENSE_SPACING_M / (v_lo * h_adj)
+        r = DENSE_SPACING_M / (v_lo * np.sqrt(h0 * h1))
     return a_max * (1.0 + r**2 / 2) * (1 + FD_RTOL)
 
 
