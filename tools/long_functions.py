@@ -1,4 +1,6 @@
-"""List functions longer than a limit (default 60 lines), longest first: `python tools/long_functions.py [LIMIT] [DIR…]`."""
+"""List functions longer than a limit (default 60 lines), longest first:
+`python tools/long_functions.py [LIMIT] [DIR…]`."""
+
 from __future__ import annotations
 
 import ast
