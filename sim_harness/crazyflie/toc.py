@@ -4,6 +4,7 @@ TOC item payload (v2 commands, protocol ≥ 4): id (uint16 LE), type byte, "grou
 TOC info: item count (uint16 LE) and a CRC32 of the table (cflib caches TOCs by this CRC).
 Parameter type byte: low nibble the type (0x08 uint8 … 0x06 float), 0x40 read-only.
 Log type ids: 1 uint8, 2 uint16, 3 uint32, 4 int8, 5 int16, 6 int32, 7 float, 8 FP16.
+`toc_reply` answers the TOC commands (channel 0 of the parameter and logging ports).
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from __future__ import annotations
 import struct
 import zlib
 from dataclasses import dataclass
+
+from sim_harness.crazyflie import crtp
 
 PARAM_TYPES: dict[int, str] = {
     0x08: "<B", 0x09: "<H", 0x0A: "<L", 0x0B: "<Q",
@@ -100,3 +103,20 @@ class Toc:
         if not 0 <= ident < min(len(self.entries), 255):
             return None
         return bytes([ident]) + self._desc[ident]
+
+
+def toc_reply(toc: Toc, port: int, data: bytes) -> list[crtp.Packet]:
+    """The answer to a TOC command on channel 0 of the parameter or logging port: info v2 (3) or
+    v1 (1), item v2 (2, 16-bit id) or v1 (0, 8-bit id); nothing for an unknown id or command."""
+    cmd = data[0]
+    if cmd == 3:
+        return [crtp.Packet(port, 0, bytes([3]) + toc.info_v2())]
+    if cmd == 1:
+        return [crtp.Packet(port, 0, bytes([1]) + toc.info_v1())]
+    if cmd == 2:
+        item = toc.item_v2(struct.unpack_from("<H", data, 1)[0])
+        return [] if item is None else [crtp.Packet(port, 0, bytes([2]) + item)]
+    if cmd == 0:
+        item = toc.item_v1(data[1])
+        return [] if item is None else [crtp.Packet(port, 0, bytes([0]) + item)]
+    return []
