@@ -30,18 +30,18 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from sim_harness.autopilot import Autopilot, SimMissionItem
 from sim_harness.fleet import Fleet
+from sim_harness.geodesy import ned2geodetic
 from sim_harness.ports import free_udp_ports
 
 
 def _fly_square(ap: Autopilot, dt_s: float) -> None:
     """Set up a looping mission (20 m square at 10 m, 5 m/s, DO_JUMP forever) and start it."""
-    lat0, lon0, _ = ap.home
-    d_lat, d_lon = 20 / 111_195.0, 20 / (111_195.0 * math.cos(math.radians(lat0)))
-    corners = [(0, 0), (d_lat, 0), (d_lat, d_lon), (0, d_lon)]
+    corners = [ned2geodetic(n, e, 0.0, *ap.home)[:2]
+               for n, e in ((0, 0), (20, 0), (20, 20), (0, 20))]
     items = [SimMissionItem(0, 2, 178, 1, 1, 1.0, 5.0, -1.0, 0.0, 0, 0, 0.0)]
-    for a, b in corners:
+    for lat, lon in corners:
         items.append(SimMissionItem(len(items), 6, 16, 0, 1, 0.0, 1.0, 0.0, math.nan,
-                                    round((lat0 + a) * 1e7), round((lon0 + b) * 1e7), 10.0))
+                                    round(lat * 1e7), round(lon * 1e7), 10.0))
     items.append(SimMissionItem(len(items), 2, 177, 0, 1, 1.0, -1.0, 0.0, 0.0, 0, 0, 0.0))
     assert ap.validate_items(0, items) == 0 and ap.set_items(0, items) == 0
     ap.arm(True)

@@ -20,11 +20,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gcs_plugin.links.mavsdk_bridge import route_mavsdk_log
 from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
 from gcs_plugin.swarm.fleet import SwarmController
+from mission.geo import enu_to_geodetic
 from mission.model import GeoPoint, MissionItem
 from sim_harness.fleet import Fleet
 from sim_harness.ports import free_udp_ports
@@ -32,16 +35,15 @@ from sim_harness.ports import free_udp_ports
 
 def mission(home: GeoPoint, n_items: int) -> list[MissionItem]:
     """n_items waypoints 0.5 m apart on a 10 m square pattern, 5 m above home (AMSL frame)."""
-    items = []
+    en = []
     for i in range(n_items):
-        k = i % 80
-        side, f = divmod(k, 20)
-        e, n = [(f * 0.5, 0), (10, f * 0.5), (10 - f * 0.5, 10), (0, 10 - f * 0.5)][side]
-        lat = home.lat_deg + n / 111_111.0
-        lon = home.lon_deg + e / (111_111.0 * math.cos(math.radians(home.lat_deg)))
-        items.append(MissionItem(seq=i, frame=5, command=16, param2=0.3, x=round(lat * 1e7),
-                                 y=round(lon * 1e7), z=home.alt_amsl_m + 5.0, current=(i == 0)))
-    return items
+        side, f = divmod(i % 80, 20)
+        en.append([(f * 0.5, 0), (10, f * 0.5), (10 - f * 0.5, 10), (0, 10 - f * 0.5)][side])
+    enu = np.column_stack([np.array(en, float).reshape(-1, 2), np.zeros(n_items)])
+    lat, lon, _ = enu_to_geodetic(enu, home)
+    return [MissionItem(seq=i, frame=5, command=16, param2=0.3, x=round(float(lat[i]) * 1e7),
+                        y=round(float(lon[i]) * 1e7), z=home.alt_amsl_m + 5.0, current=(i == 0))
+            for i in range(n_items)]
 
 
 async def run_size(n: int, n_items: int, kind: str, latency_ms: float,

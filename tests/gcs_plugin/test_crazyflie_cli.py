@@ -16,6 +16,7 @@ from gcs_plugin.indoor.crazyflie_fly import (
 from mission.files import plan_from_text
 from mission.model import Trajectory
 from mission.timing import time_path
+from sim_harness.geodesy import ned2geodetic
 from sim_harness.ports import consecutive_free_udp_ports
 
 
@@ -56,12 +57,12 @@ def test_trajectory_from_qgc_plan():
                       "doJumpId": len(items) + 1,
                       "params": [1 if pwm > 1500 else -1, None, None, None, 0, 0, 0]})
 
-    d_lon = 1.0 / (111320.0 * np.cos(np.radians(home[0])))  # ~1 m east
+    lat_e, lon_e, _ = ned2geodetic(0.0, 1.0, 0.0, *home)  # 1 m east
     wp(home[0], home[1], 1.0)
     servo(1900)
-    wp(home[0], home[1] + d_lon, 1.0)
+    wp(lat_e, lon_e, 1.0)
     servo(1100)
-    wp(home[0], home[1] + d_lon, 1.5)
+    wp(lat_e, lon_e, 1.5)
     plan = {"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
             "geoFence": {"circles": [], "polygons": [], "version": 2},
             "rallyPoints": {"points": [], "version": 2},

@@ -11,6 +11,7 @@ from gcs_plugin.links.base import VehicleLink
 from gcs_plugin.links.px4 import PX4Link
 from gcs_plugin.links.px4_telemetry import battery_remaining_frac
 from gcs_plugin.swarm.fleet import SwarmController
+from sim_harness.geodesy import ned2geodetic
 from sim_harness.ports import free_udp_ports
 from tests.gcs_plugin.sim_helpers import async_test, sim_links, waypoint_items
 
@@ -40,10 +41,9 @@ async def test_connect_ready_upload_verify_download_and_telemetry():
             [(i.seq, i.command, i.x, i.y) for i in items]
         from mission.items import fence_items
 
-        d = 50 / 111_111.0
-        fence = fence_items(((home.lat_deg - d, home.lon_deg - d), (home.lat_deg - d,
-                             home.lon_deg + d), (home.lat_deg + d, home.lon_deg + d),
-                             (home.lat_deg + d, home.lon_deg - d)))
+        corners = [ned2geodetic(n, e, 0.0, home.lat_deg, home.lon_deg, home.alt_amsl_m)[:2]
+                   for n, e in ((-50, -50), (-50, 50), (50, 50), (50, -50))]  # 100 m square
+        fence = fence_items(tuple(corners))
         await link.upload_geofence(fence)
         stored = fleet.vehicles[0].autopilot.get_items(1)
         assert [(f.command, f.x, f.y) for f in stored] == [(f.command, f.x, f.y) for f in fence]

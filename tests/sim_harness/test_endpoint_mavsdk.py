@@ -24,7 +24,7 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from sim_harness.fleet import Fleet
 from sim_harness.flight_log import read_flight_log
-from sim_harness.geodesy import geodetic2ned
+from sim_harness.geodesy import geodetic2ned, ned2geodetic
 from sim_harness.ports import free_udp_ports
 from tests.geometry_oracle import distance_to_polyline
 from tests.sim_harness.endpoint_helpers import first_matching
@@ -38,10 +38,9 @@ ALT_M = 8.0
 TOLERANCE_M = 1.0  # measured: 0.40 m (2 m/s, fly-through, acceptance radius 0.5 m)
 
 
-def _square(home_lat: float, home_lon: float) -> list[tuple[float, float]]:
+def _square(home: tuple[float, float, float]) -> list[tuple[float, float]]:
     """A 12 m square north-east of home, as (lat, lon)."""
-    d_lat, d_lon = 12 / 111_200.0, 12 / (111_200.0 * math.cos(math.radians(home_lat)))
-    return [(home_lat + a * d_lat, home_lon + b * d_lon) for a, b in
+    return [ned2geodetic(12 * a, 12 * b, 0.0, *home)[:2] for a, b in
             ((0.3, 0.3), (1, 0.3), (1, 1), (0.3, 1), (0.3, 0.3))]
 
 
@@ -73,7 +72,7 @@ async def _flight(tmp_path: Path) -> None:
         assert ap.params.get("MPC_XY_CRUISE") == pytest.approx(3.0)
         assert await param.get_param_float("MPC_XY_CRUISE") == pytest.approx(3.0)
 
-        corners = _square(ap.home[0], ap.home[1])
+        corners = _square(ap.home)
         # mission_raw: upload, download, same items.
         raw = [
             RawItem(i, 6, 16, int(i == 0), 1, 0.0, 0.5, 0.0, math.nan,

@@ -15,6 +15,7 @@ import pytest
 
 from sim_harness.fleet import Fleet
 from sim_harness.flight_log import read_flight_log
+from sim_harness.geodesy import ned2geodetic
 from sim_harness.ports import free_udp_ports
 from tests.sim_harness.endpoint_helpers import M, MavutilGcs
 
@@ -97,7 +98,7 @@ def test_offboard_rules_setpoints_and_loss_failsafe(tmp_path: Path) -> None:
 
             # A global-int setpoint (AMSL altitude) 5 m north of home at 6 m above it.
             h_lat, h_lon, h_alt = ap.home
-            lat = h_lat + 5.0 / 111_195.0
+            lat, _, _ = ned2geodetic(5.0, 0.0, 0.0, h_lat, h_lon, h_alt)
             stream.msg = ("global", (POS_ONLY, round(lat * 1e7), round(h_lon * 1e7),
                                      h_alt + 6.0, 0, 0, 0, 0, 0, 0, 0, 0))
             assert await fleet.run_until(

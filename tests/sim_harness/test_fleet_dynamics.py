@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import importlib.util
-import math
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,7 @@ import pytest
 
 from sim_harness.fleet import Fleet
 from sim_harness.flight_log import read_flight_log
+from sim_harness.geodesy import ned2geodetic
 from sim_harness.ports import free_udp_ports
 from tests.sim_harness.endpoint_helpers import Item, M, MavutilGcs
 
@@ -29,16 +29,11 @@ PATHS_AGREE_M = 0.5  # largest distance of a point of one logged path from the o
 
 
 def _mission(home: tuple[float, float, float]) -> list[Item]:
-    lat0, lon0, _ = home
-    m_lat = 1 / 111_195.0
-    m_lon = 1 / (111_195.0 * math.cos(math.radians(lat0)))
     items = [Item(M.MAV_FRAME_MISSION, M.MAV_CMD_DO_CHANGE_SPEED, 0, 0, 0.0, 1.0, 2.0, -1.0)]
-    items += [
-        Item(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT,
-             round((lat0 + n * m_lat) * 1e7), round((lon0 + e * m_lon) * 1e7), ALT_M,
-             param2=0.5)
-        for n, e in LEGS_M
-    ]
+    for n, e in LEGS_M:
+        lat, lon, _ = ned2geodetic(n, e, 0.0, *home)
+        items.append(Item(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT,
+                          round(lat * 1e7), round(lon * 1e7), ALT_M, param2=0.5))
     return items
 
 

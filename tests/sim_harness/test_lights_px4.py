@@ -13,6 +13,7 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from sim_harness.fleet import Fleet
+from sim_harness.geodesy import ned2geodetic
 from sim_harness.ports import free_udp_ports
 from tests.sim_harness.endpoint_helpers import Item, M, MavutilGcs, first_matching
 
@@ -23,7 +24,7 @@ NAN = math.nan
 
 def _wp(north_m: float, up_m: float) -> Item:
     return Item(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT,
-                round((HOME[0] + north_m / 111_195.0) * 1e7), round(HOME[1] * 1e7), up_m,
+                round(ned2geodetic(north_m, 0.0, 0.0, *HOME)[0] * 1e7), round(HOME[1] * 1e7), up_m,
                 param2=0.5)
 
 
