@@ -267,8 +267,17 @@ class PX4Link(PX4Telemetry, PX4Parameters, PX4MissionTransfer):
     async def takeoff(self, alt_rel_home_m: float, timeout_s: float = 30.0) -> None:
         """Take off to `alt_rel_home_m` (sets MIS_TAKEOFF_ALT through the param protocol, then
         MAV_CMD_NAV_TAKEOFF; MAVSDK's set_takeoff_altitude did not get its PARAM_VALUE
-        accepted by the simulated vehicles, the plain parameter path works on both)."""
-        await self.set_param("MIS_TAKEOFF_ALT", float(alt_rel_home_m), timeout_s)
+        accepted by the simulated vehicles, the plain parameter path works on both). The value
+        is read back before the take-off, and set again when it did not hold: on PX4 SITL
+        under load a set reported done still left PX4 at its 2.5 m default (3 of 10 flights,
+        px4.log "Using default takeoff altitude: 2.5 m")."""
+        want = float(alt_rel_home_m)
+        for _ in range(3):
+            await self.set_param("MIS_TAKEOFF_ALT", want, timeout_s)
+            if abs(await self.get_param("MIS_TAKEOFF_ALT", timeout_s) - want) <= 0.01:
+                break
+        else:
+            raise LinkError(self.name, "takeoff", f"MIS_TAKEOFF_ALT did not keep {want:.2f} m")
         await self._action("takeoff", lambda cb: self._act.takeoff_async(cb), timeout_s)
 
     async def start_mission(self, at_unix_s: float | None = None, timeout_s: float = 10.0) -> None:
