@@ -40,6 +40,7 @@ from gcs_plugin.cli.flight_args import (
     rtk_session,
 )
 from gcs_plugin.cli.indoor_args import add_indoor_arguments
+from gcs_plugin.cli.plan_cmd import CANVAS_WIDTH, SPEED, parse_geopoint
 from gcs_plugin.errors import UsageError
 from gcs_plugin.flight_defaults import CANVAS_WIDTH_M, MODE, PAINT_SPEED_M_S, TELEMETRY_HZ
 
@@ -87,9 +88,9 @@ def _add_console_options(p: argparse.ArgumentParser) -> None:
 def _add_painting_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--origin", metavar="LAT,LON,ALT",
                    help="plan origin (default: the first vehicle's home)")
-    p.add_argument("--speed", type=float, default=PAINT_SPEED_M_S, metavar="M_S",
-                   help="painting speed")
-    p.add_argument("--canvas-width", type=float, metavar="M",
+    p.add_argument("--speed", type=SPEED, default=PAINT_SPEED_M_S, metavar="M_S",
+                   help=f"painting speed (default {PAINT_SPEED_M_S:g} m/s)")
+    p.add_argument("--canvas-width", type=CANVAS_WIDTH, metavar="M",
                    help=f"canvas width (default {CANVAS_WIDTH_M:g} m; Crazyflies "
                         f"{INDOOR_CANVAS_WIDTH_M:g} m)")
     p.add_argument("--mirror", action="store_true", help="mirror video/recording frames")
@@ -98,20 +99,6 @@ def _add_painting_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mode", choices=("mission", "offboard"), default=MODE,
                    help="mission (default: PX4 missions, survive link loss) or offboard "
                         "(streamed setpoints, most precise, needs the link)")
-
-
-def _parse_origin(text: str | None):
-    from mission.model import GeoPoint
-
-    if text is None:
-        return None
-    try:
-        lat, lon, alt = (float(v) for v in text.split(","))
-    except ValueError:
-        raise UsageError(f"--origin: expected LAT,LON,ALT_AMSL, got {text!r}") from None
-    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
-        raise UsageError(f"--origin: {lat}, {lon} is not a latitude/longitude")
-    return GeoPoint(lat, lon, alt)
 
 
 def check_run_args(args) -> None:
@@ -141,7 +128,8 @@ def run(args) -> int:
         from gcs_plugin.indoor.crazyflie_fly import parse_uris
 
         urls = parse_uris(args.crazyflie)
-    origin = _parse_origin(args.origin)
+        _check_mocap(args, len(urls))
+    origin = parse_geopoint(args.origin, "--origin") if args.origin is not None else None
     journal = args.journal or Path("sessions") / (
         datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + ".jsonl")
     if args.sim:
@@ -154,6 +142,18 @@ def run(args) -> int:
             urls = [f"udpin://0.0.0.0:{p}" for p in ports]
             return asyncio.run(_run(args, urls, origin, journal))
     return asyncio.run(_run(args, urls, origin, journal))
+
+
+def _check_mocap(args, n_drones: int) -> None:
+    """--mocap and --mocap-bodies checked before any Crazyflie is connected (UsageError)."""
+    if not args.mocap:
+        return
+    from gcs_plugin.links.mocap import parse_mocap_spec
+
+    parse_mocap_spec(args.mocap)
+    if args.mocap_bodies and len(args.mocap_bodies.split(",")) != n_drones:
+        raise UsageError(f"--mocap-bodies: {len(args.mocap_bodies.split(','))} bodies for "
+                         f"{n_drones} Crazyflies")
 
 
 def live_config(args, origin):

@@ -37,6 +37,7 @@ from gcs_plugin.operator.commands import (
     ADOPT_ERRORS,
     OperatorCommand,
     command_problem,
+    is_finite_number,
     json_number,
 )
 from gcs_plugin.operator.drawing_json import drawing_from_json
@@ -53,6 +54,17 @@ class JournalError(SessionError):
 
 class MalformedJournal(JournalError, UsageError):
     """A journal given as input is not a valid journal (bad input: exit 2); names file and line."""
+
+
+class JournalPathError(JournalError, UsageError):
+    """The journal path the user named cannot be used: missing (to read), not permitted, a
+    directory, below a file (bad input: exit 2, as for every path the user names; any other I/O
+    error stays a JournalError, exit 1)."""
+
+
+#: the OSErrors that mean the named path cannot be used (as `gcs_plugin.cli.main` maps them)
+_BAD_PATH = (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError,
+             FileExistsError)
 
 
 #: what a malformed event raises while it is interpreted (PlanError: a stroke that is no stroke)
@@ -111,6 +123,9 @@ class Journal:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._f: IO[str] | None = open(self.path, "a", encoding="utf-8")  # noqa: SIM115
+        except _BAD_PATH as exc:
+            raise JournalPathError(f"journal {self.path}: cannot open for append: "
+                                   f"{exc.filename}: {exc.strerror or exc}") from exc
         except OSError as exc:
             raise JournalError(f"journal {self.path}: cannot open for append: {exc}") from exc
         self.count = 0
@@ -155,6 +170,8 @@ def read_journal(path: str | os.PathLike) -> JournalRead:
     p = Path(path)
     try:
         data = p.read_bytes()
+    except _BAD_PATH as exc:
+        raise JournalPathError(f"journal {p}: cannot read: {exc.strerror or exc}") from exc
     except OSError as exc:
         raise JournalError(f"journal {p}: cannot read: {exc}") from exc
     lines = data.split(b"\n")
@@ -266,13 +283,37 @@ def confirmed_drawings(events: Iterable[dict]) -> list[Drawing]:
 
 
 def session_meta(events: Iterable[dict]) -> dict:
+    """The session's `meta` (what the recorder noted: source, canvas, the targets shown); a
+    malformed one, or targets that are not placements, is a MalformedJournal."""
     for i, ev in enumerate(events):
         if ev.get("type") == "session_start":
             meta = ev.get("meta") or {}
-            if not isinstance(meta, dict):
-                raise _malformed(events, i, ev, ValueError("meta must be an object"))
+            try:
+                if not isinstance(meta, dict):
+                    raise ValueError("meta must be an object")
+                _check_targets(meta.get("targets", []))
+            except (TypeError, ValueError) as exc:
+                raise _malformed(events, i, ev, exc) from None
             return dict(meta)
     return {}
+
+
+def _check_targets(targets: Any) -> None:
+    """meta.targets: a list of {"shape": name, "center_px": [u, v], "size_px": s} (the keys
+    optional: a target without a placement is not matched to strokes)."""
+    if not isinstance(targets, list):
+        raise TypeError("meta.targets must be a list")
+    for k, t in enumerate(targets):
+        if not isinstance(t, dict):
+            raise TypeError(f"meta.targets[{k}] must be an object")
+        if "shape" in t and not isinstance(t["shape"], str):
+            raise TypeError(f"meta.targets[{k}].shape must be a name")
+        c = t.get("center_px", [0.0, 0.0])
+        if not (isinstance(c, list) and len(c) == 2
+                and all(is_finite_number(v) for v in c)):
+            raise ValueError(f"meta.targets[{k}].center_px must be [u, v] (finite numbers)")
+        if "size_px" in t and not (is_finite_number(t["size_px"]) and t["size_px"] > 0):
+            raise ValueError(f"meta.targets[{k}].size_px must be a number > 0")
 
 
 FEEDBACK = ("planning_started", "plan_ready", "plan_failed", "vehicle_result", "flight_finished",

@@ -47,9 +47,12 @@ class SerialSpec:
 def _ntrip(text: str) -> NtripSpec:
     u = urlsplit(text)
     try:
-        port = u.port or 2101
+        port = u.port
     except ValueError:
-        raise UsageError(f"--rtk {text!r}: the port must be 1..65535") from None
+        port = -1
+    port = 2101 if port is None else port
+    if not 1 < port < 65535:   # what pygnssutils' client takes (it refuses 1 and 65535)
+        raise UsageError(f"--rtk {text!r}: the port must be 2..65534")
     mount = u.path.lstrip("/")
     if not u.hostname or not mount or "/" in mount:
         raise UsageError(f"--rtk {text!r}: expected ntrip://USER:PASS@HOST:PORT/MOUNTPOINT")

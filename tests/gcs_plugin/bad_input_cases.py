@@ -63,6 +63,16 @@ def make_files(folder: Path) -> None:
     (folder / "nan.jsonl").write_text(
         json.dumps({"t_s": 0.0, "frame": 0, "hands": [hand]}) + "\n"
         + json.dumps({"t_s": float("nan"), "frame": 1, "hands": [hand]}) + "\n")
+    (folder / "one_hand.jsonl").write_text(
+        json.dumps({"t_s": 0.0, "frame": 0, "hands": [hand]}) + "\n")
+    start = {"type": "session_start", "t_s": 0.0, "image_size_px": [640, 480],
+             "erase_radius_px": 25.0, "min_stroke_points": 2, "formations": ["line"],
+             "color_rgb": [255, 255, 255], "meta": {"targets": 5}}
+    (folder / "targets_int.jsonl").write_text(
+        json.dumps({"type": "journal", "version": 1}) + "\n" + json.dumps(start) + "\n")
+    start["meta"] = {"targets": [{"shape": "square", "center_px": [320, 240], "size_px": "a"}]}
+    (folder / "size_str.jsonl").write_text(
+        json.dumps({"type": "journal", "version": 1}) + "\n" + json.dumps(start) + "\n")
 
 
 CASES: tuple[Case, ...] = (
@@ -127,4 +137,31 @@ CASES: tuple[Case, ...] = (
          "binary.json: not a UTF-8 text file", False),
     Case("sim-speedup-nan", ("sim", "--speedup", "nan", "--duration", "2"), "argument --speedup",
          False),
+    # issue 19: errors that escaped the documented exit codes (a traceback, or exit 1 for input
+    # the user gave), found running the commands as subprocesses
+    Case("rtk-ntrip-port-1", ("rtk", "status", "ntrip://u:p@127.0.0.1:1/M", "--seconds", "1"),
+         "the port must be 2..65534"),
+    Case("eval-journal-targets-not-a-list", ("eval", "{D}/targets_int.jsonl", "--target",
+                                             "square"), "meta.targets must be a list"),
+    Case("eval-journal-target-size-string", ("eval", "{D}/size_str.jsonl", "--target", "square"),
+         "meta.targets[0].size_px must be a number > 0"),
+    Case("replay-missing-journal", ("replay", "{D}/missing.jsonl"),
+         "cannot read: No such file or directory"),
+    Case("run-journal-below-a-file",
+         ("run", "--recording", "{D}/one_hand.jsonl", "--connect", "udpin://0.0.0.0:1", "--origin",
+          ORIGIN, "--console-port", "0", "--journal", "{D}/binary.csv/run.jsonl"),
+         "cannot open for append"),
+    Case("run-origin-altitude-inf",
+         ("run", "--recording", "{D}/one_hand.jsonl", "--connect", "udpin://0.0.0.0:1", "--origin",
+          "47.4,8.5,inf", "--console-port", "0", "--journal", "{D}/run.jsonl"), "--origin must be"),
+    Case("run-speed-1e9",
+         ("run", "--recording", "{D}/one_hand.jsonl", "--sim", "1", "--speed", "1e9"),
+         "argument --speed"),
+    Case("run-canvas-width-inf",
+         ("run", "--recording", "{D}/one_hand.jsonl", "--sim", "1", "--canvas-width", "inf"),
+         "argument --canvas-width"),
+    Case("run-crazyflie-mocap-garbage",
+         ("run", "--recording", "{D}/one_hand.jsonl", "--crazyflie", "udp://127.0.0.1:1", "--mocap",
+          "garbage", "--console-port", "0", "--journal", "{D}/run.jsonl"),
+         "--mocap 'garbage': backend must be one of"),
 )

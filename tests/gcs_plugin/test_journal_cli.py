@@ -84,4 +84,4 @@ def test_replay_cli_rebuilds_and_writes_drawings(tmp_path, capsys):
     assert info["confirmed_drawings"] == 1 and info["written"] == ["drawing_0.json"]
     d = json.loads((out_dir / "drawing_0.json").read_text())
     assert len(d["strokes"]) == 2 and d["image_size_px"] == [640, 480]
-    assert main(["replay", str(tmp_path / "missing.jsonl")]) == 1
+    assert main(["replay", str(tmp_path / "missing.jsonl")]) == 2  # bad input, like any path
