@@ -85,10 +85,21 @@ async def _take_off(swarm: SwarmController, vs: dict[str, FlyVehicle], names: li
         home = await link.home()
         alt_rel = first_up + (v.origin.alt_amsl_m - home.alt_amsl_m)
         await link.takeoff(max(alt_rel, 1.0))
+        # PX4 SITL under load sometimes climbs to its 2.5 m default although MIS_TAKEOFF_ALT
+        # read back right (px4.log "Using default takeoff altitude"): once the vehicle has
+        # levelled off in the air (< 5 cm in 2 s), the offboard transit climbs the rest
+        level: list[tuple[float, float]] = []
         try:
             async with asyncio.timeout(60.0):
                 async for p in link.positions():
-                    if p.alt_rel_home_m is not None and p.alt_rel_home_m > 0.9 * alt_rel:
+                    if p.alt_rel_home_m is None:
+                        continue
+                    if p.alt_rel_home_m > 0.9 * alt_rel:
+                        break
+                    level = [s for s in level if s[0] >= p.t_s - 2.0] + [(p.t_s, p.alt_rel_home_m)]
+                    alts = [a for _, a in level]
+                    if (p.alt_rel_home_m > 1.0 and level[-1][0] - level[0][0] >= 1.9
+                            and max(alts) - min(alts) < 0.05):
                         break
         except TimeoutError:
             raise LinkError(link.name, "takeoff", f"did not reach {alt_rel:.1f} m") from None
