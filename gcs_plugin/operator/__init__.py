@@ -5,6 +5,7 @@ camera frames to the swarm (`live`: `perception` → session → `executor`, con
 `painting_record`, `console_feed`, `follow_feed`), live following of the pen (`following`),
 keeping its tasks alive (`supervisor`) and the web console (`console/`).
 
-May import: `swarm`, `preflight`, `links`, `gcs_plugin.errors`, `gcs_plugin.flight_defaults`,
+May import: `swarm`, `preflight`, `links`, `rtk`, `plan_io`, `gcs_plugin.errors`,
+`gcs_plugin.flight_defaults`,
 `gesture`, `mission`. Never imports `indoor`, `demo` or `cli`.
 """
