@@ -6,6 +6,5 @@ camera frames to the swarm (`live`: `perception` → session → `executor`, con
 keeping its tasks alive (`supervisor`) and the web console (`console/`).
 
 May import: `swarm`, `preflight`, `links`, `rtk`, `plan_io`, `gcs_plugin.errors`,
-`gcs_plugin.flight_defaults`,
-`gesture`, `mission`. Never imports `indoor`, `demo` or `cli`.
+`gcs_plugin.flight_defaults`, `gesture`, `mission`. Never imports `indoor`, `demo` or `cli`.
 """
