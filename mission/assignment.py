@@ -16,11 +16,14 @@ matrix: it minimizes the total distance flown from home positions to the work st
 from the work ends to the landing spots. It needs an N × M cost matrix, so it is meant for
 N ≤ a few thousand drones (`max_assignment_n`); beyond that `optimal_assignment` raises rather
 than silently falling back to a heuristic. At drone-show scale `sparse_assignment` solves the
-same problem exactly on a sparse graph (each drone's k nearest targets, found with a k-d tree,
-plus those nearest to it shifted by the centroid displacement) with scipy's LAPJVsp
-(`min_weight_full_bipartite_matching`) after a greedy full matching seeds the graph: O(N·k)
-memory. With k = 32, on 1,500 random drones it
-is within 0.02 % of the dense optimum (k = 8: 2 %); a translated layout is matched exactly.
+same problem on a sparse graph in O(N·k) memory (`mission.auction`): each drone's k nearest
+targets (k-d tree), the k nearest to it mapped onto the target layout axis by axis, and one
+target of a full matching by sorted order; an ε-scaling auction finds the graph's optimum
+(distances rounded to 1 µm; the same optimum as scipy's LAPJVsp, which it replaces because
+LAPJVsp took 61 s on 16,000 random drones). With k = 64 it is within 0.004 % of the true optimum
+on 3,000 and 16,000 random drones (`bench/bench_plan.py` measures it, the optimum from the dense
+Hungarian at 3,000 and from `mission.auction_certify` at 16,000); translated and scaled grid
+layouts are matched exactly. With spare targets (M > N) the graph goes to LAPJVsp instead.
 `assign` picks dense up to `DENSE_ASSIGNMENT_N` drones, sparse beyond.
 """
 
@@ -33,6 +36,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from mission.auction import auction_matching, candidate_graph, lapjvsp_matching
 from mission.errors import InfeasibleError, PlanError
 from mission.model import Trajectory
 
@@ -69,73 +73,28 @@ def optimal_assignment(
 
 #: Above this many drones `assign` uses the sparse matching (`sparse_assignment`).
 DENSE_ASSIGNMENT_N = 1000
-SPARSE_NEIGHBOURS = 32
+SPARSE_NEIGHBOURS = 64
 
 
 def sparse_assignment(from_enu_m: np.ndarray, to_enu_m: np.ndarray,
                       neighbours: int = SPARSE_NEIGHBOURS) -> np.ndarray:
     """For each source row i, the index of its target: minimal total Euclidean distance over a
-    sparse candidate graph, in O(N·k) memory.
+    sparse candidate graph, in O(N·k) memory (`mission.auction`).
 
-    Candidates of source i: its `neighbours` nearest targets, the `neighbours` targets nearest
-    to i shifted by the centroid displacement (so a translated layout, e.g. a ground grid under
-    its sky grid, always contains the pure translation), and its partner in a greedy full
-    matching (`_greedy_matching`), so the graph always has a full matching. The matching is
-    scipy's exact `min_weight_full_bipartite_matching` (LAPJVsp) on that graph: optimal among
-    assignments that send each drone to one of its candidates, never worse than the greedy one.
-    Deterministic. Limitation (measured): when the candidates of thousands of sources crowd onto
-    the same few targets (a vertical wall of 4,000 matched back onto its ground grid) LAPJVsp
-    needs long augmenting paths and took 128 s; the show planner lands each vehicle on its own
-    home instead, which keeps the flights translations.
+    Candidates of source i: its `neighbours` nearest targets, the `neighbours` targets nearest to
+    i mapped onto the target layout axis by axis (so a translated or a scaled layout, e.g. a
+    ground grid under its sky grid, contains the pure translation or scaling), and one target of
+    a full matching by sorted order, so the graph always has a full matching. The matching is
+    optimal on that graph (distances rounded to 1 µm): an ε-scaling auction when there are as
+    many targets as sources, scipy's LAPJVsp (`min_weight_full_bipartite_matching`) on the same
+    graph when there are spare targets. Deterministic.
     """
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import min_weight_full_bipartite_matching
-    from scipy.spatial import cKDTree
-
     a, b = _checked_pair(from_enu_m, to_enu_m)
-    n, m = len(a), len(b)
-    tree = cKDTree(b)
-    shift = b.mean(axis=0) - a.mean(axis=0)
-    kk = min(max(1, int(neighbours)), m)
-    d0, c0 = tree.query(a, k=kk)
-    c1 = tree.query(a + shift, k=kk)[1]
-    seed = _greedy_matching(a, b, np.asarray(d0).reshape(n, kk), np.asarray(c0).reshape(n, kk))
-    cols = np.concatenate([np.asarray(c0).reshape(n, kk), np.asarray(c1).reshape(n, kk),
-                           seed[:, None]], axis=1)
-    rows = np.repeat(np.arange(n), cols.shape[1])
-    key = np.unique(rows.astype(np.int64) * m + cols.ravel())
-    rows, cols = key // m, key % m
-    # + 1e-9: an exact zero would be an absent edge of the sparse matrix
-    w = np.linalg.norm(a[rows] - b[cols], axis=1) + 1e-9
-    r, c = min_weight_full_bipartite_matching(csr_matrix((w, (rows, cols)), shape=(n, m)))
-    out = np.empty(n, dtype=int)
-    out[r] = c
-    return out
-
-
-def _greedy_matching(a: np.ndarray, b: np.ndarray, d: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """A full matching: candidate edges (i, c[i, j]) shortest first while both ends are free,
-    then rounds of each free source to its nearest free target (closest claim wins)."""
-    from scipy.spatial import cKDTree
-
-    n = len(a)
-    out = np.full(n, -1)
-    taken = np.zeros(len(b), dtype=bool)
-    order = np.argsort(d, axis=None, kind="stable")
-    for i, t in zip((order // d.shape[1]).tolist(), c.ravel()[order].tolist(), strict=True):
-        if out[i] < 0 and not taken[t]:
-            out[i] = t
-            taken[t] = True
-    while np.any(out < 0):
-        src = np.flatnonzero(out < 0)
-        free = np.flatnonzero(~taken)
-        dist, j = cKDTree(b[free]).query(a[src])
-        for k in np.argsort(dist, kind="stable").tolist():
-            t = int(free[int(j[k])])
-            if not taken[t]:
-                out[src[k]] = t
-                taken[t] = True
-    return out
+    if len(a) == 0:
+        return np.empty(0, dtype=int)
+    g = candidate_graph(a, b, neighbours)
+    found = auction_matching(g) if len(b) == len(a) else lapjvsp_matching(g)
+    return found.target_of.astype(int)
 
 
 def assign(from_enu_m: np.ndarray, to_enu_m: np.ndarray) -> np.ndarray:

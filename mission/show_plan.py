@@ -11,7 +11,8 @@ per family, not per vehicle:
 1. cheap layout checks first (`check_layout`): slots, take-off columns and landing columns at
    least the minimum separation apart (k-d tree, O(N log N));
 2. assignment homes → slot starts with `mission.assignment.assign` (dense Hungarian up to 1,000
-   vehicles, sparse LAPJVsp beyond); each vehicle lands on its own home (as on a show's pads:
+   vehicles, beyond that an ε-scaling auction on a sparse candidate graph, `mission.auction`);
+   each vehicle lands on its own home (as on a show's pads:
    the flights of a family stay translations), or, with `landing_enu_m`, slot ends → landing
    spots are assigned the same way;
 3. families, each with one template trajectory (`swarm._with_transit`), the common start time
