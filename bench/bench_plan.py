@@ -1,7 +1,7 @@
 """Benchmark: `dronepaint plan` at drone-show scale (issue 17), the whole command beside its core.
 
 One command: `.venv/bin/python bench/bench_plan.py` (options: --vehicles, --show-vehicles,
---baseline-n, --window-steps). Each command case runs `dronepaint plan` as a subprocess through a
+--baseline-n, --grid-n, --scale-n, --window-steps). Each command case runs `dronepaint plan` as a subprocess through a
 small wrapper process, so its wall time is the user's and its peak memory (`resource.getrusage(
 RUSAGE_CHILDREN).ru_maxrss` in the wrapper) is the command's alone:
 
@@ -21,13 +21,20 @@ Core, in this process, with real baselines measured in the same run:
   (a scipy cKDTree neighbour search per 0.1 s step, the general streamed check) over the same
   flight; the baseline runs the first --window-steps steps and is scaled to the flight's steps
   (its cost per step does not depend on the step: every step has all N vehicles);
-- assignment of --baseline-n vehicles: the sparse k-nearest LAPJVsp
-  (`mission.assignment.sparse_assignment`) against scipy's dense `linear_sum_assignment` on the
-  full cost matrix, speed and total distance: random positions (targets: >= 2x faster, within
-  0.1 %; and 16,000 random positions sparse in < 30 s, where the dense cost matrix alone is
-  2 GB), and a jittered 3 m ground grid to an 8 m sky grid (reported, no target: the sparse
-  candidates crowd there and it came out ~5 % longer than the optimum; adding per-axis
-  standardized candidates reached the optimum but made LAPJVsp 300x slower, 22 s at 1,500).
+- assignment (`mission.assignment.sparse_assignment`: an ε-scaling auction on a sparse
+  candidate graph, `mission.auction`), total distance and time:
+  - --baseline-n random positions against scipy's dense `linear_sum_assignment` on the full
+    distance matrix (the exact optimum): targets >= 2x faster and within 0.1 %;
+  - --grid-n vehicles on a jittered 3 m ground grid to an 8 m sky grid (a scaled layout, where
+    the plain nearest targets crowd): within 0.1 % of the dense optimum; and a 3 m ground grid
+    onto a vertical wall 2 m apart 20 m up (homes to a vertical formation's slots: crowded
+    candidates): reported, no target (the known gap);
+  - --scale-n random positions (16,000: the dense matrix alone would be 2 GB): target < 30 s;
+    baselines in the same run: scipy's exact sparse LAPJVsp (`min_weight_full_bipartite_matching`)
+    on the same candidate graph (the same optimum: the speed-up is the solver's), and the
+    optimum of the whole problem (`mission.auction_certify`: ε-complementary slackness checked
+    on all N² pairs), which this script proves with its own weak-duality lower bound; target:
+    certified and within 0.1 %.
 
 Prints a table and one JSON line; exits 1 when any target is missed.
 """
@@ -114,43 +121,85 @@ def verification_core(n: int, window_steps: int) -> dict:
             "ckdtree_window_min_m": base.min_separation_m}
 
 
-def _assign_pair(homes: np.ndarray, sky: np.ndarray) -> dict:
+def _total_m(a: np.ndarray, b: np.ndarray, target_of: np.ndarray) -> float:
+    return float(np.linalg.norm(a - b[target_of], axis=1).sum())
+
+
+def _vs_dense(case: str, a: np.ndarray, b: np.ndarray) -> dict:
+    """The product's sparse assignment against scipy's dense `linear_sum_assignment` on the
+    full distance matrix (the exact optimum): time and total distance."""
     from scipy.optimize import linear_sum_assignment
+    from scipy.spatial.distance import cdist
 
     from mission.assignment import sparse_assignment
 
-    n = len(homes)
     t0 = time.perf_counter()
-    sp = sparse_assignment(homes, sky)
+    ours = _total_m(a, b, sparse_assignment(a, b))
     t_sparse = time.perf_counter() - t0
     t0 = time.perf_counter()
-    cost = np.linalg.norm(homes[:, None, :] - sky[None, :, :], axis=2)
+    cost = cdist(a, b)
     r, c = linear_sum_assignment(cost)
     t_dense = time.perf_counter() - t0
-    dense = np.empty(n, dtype=int)
-    dense[r] = c
-    d_sparse = float(np.linalg.norm(homes - sky[sp], axis=1).sum())
-    d_dense = float(np.linalg.norm(homes - sky[dense], axis=1).sum())
-    return {"n": n, "sparse_s": t_sparse, "dense_s": t_dense, "speedup": t_dense / t_sparse,
-            "sparse_total_m": d_sparse, "dense_total_m": d_dense,
-            "cost_ratio": d_sparse / d_dense}
+    opt = float(cost[r, c].sum())
+    return {"case": case, "n": len(a), "sparse_s": t_sparse, "baseline": "dense Hungarian",
+            "baseline_s": t_dense, "speedup": t_dense / t_sparse, "total_m": ours,
+            "optimum_m": opt, "gap_pct": 100.0 * (ours - opt) / opt}
 
 
-def assignment_core(n: int) -> dict:
-    """Random positions (the target case), and a scaled grid (reported: the known gap)."""
+def _dual_lower_bound_m(a: np.ndarray, b: np.ndarray, price_um: np.ndarray) -> float:
+    """Weak duality, for any prices p (square problem): sum_i min_j (d_ij + p_j) - sum_j p_j is
+    at most the optimum. Computed here on all pairs (scipy cdist, 512 sources at a time)."""
+    from scipy.spatial.distance import cdist
+
+    p = price_um / 1e6
+    best = np.concatenate([(cdist(a[s:s + 512], b) + p[None, :]).min(axis=1)
+                           for s in range(0, len(a), 512)])
+    return float(best.sum() - p.sum())
+
+
+def _at_scale(n: int, rng: np.random.Generator) -> dict:
+    """n random positions: the product's sparse assignment; baselines in the same run: scipy's
+    LAPJVsp on the same candidate graph (same optimum), and the optimum of the whole problem
+    (`mission.auction_certify`), proven by the dual bound computed here."""
+    from mission.assignment import SPARSE_NEIGHBOURS, sparse_assignment
+    from mission.auction import candidate_graph, lapjvsp_matching
+    from mission.auction_certify import certified_matching
+
+    side = 400.0 * (n / 16000) ** (1 / 3)
+    a, b = rng.uniform(0, side, (n, 3)), rng.uniform(0, side, (n, 3))
+    t0 = time.perf_counter()
+    ours = _total_m(a, b, sparse_assignment(a, b))
+    t_ours = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    lap = _total_m(a, b, lapjvsp_matching(candidate_graph(a, b, SPARSE_NEIGHBOURS)).target_of)
+    t_lap = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    cert = certified_matching(a, b, SPARSE_NEIGHBOURS)
+    t_cert = time.perf_counter() - t0
+    opt = _total_m(a, b, cert.target_of)
+    lower = _dual_lower_bound_m(a, b, cert.price_um)
+    return {"case": "random", "n": n, "sparse_s": t_ours, "baseline": "LAPJVsp same graph",
+            "baseline_s": t_lap, "speedup": t_lap / t_ours, "total_m": ours,
+            "lapjvsp_total_m": lap, "optimum_m": opt, "gap_pct": 100.0 * (ours - opt) / opt,
+            "optimum_certified": cert.certified, "optimum_s": t_cert, "lower_bound_m": lower,
+            "optimum_proven_within_m": opt - lower}
+
+
+def assignment_core(n: int, grid_n: int, scale_n: int) -> list[dict]:
+    """Random positions (n) and two structured layouts (grid_n) against the dense optimum, and
+    scale_n random positions against LAPJVsp and the certified optimum."""
     from mission.formation import formation_offsets
 
     rng = np.random.default_rng(0)
-    rand = _assign_pair(rng.uniform(0, 150, (n, 3)), rng.uniform(0, 150, (n, 3)))
-    homes = formation_offsets("grid", n, 3.0) + rng.uniform(-0.5, 0.5, (n, 3)) * [1, 1, 0]
-    sky = formation_offsets("grid", n, 8.0) + np.array([20.0, 0.0, 30.0])
-    from mission.assignment import sparse_assignment
-
-    big = rng.uniform(0, 400, (16000, 3))
-    t0 = time.perf_counter()
-    sparse_assignment(big, rng.uniform(0, 400, (16000, 3)))
-    return {**rand, "scaled_grid": _assign_pair(homes, sky),
-            "sparse_16000_s": time.perf_counter() - t0}
+    side = 400.0 * (n / 16000) ** (1 / 3)
+    rows = [_vs_dense("random", rng.uniform(0, side, (n, 3)), rng.uniform(0, side, (n, 3)))]
+    homes = formation_offsets("grid", grid_n, 3.0) + rng.uniform(-0.5, 0.5, (grid_n, 3)) * [1, 1, 0]
+    sky = formation_offsets("grid", grid_n, 8.0) + np.array([20.0, 0.0, 30.0])
+    rows.append(_vs_dense("scaled grid", homes, sky))
+    wall = formation_offsets("grid", grid_n, 2.0, 0.0, "vertical") + np.array([0.0, 0.0, 20.0])
+    rows.append(_vs_dense("ground->wall", formation_offsets("grid", grid_n, 3.0), wall))
+    rows.append(_at_scale(scale_n, rng))
+    return rows
 
 
 def command_rows(n: int, show_n: int) -> list[dict]:
@@ -165,7 +214,7 @@ def command_rows(n: int, show_n: int) -> list[dict]:
     return rows
 
 
-def print_table(rows: list[dict], ver: dict, asg: dict) -> None:
+def print_table(rows: list[dict], ver: dict, asg: list[dict]) -> None:
     head = (f"{'case':>8} {'N':>6} {'exit':>4} {'wall s':>8} {'peak MB':>8} {'min sep m':>9} "
             f"{'families':>8} {'plans':>6}")
     print(head)
@@ -178,15 +227,26 @@ def print_table(rows: list[dict], ver: dict, asg: dict) -> None:
     print(f"verification N={ver['n']}: family check {ver['family_check_s']:.3f} s vs cKDTree "
           f"grid check {ver['ckdtree_flight_s']:.1f} s for {ver['flight_steps']} steps "
           f"(measured on {ver['window_steps']}): {ver['speedup']:.0f}x")
-    for name, a in (("random", asg), ("scaled grid", asg["scaled_grid"])):
-        print(f"assignment N={a['n']} {name}: sparse {a['sparse_s']:.2f} s vs dense "
-              f"linear_sum_assignment {a['dense_s']:.2f} s ({a['speedup']:.1f}x), total "
-              f"distance ratio {a['cost_ratio']:.5f}")
-    print(f"assignment N=16000 random: sparse {asg['sparse_16000_s']:.2f} s (dense: a 2 GB "
-          f"cost matrix, not run)")
+    print_assignment(asg)
 
 
-def targets_met(rows: list[dict], ver: dict, asg: dict, n: int) -> dict[str, bool]:
+def print_assignment(asg: list[dict]) -> None:
+    head = (f"{'assignment':>12} {'N':>6} {'sparse s':>8} {'baseline':>19} {'base s':>7} "
+            f"{'speed-up':>8} {'total m':>11} {'optimum m':>11} {'gap %':>7}")
+    print(head)
+    print("-" * len(head))
+    for a in asg:
+        print(f"{a['case']:>12} {a['n']:>6} {a['sparse_s']:>8.2f} {a['baseline']:>19} "
+              f"{a['baseline_s']:>7.2f} {a['speedup']:>7.1f}x {a['total_m']:>11.1f} "
+              f"{a['optimum_m']:>11.1f} {a['gap_pct']:>7.4f}")
+    big = asg[-1]
+    print(f"N={big['n']} optimum: {big['optimum_s']:.1f} s, certified on all pairs: "
+          f"{big['optimum_certified']}, dual lower bound {big['lower_bound_m']:.2f} m (proven "
+          f"within {big['optimum_proven_within_m']:.4f} m); LAPJVsp total "
+          f"{big['lapjvsp_total_m']:.2f} m")
+
+
+def targets_met(rows: list[dict], ver: dict, asg: list[dict], n: int) -> dict[str, bool]:
     """Each target of the module docstring: met or not."""
     by = {r["case"]: r for r in rows}
     c, b, s = by["copies"], by["battery"], by["show"]
@@ -202,9 +262,23 @@ def targets_met(rows: list[dict], ver: dict, asg: dict, n: int) -> dict[str, boo
         "show_under_180s": s["wall_s"] < 180.0,
         "show_min_separation_kept": (s.get("min_separation_m") or 0.0) >= 1.5,
         "verification_speedup_at_least_10x": ver["speedup"] >= 10.0,
-        "assignment_speedup_at_least_2x": asg["speedup"] >= 2.0,
-        "assignment_within_0_1pct": asg["cost_ratio"] <= 1.001,
-        "assignment_16000_under_30s": asg["sparse_16000_s"] < 30.0,
+        **assignment_targets(asg),
+    }
+
+
+def assignment_targets(asg: list[dict]) -> dict[str, bool]:
+    """Random layouts: >= 2x the dense Hungarian at the smaller N, within 0.1 % of the optimum
+    (dense, or certified on all pairs at scale), the large N in < 30 s; the scaled grid within
+    0.1 % of its optimum. The ground grid onto a wall is reported without a target."""
+    by = {a["case"]: a for a in asg[:-1]}
+    big = asg[-1]
+    return {
+        "assignment_speedup_vs_dense_at_least_2x": by["random"]["speedup"] >= 2.0,
+        "assignment_random_within_0_1pct": by["random"]["gap_pct"] <= 0.1,
+        "assignment_scaled_grid_within_0_1pct": by["scaled grid"]["gap_pct"] <= 0.1,
+        f"assignment_{big['n']}_under_30s": big["sparse_s"] < 30.0,
+        f"assignment_{big['n']}_within_0_1pct_of_certified_optimum":
+            bool(big["optimum_certified"]) and big["gap_pct"] <= 0.1,
     }
 
 
@@ -216,7 +290,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", type=int, default=16000)
     ap.add_argument("--show-vehicles", type=int, default=16000)
-    ap.add_argument("--baseline-n", type=int, default=3000)
+    ap.add_argument("--baseline-n", type=int, default=3000,
+                    help="random positions against the dense Hungarian")
+    ap.add_argument("--grid-n", type=int, default=2000,
+                    help="the two structured layouts against the dense Hungarian")
+    ap.add_argument("--scale-n", type=int, default=16000,
+                    help="random positions against LAPJVsp and the certified optimum")
     ap.add_argument("--window-steps", type=int, default=40)
     ap.add_argument("--wrap", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -226,10 +305,10 @@ def main() -> int:
     n = args.vehicles
     rows = command_rows(n, args.show_vehicles)
     ver = verification_core(n, args.window_steps)
-    asg = assignment_core(args.baseline_n)
+    asg = assignment_core(args.baseline_n, args.grid_n, args.scale_n)
     print_table(rows, ver, asg)
     targets = targets_met(rows, ver, asg, n)
-    asg_json = {**_rounded(asg), "scaled_grid": _rounded(asg["scaled_grid"])}
+    asg_json = [_rounded(a) for a in asg]
     print(json.dumps({"bench": "plan", "cases": [_rounded(r) for r in rows],
                       "verification": _rounded(ver), "assignment": asg_json,
                       "targets": targets}))
