@@ -1,8 +1,8 @@
 """Benchmark: `dronepaint plan` at drone-show scale (issue 17), the whole command beside its core.
 
 One command: `.venv/bin/python bench/bench_plan.py` (options: --vehicles, --show-vehicles,
---baseline-n, --grid-n, --scale-n, --window-steps). Each command case runs `dronepaint plan` as a subprocess through a
-small wrapper process, so its wall time is the user's and its peak memory (`resource.getrusage(
+--baseline-n, --grid-n, --scale-n, --window-steps). Each command case runs `dronepaint plan` as
+a subprocess through a small wrapper process, so its wall time is the user's and its peak memory (`resource.getrusage(
 RUSAGE_CHILDREN).ru_maxrss` in the wrapper) is the command's alone:
 
 - copies: N copies of the example drawing on a horizontal 8 m grid, 1.5 m minimum (the issue's
