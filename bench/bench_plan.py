@@ -2,8 +2,8 @@
 
 One command: `.venv/bin/python bench/bench_plan.py` (options: --vehicles, --show-vehicles,
 --baseline-n, --grid-n, --scale-n, --window-steps). Each command case runs `dronepaint plan` as
-a subprocess through a small wrapper process, so its wall time is the user's and its peak memory (`resource.getrusage(
-RUSAGE_CHILDREN).ru_maxrss` in the wrapper) is the command's alone:
+a subprocess through a small wrapper process, so its wall time is the user's and its peak memory
+(`resource.getrusage(RUSAGE_CHILDREN).ru_maxrss` in the wrapper) is the command's alone:
 
 - copies: N copies of the example drawing on a horizontal 8 m grid, 1.5 m minimum (the issue's
   target: exit 0, < 180 s, < 4 GB, N plan files, verified minimum >= 1.5 m);
