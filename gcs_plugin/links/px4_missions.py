@@ -91,6 +91,18 @@ class PX4MissionTransfer:
         if mission_type == 0:
             self._mission_total = len(raw)
 
+    async def set_mission_current(self, seq: int, timeout_s: float = 5.0) -> None:
+        """Make mission item `seq` the current one (MISSION_SET_CURRENT through mission_raw):
+        in a running mission PX4 goes on from there at once, which is how `dronepaint fly`
+        releases a swarm held at its sync waypoints together."""
+        self._require("set_mission_current")
+        try:
+            (result,) = await call_native(
+                lambda cb: self._mission.set_current_mission_item_async(int(seq), cb), timeout_s)
+        except TimeoutError:
+            raise LinkTimeout(self.name, "set_mission_current", timeout_s) from None
+        self._check_mission_result("set_mission_current", result, 0)
+
     def _check_mission_result(self, step: str, result: MissionRawResult, n: int) -> None:
         if result == MissionRawResult.SUCCESS:
             return
