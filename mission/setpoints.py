@@ -30,15 +30,17 @@ velocity and acceleration feed-forward from a schedule it can actually fly. Two 
 
 Velocity feed-forward is the path tangent × speed; acceleration is tangent × along-path
 acceleration + path curvature × speed². `drag_coeff` adds a drag feed-forward:
-acc += drag_coeff · vel(t + drag_lead_s) (PX4 SIH needed 1.0 s⁻¹). The lead (default 0.25 s)
+acc += drag_coeff · vel(t + drag_lead_s) (PX4 SIH needed 1.0 s⁻¹). The lead (default 0.5 s)
 is there because a thrust command takes effect only after the attitude loop and the motors
-(~0.1 s) and PX4's velocity loop have responded: it must balance the drag of the velocity the
-vehicle will have then, not the one it has now. With the lag-free drag term the vehicle falls
-behind when it speeds up and runs ahead when it brakes — at the corners, where the path turns,
-that shows as overshoot (sim, vertical 6 m square, settled start: 1 m/s 2.8/11.5 → 2.4/6.1 cm,
-2 m/s 4.7/21.6 → 2.5/7.4 cm; the optimum there is 0.25–0.3 s, beyond 0.4 s it gets worse
-again; 0.25 s keeps to the safe side). Frames: ENU metres from the plan origin (the link
-converts to NED).
+and PX4's velocity loop have responded: it must balance the drag of the velocity the vehicle
+will have then, not the one it has now. With the lag-free drag term the vehicle falls behind
+when it speeds up and runs ahead when it brakes — at the corners, where the path turns, that
+shows as overshoot. Measured on real PX4 SITL (the px4 tier's 5 m square at 1 m/s through
+`dronepaint fly --mode offboard`, PX4's estimate): lead 0.25 s 3.3-3.9 cm mean / 10.5-14.0
+max (3 flights), 0.5 s 2.5 / 6.2, 2.5 / 6.2 and 3.9 / 12.2 (a flight on a loaded machine);
+without drag feed-forward 11.7 / 25.6. (0.25 s had been the optimum on the simulator before
+its horizontal lag was calibrated to PX4's 0.3 s.) Frames: ENU metres from the plan origin
+(the link converts to NED).
 """
 
 from __future__ import annotations
@@ -349,7 +351,7 @@ def _curvature(traj: Trajectory, rate_hz: float) -> tuple[np.ndarray, ...]:
 def offboard_setpoints(traj: Trajectory, rate_hz: float = 20.0, profile: str = "rest_to_rest",
                        max_acc_m_s2: float = 2.0, drag_coeff: float = 0.0,
                        corner_angle_deg: float = 30.0, corner_window_m: float = 0.3,
-                       drag_lead_s: float = 0.25) -> SetpointSchedule:
+                       drag_lead_s: float = 0.5) -> SetpointSchedule:
     """A setpoint schedule for streaming `traj` at `rate_hz` (see module doc)."""
     if not 1.0 <= rate_hz <= 200.0:
         raise PlanError(f"rate_hz must be within 1..200 Hz (PX4 needs > 2 Hz), got {rate_hz!r}")

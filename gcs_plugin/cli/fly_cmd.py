@@ -139,7 +139,9 @@ def _add_timing_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start-lead", type=float, default=0.5, metavar="S",
                    help="start every mission S seconds after arming, all at one instant")
     p.add_argument("--no-tune", action="store_true",
-                   help="mission mode: do not set (and restore) the PX4 parameters for the stroke")
+                   help="do not set (and restore) the PX4 parameters for the stroke (mission: "
+                        "mission.px4_tuning; offboard: MPC_XY_P); the offboard-loss action is "
+                        "set either way")
 
 
 async def wait_for_fix(args, links, ids, console) -> dict:

@@ -166,6 +166,13 @@ class StreamReport:
     light_commands: tuple[tuple[float, bool, str], ...] = ()
 
 
+#: after a schedule that ends in a hold, its last point is streamed this long (at rest) before
+#: the light goes off and the hold: PX4 trails its setpoints by ~0.3 s of motion (its attitude
+#: and velocity loops; tests/px4), so at the schedule's end it is still a few cm short of the
+#: stroke's end — holding then would leave that last bit unpainted where it stops
+END_SETTLE_S = 1.0
+
+
 class OffboardStreamer:
     """Streams a schedule to one link in OFFBOARD; see the module docstring for the rules."""
 
@@ -225,6 +232,8 @@ class OffboardStreamer:
             pre_sent = await self._pre_stream(schedule, start_timeout_s, start_at_unix_s)
             sent, worst_late, t0, t1 = await self._stream(schedule, lights)
             sent += pre_sent
+            if hold_at_end:
+                sent += await self._settle(schedule)
             if lights is not None:
                 await lights.finish()
             if hold_at_end:
@@ -286,6 +295,20 @@ class OffboardStreamer:
             k += 1
             await asyncio.sleep(max(0.0, t0 + k * period - self._clock()))
         return sent, worst_late, t0, self._clock()
+
+    async def _settle(self, schedule: Schedule) -> int:
+        """The schedule's last point at rest for END_SETTLE_S (stop, telemetry and corridor
+        still watched); the setpoints sent."""
+        end, _, _ = schedule.at(float(schedule.t_s[-1]))
+        zero = (0.0, 0.0, 0.0)
+        period = 1.0 / self.rate_hz
+        sent, t_end = 0, self._clock()
+        while self._clock() - t_end < END_SETTLE_S:
+            await self._check_health(self._clock(), self._clock())
+            await self._send(end, zero, zero)
+            sent += 1
+            await asyncio.sleep(period)
+        return sent
 
     async def _check_health(self, now: float, due: float) -> float:
         """Abort on a late loop, silent telemetry or a corridor breach; returns the lateness."""

@@ -19,6 +19,7 @@ from gcs_plugin.swarm.fly_options import FlyOptions, VehiclePlan
 from gcs_plugin.swarm.fly_run import FlyVehicle, arm, fail_step, guarded, set_params
 from mission.mission_paths import trajectory_from_path, waypoint_plan_from_items
 from mission.model import GeoPoint, Trajectory
+from mission.px4_tuning import PAINT_XY_P
 
 #: offboard: what PX4 does when the setpoint stream stops. Its default (0, position mode)
 #: needs RC; without RC this PX4 falls back to return-home, flying straight home across the
@@ -27,6 +28,12 @@ from mission.model import GeoPoint, Trajectory
 #: default COM_OF_LOSS_T 1 s let it drift 1.4 m at 1 m/s on PX4 SITL). Set before arming,
 #: restored after.
 OFFBOARD_LOSS_PARAMS = {"COM_OBL_RC_ACT": 5.0, "COM_OF_LOSS_T": 0.5}
+#: offboard painting (unless --no-tune): the horizontal position gain mission mode paints with
+#: (mission.px4_tuning.PAINT_XY_P), so PX4 takes back the few cm a corner or a late setpoint
+#: costs within a second instead of several. Measured on PX4 SITL (the px4 tier's 5 m square,
+#: drag lead 0.5 s, PX4's estimate): MPC_XY_P 0.95 2.5/6.2, 2.5/6.2, 3.9/12.2 cm mean/max;
+#: 1.8 1.7/8.5, 2.1/6.2, 2.7/8.0, 2.0/5.3 cm.
+OFFBOARD_TUNING = {"MPC_XY_P": PAINT_XY_P}
 
 
 async def fly_offboard(swarm: SwarmController, vs: dict[str, FlyVehicle], opts: FlyOptions,
@@ -38,8 +45,9 @@ async def fly_offboard(swarm: SwarmController, vs: dict[str, FlyVehicle], opts: 
     # What will be streamed is what is verified: the re-timed schedules, each from its offset.
     verify_streamed_separation({n: (vs[n].origin, schedules[n], offsets[n]) for n in names},
                                {n: vs[n].plan.vehicle_id for n in names}, opts.min_separation_m)
+    params = {**OFFBOARD_LOSS_PARAMS, **(OFFBOARD_TUNING if opts.tune else {})}
     for name, res in (await swarm.each(
-            lambda link: set_params(vs[link.name], opts, OFFBOARD_LOSS_PARAMS), names)).items():
+            lambda link: set_params(vs[link.name], opts, params), names)).items():
         fail_step(vs[name], "set PX4 offboard-loss action", res)
     names = [n for n in names if vs[n].ok]
     names = await arm(swarm, vs, names)

@@ -41,7 +41,7 @@ class FlyOptions:
     start_lead_s: float = 0.5             # arm, then start this long after (all together)
     connect_timeout_s: float = 30.0
     ready_timeout_s: float = 60.0
-    tune: bool = True                     # mission mode: set/restore PX4 params
+    tune: bool = True                     # set/restore PX4's painting params (both modes)
     offboard_rate_hz: float = flight_defaults.OFFBOARD_RATE_HZ
     offboard_max_acc_m_s2: float = flight_defaults.MAX_ACC_M_S2
     transit_speed_m_s: float = flight_defaults.TRANSIT_SPEED_M_S  # take-off point -> first point
