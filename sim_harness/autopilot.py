@@ -13,9 +13,13 @@ Commands return a MAV_RESULT: 0 accepted, 1 temporarily rejected, 2 denied, 3 un
 4 failed. Failsafes (data-link loss, offboard loss, low battery, geofence, GPS loss) act here
 from the PX4 parameters named in `sim_harness.params`; transport faults live in the endpoint.
 
-Calibrated against the recorded PX4 SITL square flights (tests/sim_harness/
-test_fidelity_px4.py): errors and stroke times within the stated bands for dense/sparse/
-corner missions and position-only / feed-forward offboard, with either dynamics backend.
+Calibrated against PX4 only, never against the planner (mission/ is not imported, see
+tests/test_sim_planner_independence.py): the recorded PX4 SITL square flights
+(tests/sim_harness/test_fidelity_px4.py: errors and stroke times within the stated bands for
+dense/sparse/corner missions and position-only / feed-forward offboard, with either dynamics
+backend) and PX4 SITL itself (tests/px4/test_px4_single.py: the same plan flown through
+`dronepaint fly` on PX4 and on `dronepaint sim`, path error at least 0.9 x PX4's, like with
+like: true position against SIH's truth, estimate against PX4's estimate).
 
 Deviations from PX4 that a user may notice (none makes flying easier): manual modes
 (MANUAL/ALTCTL/POSCTL) are refused as PX4 refuses them without RC; home stays at the
@@ -127,6 +131,22 @@ class AutopilotEvent:
 
 
 _NOISE_BATCH = 256
+#: the position estimate's error per metre of GPS noise (`gps_noise_m`), modelled on PX4's EKF
+#: on SIH at RTK-level GPS noise (2 cm) and calibrated against PX4 itself (../shared/data/
+#: px4_sitl: estimate vs SIH truth; the px4 tier: the same plan flown on PX4 and on the sim):
+#: - a bias held for the whole flight (PX4: 0.5-2.2 cm horizontally, 0.2-7.5 cm vertically,
+#:   from flight to flight): 0.75 × the GPS noise horizontally in a seeded direction and
+#:   1.25 × it vertically with a seeded sign — the typical size, never drawn near zero (a sim
+#:   whose estimate happened to be unbiased would be kinder than PX4);
+#: - a fast part, first-order Gauss-Markov with 2 s correlation, σ 1.0 × the GPS noise
+#:   horizontally and 1.5 × that vertically. PX4's EKF-vs-truth jitter is half that (0.7-1.2 cm
+#:   per axis), but PX4 also wanders from what the point mass does not model (its controller
+#:   acting on the EKF's GPS-rate steps, IMU noise on the attitude): with 0.5 × the sim tracked
+#:   its estimate better than PX4 did (tier offboard square: 1.9 vs 2.5 cm mean; corner trace
+#:   0.88 × PX4), with 1.0 × it is 2.7 vs 2.5 cm and 0.91-1.25 × PX4 on the traces.
+EST_NOISE_PER_GPS = 1.0
+EST_BIAS_H_PER_GPS = 0.75
+EST_BIAS_V_PER_GPS = 1.25
 
 # PX4 failsafe parameter values -> action
 _DLL_ACT = MappingProxyType({0: "none", 1: "hold", 2: "rtl", 3: "land", 5: "disarm", 6: "disarm"})
@@ -149,8 +169,9 @@ class Autopilot:
         params: PX4 parameter overrides (names from sim_harness.params).
         rng: seeded generator for sensor noise (default: seeded from system_id).
         wind_ned_m_s: steady wind (the air's velocity).
-        gps_noise_m: 1-sigma horizontal position noise of the estimate (vertical 1.5x),
-            a first-order Gauss-Markov process with 2 s correlation time.
+        gps_noise_m: the GPS's 1-sigma horizontal position noise (PX4 SITL --noise rtk: 0.02);
+            the estimate the vehicle flies on carries the error PX4's EKF showed at that noise
+            (`EST_*`: a bias held for the flight plus a 2 s Gauss-Markov part).
         max_substep_s: internal control/physics step; `step(dt)` is split into pieces no longer
             than this (PX4's position loop runs at 50-100 Hz).
         battery_endurance_s: flight time from full to empty (hover drain; 10 % of it on the
@@ -200,28 +221,9 @@ class Autopilot:
         self._task = FlightTaskAuto(self._params)
         self._max_substep_s = float(max_substep_s)
         self._battery_endurance_s = float(battery_endurance_s)
-        self._t = 0.0
-        self._mode = PX4Mode.AUTO_LOITER
-        self._armed = False
-        self._landed = True
-        self._landed_since: float | None = 0.0
-        self._ground_contact_since: float | None = 0.0
-        self._armed_at = 0.0
-        self._took_off = False
-        self._battery = 1.0
-        self._battery_unknown = False
-        self._gps_lost = False
-        self._gps_noise_m = float(gps_noise_m)
+        self._init_flight_state()
         self.gnss = gnss
-        self._noise_tau_s = 2.0
-        if home_alt_reestimation_m is None:
-            home_alt_reestimation_m = 0.0 if gps_noise_m < 0.1 else min(1.5, 4.0 * gps_noise_m)
-        self._home_alt_bound_m = float(home_alt_reestimation_m)
-        self._home_alt_err_m = 0.0
-        self._takeoff_t: float | None = None
-        self._noise = [0.0, 0.0, 0.0]
-        self._noise_buf = np.empty(0)
-        self._noise_i = 0
+        self._init_estimator(float(gps_noise_m), home_alt_reestimation_m)
         self.accept_servo = bool(accept_servo)
         self._outputs = ActuatorOutputs(self._params)
         self._light_dirty = True
@@ -242,6 +244,34 @@ class Autopilot:
         self._est = (0.0, 0.0, 0.0)
         self._active_key: object = None
         self._light_state = (self.light_on, self.light_pwm)
+
+    def _init_flight_state(self) -> None:
+        """On the ground, disarmed, full battery, GPS up, at t = 0 (construction)."""
+        self._t = 0.0
+        self._mode = PX4Mode.AUTO_LOITER
+        self._armed = False
+        self._landed = True
+        self._landed_since: float | None = 0.0
+        self._ground_contact_since: float | None = 0.0
+        self._armed_at = 0.0
+        self._took_off = False
+        self._battery = 1.0
+        self._battery_unknown = False
+        self._gps_lost = False
+
+    def _init_estimator(self, gps_noise_m: float, home_alt_reestimation_m: float | None) -> None:
+        """The position estimate's error model (EST_*) and the home-altitude re-estimation."""
+        self._gps_noise_m = gps_noise_m
+        self._noise_tau_s = 2.0
+        self._est_bias = self._draw_estimate_bias(gps_noise_m)
+        if home_alt_reestimation_m is None:
+            home_alt_reestimation_m = 0.0 if gps_noise_m < 0.1 else min(1.5, 4.0 * gps_noise_m)
+        self._home_alt_bound_m = float(home_alt_reestimation_m)
+        self._home_alt_err_m = 0.0
+        self._takeoff_t: float | None = None
+        self._noise = [0.0, 0.0, 0.0]
+        self._noise_buf = np.empty(0)
+        self._noise_i = 0
 
     # ================================================================== read-only state
     @property
@@ -285,6 +315,13 @@ class Autopilot:
         """True position of the simulated body, NED metres from home."""
         d = self._dyn
         return np.array((d.pn, d.pe, d.pd))
+
+    @property
+    def true_geodetic(self) -> tuple[float, float, float]:
+        """(lat_deg, lon_deg, alt_amsl_m) of the true position."""
+        d = self._dyn
+        lat, lon, _ = self._ltp.to_geodetic(d.pn, d.pe, d.pd)
+        return lat, lon, self._ltp.alt0_amsl_m - d.pd
 
     @property
     def vel_ned_m_s(self) -> np.ndarray:
@@ -935,18 +972,27 @@ class Autopilot:
         self._noise_i += 1
         return v
 
+    def _draw_estimate_bias(self, gps_noise_m: float) -> tuple[float, float, float]:
+        """The estimate's bias for this flight (NED m, see EST_BIAS_*): zero without noise."""
+        if gps_noise_m <= 0.0:
+            return (0.0, 0.0, 0.0)
+        az = float(self._rng.uniform(0.0, 2.0 * math.pi))
+        up = 1.0 if self._rng.uniform() < 0.5 else -1.0
+        b_h, b_v = EST_BIAS_H_PER_GPS * gps_noise_m, EST_BIAS_V_PER_GPS * gps_noise_m
+        return (b_h * math.cos(az), b_h * math.sin(az), up * b_v)
+
     def _update_estimate(self, h: float) -> None:
         d = self._dyn
         if self._gps_noise_m > 0.0 and not self._gps_lost:
             tau = self._noise_tau_s
             a = math.exp(-h / tau)
             b = math.sqrt(max(1.0 - a * a, 0.0))
-            s = self._gps_noise_m
-            nz = self._noise
+            s = EST_NOISE_PER_GPS * self._gps_noise_m
+            nz, bias = self._noise, self._est_bias
             nz[0] = a * nz[0] + b * s * self._next_noise()
             nz[1] = a * nz[1] + b * s * self._next_noise()
             nz[2] = a * nz[2] + b * 1.5 * s * self._next_noise()
-            self._est = (d.pn + nz[0], d.pe + nz[1], d.pd + nz[2])
+            self._est = (d.pn + nz[0] + bias[0], d.pe + nz[1] + bias[1], d.pd + nz[2] + bias[2])
         else:
             self._est = (d.pn, d.pe, d.pd)
         if self.gnss is not None and not self._gps_lost:

@@ -3,9 +3,12 @@
 Columns (header line first)::
 
     t_s, lat_deg, lon_deg, alt_amsl_m, alt_rel_home_m, east_m, north_m, up_m,
-    vel_east_m_s, vel_north_m_s, vel_up_m_s, mode, armed, light_on, light_pwm, outputs_us
+    vel_east_m_s, vel_north_m_s, vel_up_m_s, mode, armed, light_on, light_pwm, outputs_us,
+    est_east_m, est_north_m, est_up_m
 
-`t_s` is vehicle time since the fleet started; ENU is metres from the vehicle's own home
+`t_s` is vehicle time since the fleet started; position, altitude and velocity are the true
+state (what an observer sees; with `--noise` the vehicle flies on its estimate, which PX4 would
+report in telemetry: `est_*` are its ENU metres); ENU is metres from the vehicle's own home
 (PX4 reports NED: the log uses the project's ENU convention); `mode` is the PX4Mode name
 (e.g. AUTO_MISSION); `armed` and `light_on` are 0/1. The light is what the vehicle puts out, as
 PX4 would: `light_pwm` is "output:µs" pairs joined by "|" of the light outputs (PWM_MAIN_FUNCn
@@ -26,7 +29,7 @@ __all__ = ["COLUMNS", "FlightLog", "read_flight_log"]
 COLUMNS = (
     "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "alt_rel_home_m", "east_m", "north_m", "up_m",
     "vel_east_m_s", "vel_north_m_s", "vel_up_m_s", "mode", "armed", "light_on", "light_pwm",
-    "outputs_us",
+    "outputs_us", "est_east_m", "est_north_m", "est_up_m",
 )
 
 
@@ -56,16 +59,18 @@ class FlightLog:
             return
         self._last_t_s = t
         self._next_t_s = t + self.period_s
-        n, e, d = (float(v) for v in ap.pos_ned_m)
+        n, e, d = (float(v) for v in ap.true_pos_ned_m)
+        en, ee, ed = (float(v) for v in ap.pos_ned_m)
+        lat, lon, alt = ap.true_geodetic
         vn, ve, vd = (float(v) for v in ap.vel_ned_m_s)
         lights = ap.light_pwm
         pwm = "|".join(f"{k}:{v}" for k, v in sorted(lights.items()))
         on = any(v > 1500 for v in lights.values())
         self._rows.append([
-            f"{t:.4f}", f"{ap.lat_deg:.8f}", f"{ap.lon_deg:.8f}", f"{ap.alt_amsl_m:.3f}",
-            f"{ap.alt_rel_home_m:.3f}", f"{e:.3f}", f"{n:.3f}", f"{-d:.3f}", f"{ve:.3f}",
+            f"{t:.4f}", f"{lat:.8f}", f"{lon:.8f}", f"{alt:.3f}",
+            f"{-d:.3f}", f"{e:.3f}", f"{n:.3f}", f"{-d:.3f}", f"{ve:.3f}",
             f"{vn:.3f}", f"{-vd:.3f}", ap.mode.name, int(bool(ap.armed)), int(on), pwm,
-            "|".join(str(v) for v in ap.outputs_us),
+            "|".join(str(v) for v in ap.outputs_us), f"{ee:.3f}", f"{en:.3f}", f"{-ed:.3f}",
         ])
         if len(self._rows) >= self._flush_rows:
             self.flush()

@@ -93,38 +93,10 @@ class FlightTaskAuto:
 
     def update(self, dt_s: float, pos: Vec3, vel: Vec3, tr: Triplet) -> ControlSetpoint:
         """One step of setpoint generation for the triplet `tr` (NED, from home)."""
+        if tr.kind == WP_LAND:
+            return self._land(dt_s, pos, tr)
         p = self.params
         sm = self.smoother
-        dist_to_ground = -pos[2]
-        if tr.kind == WP_LAND:
-            if self._land_xy is None or tr is not self._triplet:
-                self._land_xy = (
-                    (pos[0], pos[1])
-                    if math.isnan(tr.current[0])
-                    else (tr.current[0], tr.current[1])
-                )
-                self._triplet = tr
-            vz = _interp(
-                dist_to_ground,
-                p.get("MPC_LAND_ALT2"),
-                p.get("MPC_LAND_ALT1"),
-                p.get("MPC_LAND_SPEED"),
-                p.get("MPC_Z_VEL_MAX_DN"),
-            )
-            sm.set_limits(
-                jerk_m_s3=p.get("MPC_JERK_AUTO"),
-                acc_xy_m_s2=p.get("MPC_ACC_HOR"),
-                vel_xy_m_s=p.get("MPC_XY_VEL_MAX"),
-                acc_z_m_s2=p.get("MPC_ACC_DOWN_MAX"),
-                vel_z_m_s=max(vz, p.get("MPC_Z_V_AUTO_DN")),
-            )
-            sm.cruise_speed_m_s = p.get("MPC_XY_CRUISE")
-            sm.accept_radius_m = tr.accept_radius_m
-            tgt = (self._land_xy[0], self._land_xy[1], sm.pos[2])
-            v = sm.velocity_target(tgt, tgt, tgt, True)
-            sm.update(pos, (v[0], v[1], vz), dt_s)
-            self.want_takeoff = False
-            return ControlSetpoint(sm.pos, sm.vel, sm.acc, tr.yaw_rad)
         self._internal_waypoints(pos, tr)
         cruise = tr.cruise_speed_m_s if tr.cruise_speed_m_s else p.get("MPC_XY_CRUISE")
         cruise = min(cruise, p.get("MPC_XY_VEL_MAX"))
@@ -133,14 +105,7 @@ class FlightTaskAuto:
         sm.alt_accept_radius_m = p.get("NAV_MC_ALT_RAD")
         sm.turn_acc_scale = p.get("MPC_XY_TRAJ_P")
         sm.max_err_xy_m = p.get("MPC_XY_ERR_MAX")
-        if self._unsmoothed_vd < 0.0:  # going up
-            z_acc, z_vel = p.get("MPC_ACC_UP_MAX"), p.get("MPC_Z_V_AUTO_UP")
-            if tr.kind == WP_TAKEOFF and dist_to_ground < p.get("MPC_LAND_ALT1"):
-                z_vel = p.get("MPC_TKO_SPEED")
-                z_acc = min(z_acc, z_vel / p.get("MPC_TKO_RAMP_T"))
-                sm.force_z(pos[2])
-        else:
-            z_acc, z_vel = p.get("MPC_ACC_DOWN_MAX"), p.get("MPC_Z_V_AUTO_DN")
+        z_acc, z_vel = self._z_limits(pos, tr)
         sm.set_limits(
             jerk_m_s3=p.get("MPC_JERK_AUTO"),
             acc_xy_m_s2=p.get("MPC_ACC_HOR"),
@@ -152,4 +117,48 @@ class FlightTaskAuto:
         self._unsmoothed_vd = v[2]
         self.want_takeoff = v[2] < -0.3
         sm.update(pos, v, dt_s)
+        return ControlSetpoint(sm.pos, sm.vel, sm.acc, tr.yaw_rad)
+
+    def _z_limits(self, pos: Vec3, tr: Triplet) -> tuple[float, float]:
+        """(acceleration, speed) limits of the vertical axis: up or down as the last target
+        went, the take-off speed and ramp below MPC_LAND_ALT1."""
+        p = self.params
+        if self._unsmoothed_vd < 0.0:  # going up
+            z_acc, z_vel = p.get("MPC_ACC_UP_MAX"), p.get("MPC_Z_V_AUTO_UP")
+            if tr.kind == WP_TAKEOFF and -pos[2] < p.get("MPC_LAND_ALT1"):
+                z_vel = p.get("MPC_TKO_SPEED")
+                z_acc = min(z_acc, z_vel / p.get("MPC_TKO_RAMP_T"))
+                self.smoother.force_z(pos[2])
+            return z_acc, z_vel
+        return p.get("MPC_ACC_DOWN_MAX"), p.get("MPC_Z_V_AUTO_DN")
+
+    def _land(self, dt_s: float, pos: Vec3, tr: Triplet) -> ControlSetpoint:
+        """Landing: hold the horizontal position, descend at the altitude-dependent speed."""
+        p = self.params
+        sm = self.smoother
+        if self._land_xy is None or tr is not self._triplet:
+            self._land_xy = (
+                (pos[0], pos[1]) if math.isnan(tr.current[0]) else (tr.current[0], tr.current[1])
+            )
+            self._triplet = tr
+        vz = _interp(
+            -pos[2],
+            p.get("MPC_LAND_ALT2"),
+            p.get("MPC_LAND_ALT1"),
+            p.get("MPC_LAND_SPEED"),
+            p.get("MPC_Z_VEL_MAX_DN"),
+        )
+        sm.set_limits(
+            jerk_m_s3=p.get("MPC_JERK_AUTO"),
+            acc_xy_m_s2=p.get("MPC_ACC_HOR"),
+            vel_xy_m_s=p.get("MPC_XY_VEL_MAX"),
+            acc_z_m_s2=p.get("MPC_ACC_DOWN_MAX"),
+            vel_z_m_s=max(vz, p.get("MPC_Z_V_AUTO_DN")),
+        )
+        sm.cruise_speed_m_s = p.get("MPC_XY_CRUISE")
+        sm.accept_radius_m = tr.accept_radius_m
+        tgt = (self._land_xy[0], self._land_xy[1], sm.pos[2])
+        v = sm.velocity_target(tgt, tgt, tgt, True)
+        sm.update(pos, (v[0], v[1], vz), dt_s)
+        self.want_takeoff = False
         return ControlSetpoint(sm.pos, sm.vel, sm.acc, tr.yaw_rad)

@@ -22,6 +22,14 @@ planner:
   lags the trajectory by up to MPC_XY_ERR_MAX.
 
 Plain floats and `math` on purpose: this runs every step for every vehicle.
+
+Modelled on PX4's own code (FlightTaskAuto, PositionSmoothing, VelocitySmoothing, TrajMath) and
+parameters, and checked against PX4 only: the recorded PX4 SITL flights in
+../shared/data/px4_sitl (tests/sim_harness/test_fidelity_px4.py: errors and stroke times of
+dense, sparse and corner missions) and PX4 SITL itself (tests/px4/test_px4_single.py: the same
+plan flown on PX4 and on `dronepaint sim`). The planner's PX4 timing (mission.px4_tuning) is a
+model of its own, fitted to the same PX4 flights; the two share no code
+(tests/test_sim_planner_independence.py), so neither can agree with the other by construction.
 """
 
 from __future__ import annotations

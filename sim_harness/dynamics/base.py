@@ -51,9 +51,9 @@ def make_dynamics(
 ) -> Dynamics:
     """Build a backend by name: "pointmass" or "jsbsim"."""
     if name == "pointmass":
-        from sim_harness.dynamics.pointmass import PointMass
+        from sim_harness.dynamics.pointmass import PX4_THRUST_TAU_S, PX4_TILT_TAU_S, PointMass
 
-        dyn: Dynamics = PointMass()
+        dyn: Dynamics = PointMass(tilt_tau_s=PX4_TILT_TAU_S, thrust_tau_s=PX4_THRUST_TAU_S)
     elif name == "jsbsim":
         from sim_harness.dynamics.jsbsim_backend import JSBSimQuad
 

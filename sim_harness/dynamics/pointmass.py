@@ -2,8 +2,16 @@
 relative to the air, gravity, flat ground.
 
 Calibrated against PX4's SIH quadrotor (the simulator behind the traces in
-/work/shared/data/px4_sitl): linear drag 1.0 (N per m/s on 1 kg, SIH_KDV / SIH_MASS), a
-thrust-vector lag standing in for the attitude loop plus motor time constant.
+/work/shared/data/px4_sitl): linear drag 1.0 (N per m/s on 1 kg, SIH_KDV / SIH_MASS), and two
+first-order lags standing in for what lies between PX4's thrust-vector setpoint and the force:
+the horizontal part needs the airframe to tilt (attitude and rate loops, motors): 0.30 s, the
+vertical part only the motors: 0.10 s (`PX4_TILT_TAU_S`, `PX4_THRUST_TAU_S`: what
+`make_dynamics("pointmass")` builds; the class defaults keep one 0.10 s lag for other
+airframes). The horizontal lag is fitted to PX4's along-track error
+profile in `rtk_O_smooth_posvelacc_drag1_v1` (feed-forward offboard, 50 Hz setpoints): PX4
+trails the start of each side by 0.30 m and overshoots its end by 0.17-0.21 m; with a single
+0.10 s lag the model did half of both (rms difference of the profiles 6.2 cm → 2.7 cm at 0.30 s,
+the vertical profile unchanged at 1.3 cm).
 Plain floats; ~ a few microseconds per step.
 """
 
@@ -12,21 +20,26 @@ from __future__ import annotations
 import math
 
 G_M_S2 = 9.80665
+PX4_TILT_TAU_S = 0.30
+PX4_THRUST_TAU_S = 0.10
 
 
 class PointMass:
-    """See module docstring. `drag_per_s`: linear drag coefficient / mass (1/s)."""
+    """See module docstring. `drag_per_s`: linear drag coefficient / mass (1/s); `tilt_tau_s`
+    the lag of the horizontal thrust, `thrust_tau_s` of the vertical one (None: the same)."""
 
     def __init__(
         self,
         *,
         drag_per_s: float = 1.0,
         tilt_tau_s: float = 0.10,
+        thrust_tau_s: float | None = None,
         max_specific_thrust_m_s2: float = 2.0 * G_M_S2,
         yaw_rate_max_rad_s: float = 1.0,
     ) -> None:
         self.drag_per_s = drag_per_s
         self.tilt_tau_s = tilt_tau_s
+        self.thrust_tau_s = tilt_tau_s if thrust_tau_s is None else thrust_tau_s
         self.max_thrust = max_specific_thrust_m_s2
         self.yaw_rate_max = yaw_rate_max_rad_s
         self.pn = self.pe = self.pd = 0.0
@@ -66,7 +79,7 @@ class PointMass:
         k = 1.0 - math.exp(-dt_s / self.tilt_tau_s)
         self._tn += k * (cn - self._tn)
         self._te += k * (ce - self._te)
-        self._td += k * (cd - self._td)
+        self._td += (1.0 - math.exp(-dt_s / self.thrust_tau_s)) * (cd - self._td)
         # yaw: rate-limited towards the command
         dyaw = (yaw_cmd_rad - self.yaw + math.pi) % (2.0 * math.pi) - math.pi
         lim = self.yaw_rate_max * dt_s

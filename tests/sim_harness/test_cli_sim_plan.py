@@ -126,10 +126,13 @@ def test_offboard_fly_from_the_cli_completes_at_the_planned_speed(tmp_path: Path
     off = np.array([r["mode"] == "OFFBOARD" for r in rows])
     # The stroke: from leaving its first point to reaching its last (closed square: the last
     # arrival after half the schedule), both in OFFBOARD.
-    near0 = off & (np.linalg.norm(p - path[0], axis=1) < 0.05)
-    i0 = int(np.flatnonzero(near0)[0])
-    while near0[i0 + 1]:
-        i0 += 1
+    # (the last sample at the start before the vehicle gets 0.5 m away: a vehicle settling
+    # onto the first point after its transit passes in and out of 5 cm first, as PX4 does)
+    d0 = np.linalg.norm(p - path[0], axis=1)
+    near0 = off & (d0 < 0.05)
+    first = int(np.flatnonzero(near0)[0])
+    gone = first + int(np.argmax(d0[first:] > 0.5))
+    i0 = int(np.flatnonzero(near0[:gone])[-1])
     end = np.flatnonzero(off & (t > t[i0] + schedule_s / 2)
                          & (np.linalg.norm(p - path[-1], axis=1) < 0.05))
     assert len(end), "the vehicle never reached the stroke's end"
@@ -141,7 +144,10 @@ def test_offboard_fly_from_the_cli_completes_at_the_planned_speed(tmp_path: Path
     assert abs(stroke_s / schedule_s - 1.0) < 0.1
     assert err.mean() < 0.04 and err.max() < 0.15
     v = np.linalg.norm(np.diff(p[i0:i1 + 1], axis=0), axis=1) / np.diff(t[i0:i1 + 1])
-    assert 0.9 < np.percentile(v, 99) < 1.2  # every leg reaches the 1 m/s cruise
+    # every leg reaches the 1 m/s cruise; catching up after a corner goes faster for a moment
+    # (fly's offboard MPC_XY_P 1.8: PX4 SITL's own 99th percentile 1.21-1.23 m/s on the px4
+    # tier's square, 1.13-1.17 with PX4's default 0.95)
+    assert 0.9 < np.percentile(v, 99) < 1.3
     # The light the vehicle put out (output 9 > 1500 us, fly's DO_SET_ACTUATOR commands).
     lit = np.array([r["light_on"] == "1" for r in rows])
     print(f"light on {lit[i0:i1 + 1].mean() * 100:.1f} % of the stroke, "
