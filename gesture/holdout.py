@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from gesture.datasets import CLASSES, RELAXED_FILE, LandmarkSet
+from gesture.stats import proportion_ci
 from gesture.streams import StreamScore, evaluate_streams
 from gesture.training import WEBCAM_FILE, TrainConfig, error_counts, train, validation_mask
 
@@ -52,8 +53,10 @@ def rotated_rows(points: np.ndarray, min_deg: float = ROTATED_DEG) -> np.ndarray
 
 
 def _rate(ok: np.ndarray) -> dict:
+    ci = proportion_ci(int(ok.sum()), len(ok))
     return {"accuracy": float(ok.mean()) if len(ok) else None, "n": len(ok),
-            "wrong": int((~ok).sum())}
+            "wrong": int((~ok).sum()),
+            "ci95": None if ci is None else [round(ci[0], 4), round(ci[1], 4)]}
 
 
 def holdout_by_person(data: LandmarkSet, cfg: TrainConfig, k: int = 5,

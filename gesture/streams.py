@@ -30,6 +30,7 @@ import numpy as np
 from gesture.commands import CommandConfig, CommandRecognizer
 from gesture.hand import HandLandmarks
 from gesture.hard_negatives import pose, render
+from gesture.stats import rate_ci
 
 FRAME_PX = (640, 480)
 _NOT_COUNTED = ("pen", "pen_up", "hand_lost")
@@ -154,6 +155,7 @@ class StreamScore:
                 "missed_commands": self.intended - self.right, "n_false": self.n_false,
                 "false_per_min": round(self.n_false / max(self.minutes, 1e-9), 4),
                 "false_per_relaxed_min": round(self.n_false / max(self.relaxed_minutes, 1e-9), 4),
+                "false_per_10_relaxed_min_ci95": _ci10(self.n_false, self.relaxed_minutes),
                 "false_commands": dict(sorted(self.false_commands.items()))}
 
     @staticmethod
@@ -164,6 +166,12 @@ class StreamScore:
         return StreamScore(sum(s.minutes for s in scores), sum(s.relaxed_minutes for s in scores),
                            sum(s.intended for s in scores), sum(s.right for s in scores),
                            dict(false))
+
+
+def _ci10(count: int, minutes: float) -> list[float] | None:
+    """Exact 95 % interval of `count` events in `minutes`, as events per 10 minutes."""
+    ci = rate_ci(count, minutes / 10.0)
+    return None if ci is None else [round(ci[0], 4), round(ci[1], 4)]
 
 
 def _hand(p_px: np.ndarray, t_s: float) -> HandLandmarks:

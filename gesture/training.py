@@ -41,6 +41,12 @@ downward and sideways fives and pointers with them (held out by person: 71.5 % o
 2131 rotated webcam hands 70.4 %). After training, the
 temperature and then the per-class reject thresholds (`gesture.reject`) are fitted on the
 validation rows; every reported accuracy is of the decision after the reject rule.
+
+HaGRID's `mute` (an index finger held up to the lips) is trained as `one` (`relabel_orig`): in
+landmarks it is a pointing hand seen edge-on, and none of the gestures depends on which side of
+the hand faces the camera. As `none` it taught the model that a pointer seen from the side is no
+`one`: held out by person, Kazuhito's pointers and downward hands paid for it (rotated webcam
+hands 72.1 % -> 76.0 %, mean of three seeds; the other figures within their seed spread).
 """
 
 from __future__ import annotations
@@ -54,6 +60,7 @@ from torch import nn
 
 from gesture.classifier import GestureClassifier, GestureNet
 from gesture.datasets import CLASSES, RELAXED_FILE, LandmarkSet
+from gesture.errors import ConfigError
 from gesture.features import features_from_points
 from gesture.hard_negatives import (
     PARTIAL_SOURCE,
@@ -101,11 +108,27 @@ class TrainConfig:
     false_accept_cost: float = 2.0   # reject thresholds (gesture.reject)
     threshold_ceiling: float = 0.97  # ... never above this
     relaxed_val_share: float = 0.25  # of the no_gesture users, validated on
+    relabel_orig: tuple[str, ...] = ("mute:one",)  # "source label:class", trained as that class
 
     @classmethod
     def from_json(cls, obj: dict) -> TrainConfig:
         """The config a model's metadata recorded (`config`; JSON lists back to tuples)."""
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in obj.items()})
+
+
+def relabelled(data: LandmarkSet, rules: tuple[str, ...]) -> LandmarkSet:
+    """`data` with the rows of each rule's source label ("mute:one") labelled as its class."""
+    if not rules:
+        return data
+    labels = data.labels.astype(f"<U{max(len(c) for c in CLASSES)}")
+    for rule in rules:
+        orig, sep, lab = rule.partition(":")
+        if not sep or lab not in CLASSES:
+            raise ConfigError(f"relabel rule {rule!r}: need 'source label:class', class one of "
+                              f"{list(CLASSES)}")
+        labels[data.orig_label == orig] = lab
+    return LandmarkSet(data.points, labels, data.source, data.group, data.split,
+                       data.aspect_known, data.orig_label)
 
 
 def validation_mask(data: LandmarkSet, rng: np.random.Generator,
@@ -281,6 +304,7 @@ def train(data: LandmarkSet, val: np.ndarray, cfg: TrainConfig, log=None,
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
+    data = relabelled(data, cfg.relabel_orig)
     keep = ~val if exclude is None else ~val & ~exclude
     n_real = int(keep.sum())
     if cfg.drop_disputed:

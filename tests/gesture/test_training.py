@@ -169,3 +169,20 @@ def test_training_leaves_the_disputed_rows_out(webcam):
     assert m["train_rows"] == int((~val).sum()) - m["disputed_rows_left_out"]
     _, m = train(data, val, TrainConfig(epochs=1, drop_disputed=False))
     assert m["disputed_rows_left_out"] == 0
+
+
+def test_mute_is_trained_as_one_and_bad_rules_are_refused():
+    from gesture.errors import ConfigError
+    from gesture.training import relabelled
+
+    hagrid = read_landmark_csv(GESTURE_DATA / "hagrid_landmarks_train.csv")
+    assert "mute:one" in TrainConfig().relabel_orig
+    out = relabelled(hagrid, ("mute:one",))
+    mute = hagrid.orig_label == "mute"
+    assert mute.sum() > 200 and np.all(hagrid.labels[mute] == "none")
+    assert np.all(out.labels[mute] == "one")
+    assert np.array_equal(out.labels[~mute], hagrid.labels[~mute])
+    assert relabelled(hagrid, ()) is hagrid
+    for bad in ("mute", "mute:pointer"):
+        with pytest.raises(ConfigError, match="relabel rule"):
+            relabelled(hagrid, (bad,))
