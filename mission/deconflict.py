@@ -40,7 +40,8 @@ Scale: neighbours come from a k-d tree (`scipy.spatial.cKDTree.query_pairs`) reb
 substep, so a step costs O(N log N + pairs); forces are accumulated with `np.bincount`. The
 reference is pulled one grid step at a time from a callable and only non-zero deviations are
 stored, so memory grows with the number of deviated samples, never with N². `dense_pairs` is the
-naive O(N²) neighbour search, kept as the benchmark baseline and a cross-check in the tests.
+naive O(N²) neighbour search, kept as a cross-check in the tests (`bench/bench_deconflict.py`
+measures the k-d tree against scipy's `pdist` instead).
 """
 
 from __future__ import annotations
