@@ -179,22 +179,23 @@ def plan_lockstep(plans: Mapping[str, object], origins: Mapping[str, GeoPoint],
     lengths = [_lit_lengths(plans[n], origins[n]) for n in names]
     shortest = min((x for ls in lengths for x in ls), default=0.0)
     most = max(1, min(MAX_LEGS, int(shortest // MIN_PIECE_M)))
-    best = None
     for legs in range(1, most + 1):
         plan = lockstep_at(plans, origins, ids, legs, min_separation_m, radii, spacing_m)
         bad = [e for e in plan.epochs if e.min_separation_m < min_separation_m]
         if not bad:
             return plan
-        best = plan
         if not all(e.lit for e in bad):
-            break       # a transit or the take-off / landing: no cut of the runs helps
-    worst = min(best.epochs, key=lambda e: e.min_separation_m)
+            bad = [e for e in bad if not e.lit]   # a transit, the take-off or the landing:
+            break                                 # no cut of the lit runs helps
+    worst, best = min(bad, key=lambda e: e.min_separation_m), plan
     a, b = worst.worst_pair
+    how = (f"with {best.legs} piece(s) per lit run (release radius {radii[0]:g} m, "
+           f"{radii[1]:g} m where the light switches)" if worst.lit
+           else "(no cut of the lit runs helps there)")
     raise SeparationError(
         f"vehicles {a} and {b} can come {worst.min_separation_m:.2f} m apart (limit "
-        f"{min_separation_m:g} m) in {worst.what} when the vehicles fly in lockstep with "
-        f"{best.legs} piece(s) per lit run (release radius {radii[0]:g} m, {radii[1]:g} m "
-        f"where the light switches), whatever the timing between release points")
+        f"{min_separation_m:g} m) in {worst.what} in lockstep {how}, whatever the timing "
+        f"between release points")
 
 
 def _lit_lengths(plan, origin: GeoPoint) -> list[float]:

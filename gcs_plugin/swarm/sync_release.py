@@ -7,10 +7,13 @@ release point k as its current item and stands within `radii_m[k]` of it (the ra
 were proven with), it sends MISSION_SET_CURRENT (the item after it) to all of them at once, and
 waits for release point k+1. It releases nobody while a vehicle is not flying (held by a guard
 or the operator, dropped, failed, low battery): the others wait at their release points, which
-the proof covers for as long as it takes. A vehicle that moves on from a release point it was
-not released from (its hold ended, a mode change) or whose release fails trips the swarm-wide
-hold (`trip(reason)`, once): it has left the epoch the others are in. What it saw (releases,
-their spread, the waits) goes to the flight summary (`to_json`).
+the proof covers for as long as it takes. A release that is neither acknowledged nor seen in
+the vehicle's mission progress is sent again (a vehicle left standing at its release point is
+still inside the epoch the others are in). A vehicle that moves on from a release point it was
+not released from (its hold ended, a mode change), or one still not released after
+`RELEASE_ATTEMPTS`, trips the swarm-wide hold (`trip(reason)`, once). What it saw (releases,
+their spread, the waits, the vehicles sent a release again) goes to the flight summary
+(`to_json`).
 """
 
 from __future__ import annotations
@@ -25,6 +28,9 @@ import pymap3d
 from gcs_plugin.errors import DRONEPAINT_ERRORS
 from gcs_plugin.links.base import VehicleLink
 from gcs_plugin.swarm.separation_guard import Trip, TripOnce
+
+#: how often a release is sent to a vehicle that neither acknowledged it nor moved on
+RELEASE_ATTEMPTS = 4
 
 
 class SyncReleaser:
@@ -53,6 +59,7 @@ class SyncReleaser:
         self._current: dict[str, int] = {}
         self._dist: dict[str, float] = {}
         self._first_at: float | None = None         # first vehicle within the radius of k
+        self._arrived_at: dict[str, float] = {}      # when each came within it
         self._changed = asyncio.Event()
         self.releases: list[dict] = []
 
@@ -92,36 +99,52 @@ class SyncReleaser:
         arrived = [n for n in self.links if self.arrived(n)]
         if arrived and self._first_at is None:
             self._first_at = self._clock()
+        for n in arrived:
+            self._arrived_at.setdefault(n, self._clock())
         if len(arrived) == len(self.links) and all(self.can_release(n) for n in self.links):
             await self._release()
 
     async def _release(self) -> None:
+        """Release every vehicle from release point k. A vehicle counts as released when the
+        command was acknowledged or its mission progress moved past the point; one that is not
+        is sent the release again (`RELEASE_ATTEMPTS` in all): until then it stands at its
+        release point, inside the piece of the epoch the others are in (the proof covers it);
+        after that, the swarm-wide hold trips."""
         k, t0 = self.k, self._clock()
         self.k += 1                  # from now on the vehicles head for the next point
         self._dist.clear()
         sent: dict[str, float] = {}
 
         async def one(name: str) -> None:
-            sent[name] = self._clock()
+            sent.setdefault(name, self._clock())
             await self.links[name].set_mission_current(self.seqs[name][k] + 1,
                                                        self.command_timeout_s)
 
-        res = await asyncio.gather(*(one(n) for n in self.links), return_exceptions=True)
-        t1 = self._clock()
+        pending, errors, resent = list(self.links), {}, set()
+        for _ in range(RELEASE_ATTEMPTS):
+            res = await asyncio.gather(*(one(n) for n in pending), return_exceptions=True)
+            errors = {n: r for n, r in zip(pending, res, strict=True)
+                      if isinstance(r, BaseException)}
+            for r in errors.values():
+                if not isinstance(r, DRONEPAINT_ERRORS):
+                    raise r
+            pending = [n for n in errors if self._current.get(n, -1) <= self.seqs[n][k]]
+            resent |= set(pending)
+            if not pending:
+                break
         self.releases.append({"point": k + 1, "t_s": round(t0, 3),
                               "spread_s": round(max(sent.values()) - min(sent.values()), 4),
-                              "took_s": round(t1 - t0, 4),
-                              "waited_s": round(t0 - (self._first_at or t0), 3)})
+                              "took_s": round(self._clock() - t0, 4),
+                              "waited_s": round(t0 - (self._first_at or t0), 3),
+                              "last": self.ids[max(self._arrived_at, key=self._arrived_at.get)]
+                              if self._arrived_at else None,
+                              "resent": sorted(self.ids[n] for n in resent)})
         self._first_at = None
-        failed = [(n, r) for n, r in zip(self.links, res, strict=True)
-                  if isinstance(r, BaseException)]
-        for _, r in failed:
-            if not isinstance(r, DRONEPAINT_ERRORS):
-                raise r
-        if failed:
-            n, r = failed[0]
+        self._arrived_at = {}
+        if pending:
+            n = pending[0]
             await self._trip(f"vehicle {self.ids[n]} was not released from release point "
-                             f"{k + 1}: {r}")
+                             f"{k + 1} ({RELEASE_ATTEMPTS} attempts): {errors[n]}")
 
     async def _loop(self) -> None:
         while self.k < self.count and not self.tripped:
@@ -147,4 +170,8 @@ class SyncReleaser:
                 "release_spread_max_s": max((r["spread_s"] for r in self.releases),
                                             default=None),
                 "waited_total_s": round(sum(waits), 3) if waits else None,
-                "waited_max_s": max(waits, default=None), "tripped": self.tripped}
+                "waited_max_s": max(waits, default=None),
+                "resent": sorted({i for r in self.releases for i in r["resent"]}),
+                "releases": [{k: r[k] for k in ("point", "waited_s", "last", "took_s")}
+                             for r in self.releases],
+                "tripped": self.tripped}

@@ -79,8 +79,8 @@ async def test_the_first_vehicle_waits_at_its_release_point_until_the_other_is_a
 class _Fake:
     """A link fed by the test: positions, mission progress, and the releases it is sent."""
 
-    def __init__(self, name: str, fail: bool = False) -> None:
-        self.name, self.fail = name, fail
+    def __init__(self, name: str, fail: int = 0) -> None:
+        self.name, self.fail = name, fail        # the first `fail` releases get no answer
         self.pos, self.prog = asyncio.Queue(), asyncio.Queue()
         self.sent: list[int] = []
 
@@ -93,7 +93,8 @@ class _Fake:
             yield await self.prog.get()
 
     async def set_mission_current(self, seq: int, timeout_s: float = 3.0) -> None:
-        if self.fail:
+        if self.fail > 0:
+            self.fail -= 1
             raise LinkError(self.name, "set_mission_current", "no answer")
         self.sent.append(seq)
 
@@ -145,15 +146,31 @@ async def test_release_only_when_all_are_there_and_flying_and_trip_on_leaving_un
 
 @async_test
 async def test_a_release_that_fails_for_one_vehicle_trips_the_hold():
-    a, b = _Fake("a"), _Fake("b", fail=True)
+    a, b = _Fake("a"), _Fake("b", fail=99)
     rel, task, trips = await _run({"a": a, "b": b}, _P)
     try:
         a.at(47.0, 4)
         b.at(47.0001, 4)
         await asyncio.sleep(0.02)
         assert a.sent == [5]
-        assert len(trips) == 1 and "vehicle 2 was not released from release point 1" in trips[0]
+        assert len(trips) == 1 and "vehicle 2 was not released from release point 1 (4 attempts)" in trips[0]
+        assert rel.releases[0]["resent"] == [2]
         assert rel.to_json()["tripped"] == trips[0]
+    finally:
+        task.cancel()
+        await asyncio.gather(task, return_exceptions=True)
+
+
+@async_test
+async def test_a_release_without_answer_is_sent_again():
+    a, b = _Fake("a"), _Fake("b", fail=1)
+    rel, task, trips = await _run({"a": a, "b": b}, _P)
+    try:
+        a.at(47.0, 4)
+        b.at(47.0001, 4)
+        await asyncio.sleep(0.02)
+        assert a.sent == [5] and b.sent == [5] and trips == []
+        assert rel.releases[0]["resent"] == [2] and rel.k == 1
     finally:
         task.cancel()
         await asyncio.gather(task, return_exceptions=True)
