@@ -28,7 +28,8 @@ flown in virtual time through sim_harness.autopilot (RTK-level estimate noise, s
 Errors as /work/shared/data/px4_sitl/README.md: distance of each position-estimate sample to the
 square, from leaving the first corner to reaching the last. Time = stroke time / planned time.
 Targets (issue 9): mission <= 6 cm mean, <= 20 cm max, within 25 % of the planned time;
-offboard <= 4 cm mean, <= 15 cm max. Prints a table, then one JSON line.
+offboard <= 4 cm mean, <= 15 cm max. Prints a table, then one JSON line; exits 1 when the
+mission or offboard row misses its target at any speed (the other setups are for comparison).
 """
 
 from __future__ import annotations
@@ -279,7 +280,10 @@ def main() -> int:
     wall = time.perf_counter() - t0
     _print_table(rows, args.dynamics)
     vs_base = _ratios_vs_baseline(rows, speeds)
-    print(f"wall time {wall:.1f} s")
+    # the product's two setups; the recorded and exploratory ones are shown for comparison
+    missed = [f"{r['mode']} {r['speed_m_s']} m/s" for r in rows
+              if r["mode"] in ("mission", "offboard") and r["target_met"] is False]
+    print(f"wall time {wall:.1f} s; targets {'MISSED: ' + ', '.join(missed) if missed else 'met'}")
     print(
         json.dumps(
             {
@@ -288,10 +292,11 @@ def main() -> int:
                 "rows": rows,
                 "ratios_vs_baseline": vs_base,
                 "wall_s": round(wall, 1),
+                "targets_met": not missed,
             }
         )
     )
-    return 0
+    return 1 if missed else 0
 
 
 if __name__ == "__main__":

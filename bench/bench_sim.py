@@ -13,8 +13,10 @@ and the ratio to a baseline in the same run: the same N autopilots stepped witho
 N runs paced at speedup 1 for a few wall seconds: achieved factor and worst lag behind the wall
 clock. Every vehicle flies a looping 20 m square mission at 5 m/s (DO_JUMP forever), so that
 navigation and control are measured, not a vehicle at rest.
-Targets (issue 3): 100 vehicles >= 1x on one core; 10 vehicles >= 20x. Prints a table, then one
-JSON line.
+Targets (issue 3): 100 vehicles >= 1x on one core; 10 vehicles >= 20x (a target whose N is not
+run counts as missed). The user's command beside it: `dronepaint sim --vehicles N --speedup inf`
+for the largest N, as a subprocess, the real-time factor it reports (its vehicles stand on the
+ground); target >= 1x. Prints a table, then one JSON line; exits 1 when a target is missed.
 """
 
 from __future__ import annotations
@@ -24,14 +26,18 @@ import asyncio
 import json
 import math
 import os
+import re
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from sim_harness.autopilot import Autopilot, SimMissionItem
 from sim_harness.fleet import Fleet
 from sim_harness.geodesy import ned2geodetic
-from sim_harness.ports import free_udp_ports
+from sim_harness.ports import consecutive_free_udp_ports, free_udp_ports
 
 
 def _fly_square(ap: Autopilot, dt_s: float) -> None:
@@ -85,7 +91,21 @@ async def fleet_run(n: int, seconds: float, speedup: float,
     return {"sim_s": sim_s, "wall_s": wall, "cpu_s": cpu, "messages": sent, "lag_max_s": lag}
 
 
-def main() -> None:
+def command_rtf(n: int, wall_s: float) -> dict:
+    """The user's command, `dronepaint sim --vehicles n --speedup inf --duration wall_s`, as a
+    subprocess: the real-time factor it reports (its vehicles stand on the ground: no mission)."""
+    dronepaint = str(Path(sys.executable).parent / "dronepaint")
+    argv = [dronepaint, "sim", "--vehicles", str(n), "--speedup", "inf", "--duration",
+            f"{wall_s:g}", "--base-port", str(consecutive_free_udp_ports(n))]
+    t0 = time.perf_counter()
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=wall_s + 120.0)
+    wall = time.perf_counter() - t0
+    m = re.search(r"vehicle time ([0-9.]+) s \(real-time factor ([0-9.]+)\)", r.stderr + r.stdout)
+    return {"vehicles": n, "rc": r.returncode, "wall_s": round(wall, 2),
+            "sim_s": float(m.group(1)) if m else None, "rtf": float(m.group(2)) if m else None}
+
+
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--vehicles", default="1,10,50,100")
     ap.add_argument("--seconds", type=float, default=10.0, help="vehicle seconds per N")
@@ -122,6 +142,9 @@ def main() -> None:
               f"{r['msg_per_vehicle_s']:>10} {r['ratio_vs_physics_only']:>10}")
     print(f"paced at speedup 1 with {n_max} vehicles: factor {paced_rtf:.3f}, "
           f"worst lag {paced['lag_max_s'] * 1000:.1f} ms")
+    cmd = command_rtf(n_max, 5.0 if args.quick else 10.0)
+    print(f"command: dronepaint sim --vehicles {n_max} --speedup inf: exit {cmd['rc']}, "
+          f"real-time factor {cmd['rtf']} (vehicles on the ground) in {cmd['wall_s']} s wall")
     ten = next((r for r in rows if r["vehicles"] == 10), None)
     result = {
         "bench": "sim",
@@ -135,9 +158,13 @@ def main() -> None:
         "target_100_at_1x_met": any(
             r["vehicles"] >= 100 and r["rtf_one_core"] >= 1.0 for r in rows),
         "target_10_at_20x_met": bool(ten and ten["rtf_one_core"] >= 20.0),
+        "command": cmd,
+        "target_command_at_1x_met": cmd["rc"] == 0 and (cmd["rtf"] or 0.0) >= 1.0,
     }
     print(json.dumps(result))
+    met = [v for k, v in result.items() if k.startswith("target_")]
+    return 0 if all(met) else 1
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
