@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from mission.config import Geofence
-from mission.errors import MissionFileError
+from mission.errors import MissionFileError, PlanError
 from mission.model import Drawing, GeoPoint, MissionItem, Stroke
 
 # MISSION_ITEM_INT frames ↔ the float-coordinate frames files use
@@ -184,6 +184,9 @@ class PlanFile:
     hover_speed_m_s: float
     fence_polygons: tuple[tuple[tuple[float, float], ...], ...] = ()
     rally_points: tuple[tuple[float, float, float], ...] = ()
+    # the vehicle's MAVLink address (`mission.networks`): (network, system id); None in files
+    # written before networks (network 0, the vehicle id as system id)
+    mavlink: tuple[int, int] | None = None
 
 
 def _num(v: float) -> float | None:
@@ -204,8 +207,11 @@ def _item_to_plan(it: MissionItem) -> dict:
 
 def plan_to_text(items: tuple[MissionItem, ...] | list[MissionItem], home: GeoPoint,
                  cruise_speed_m_s: float, hover_speed_m_s: float,
-                 fence_polygons: tuple = (), rally_points: tuple = ()) -> str:
-    """A QGroundControl .plan JSON document for the items (see module doc)."""
+                 fence_polygons: tuple = (), rally_points: tuple = (),
+                 mavlink: tuple[int, int] | None = None) -> str:
+    """A QGroundControl .plan JSON document for the items (see module doc); `mavlink` =
+    (network, system id) adds the vehicle's address (`"mavlink": {"network", "systemId"}`,
+    a key QGroundControl ignores)."""
     doc = {
         "fileType": "Plan",
         "version": 1,
@@ -225,6 +231,8 @@ def plan_to_text(items: tuple[MissionItem, ...] | list[MissionItem], home: GeoPo
                                   for poly in fence_polygons]},
         "rallyPoints": {"version": 2, "points": [[float(v) for v in p] for p in rally_points]},
     }
+    if mavlink is not None:
+        doc["mavlink"] = {"network": int(mavlink[0]), "systemId": int(mavlink[1])}
     # one item per line: json's fast C encoder runs only without `indent`
     body = json.dumps([_item_to_plan(it) for it in items], allow_nan=False)[1:-1]
     body = body.replace("}, {", "},\n        {")  # items hold no nested objects
@@ -322,7 +330,23 @@ def plan_from_text(text: str, source: str = "<plan>") -> PlanFile:
     return PlanFile(items=tuple(items), home=GeoPoint(*hp),
                     cruise_speed_m_s=_f(m.get("cruiseSpeed", 0.0), f"{source}: cruiseSpeed"),
                     hover_speed_m_s=_f(m.get("hoverSpeed", 0.0), f"{source}: hoverSpeed"),
-                    fence_polygons=tuple(polys), rally_points=tuple(rally))
+                    fence_polygons=tuple(polys), rally_points=tuple(rally),
+                    mavlink=_mavlink_address(doc, source))
+
+
+def _mavlink_address(doc: dict, source: str) -> tuple[int, int] | None:
+    """The file's `"mavlink": {"network", "systemId"}` as (network, system id), or None."""
+    if "mavlink" not in doc:
+        return None
+    from mission.networks import check_address
+
+    where = f"{source}: mavlink"
+    d = _req(doc, "mavlink", source, dict)
+    try:
+        a = check_address(d.get("network"), d.get("systemId"), where)
+    except PlanError as exc:  # a file error here
+        raise MissionFileError(str(exc)) from None
+    return a.network, a.system_id
 
 
 def read_plan(path: str | Path) -> PlanFile:

@@ -35,6 +35,7 @@ from mission.errors import PlanError
 from mission.files import plan_to_text, read_drawing, read_geofence, wpl_to_text
 from mission.formation import FORMATION_ORDER
 from mission.model import GeoPoint, Trajectory
+from mission.networks import MAX_PER_NETWORK, MavlinkAddress, assign_addresses, networks_summary
 from mission.obstacle_files import load_formation_file, load_obstacles
 from mission.pipeline import PlanResult, plan_missions, trajectories_for_drawing
 from mission.show_pipeline import HOME_LAYOUTS, plan_show_drawing
@@ -70,6 +71,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_battery_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR")
     add_swarm_arguments(p)
+    p.add_argument("--vehicles-per-network", type=int_in(1, MAX_PER_NETWORK),
+                   default=MAX_PER_NETWORK, metavar="N",
+                   help="MAVLink networks (mission.networks): vehicles in id order fill network "
+                        "0 with system ids 1..N, then network 1, …; each .plan and summary.json "
+                        f"say which (default {MAX_PER_NETWORK}, the most one network's one-byte "
+                        "ids hold)")
     p.set_defaults(func=run)
 
 
@@ -259,22 +266,28 @@ def _rgb_sets(text: str | None) -> tuple[int, int, int] | None:
 def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path,
                   trajectories: Sequence[Trajectory] = (),
                   progress: Callable[[str, int, int], None] | None = None,
-                  show_plan: ShowPlan | None = None) -> None:
+                  show_plan: ShowPlan | None = None,
+                  per_network: int = MAX_PER_NETWORK) -> None:
     """Write every file into a fresh temp dir beside `out`, then swap it into place.
-    `trajectories[i]` (if given) belongs to `result.missions[i]`. A show-scale plan
+    `trajectories[i]` (if given) belongs to `result.missions[i]`. Each vehicle gets its MAVLink
+    address (`mission.networks`, `per_network` vehicles per network): in its .plan and in the
+    summary (`vehicles[].network` / `system_id`, `networks`). A show-scale plan
     (`show_plan`) writes its files per family (`gcs_plugin.plan_io.show_files`, the same bytes) and
     summary.json without indentation (json's C encoder)."""
     out = out.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    addresses = _addresses(result, per_network)
     try:
         fences = (cfg.geofence.polygon_latlon_deg,) if cfg.geofence is not None else ()
         total = len(result.missions)
         if show_plan is not None:
-            write_show_files(tmp, show_plan, result.missions, fences, progress)
+            write_show_files(tmp, show_plan, result.missions, fences, progress, addresses)
         for k, vm in enumerate(() if show_plan is not None else result.missions):
+            a = addresses[vm.vehicle_id]
             (tmp / f"vehicle_{vm.vehicle_id}.plan").write_text(plan_to_text(
-                vm.items, vm.home, vm.cruise_speed_m_s, vm.cruise_speed_m_s, fences))
+                vm.items, vm.home, vm.cruise_speed_m_s, vm.cruise_speed_m_s, fences,
+                mavlink=(a.network, a.system_id)))
             (tmp / f"vehicle_{vm.vehicle_id}.waypoints").write_text(wpl_to_text(vm.items, vm.home))
             if k < len(trajectories):
                 write_trajectory_csv(trajectory_path(tmp, vm.vehicle_id), trajectories[k])
@@ -294,6 +307,19 @@ def write_outputs(result: PlanResult, cfg: PlanConfig, out: Path,
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
+
+
+def _addresses(result: PlanResult, per_network: int) -> dict[int, MavlinkAddress]:
+    """Every vehicle's MAVLink address, also written into `result.summary`."""
+    try:
+        addresses = assign_addresses([vm.vehicle_id for vm in result.missions], per_network)
+    except PlanError as exc:
+        raise UsageError(str(exc)) from exc
+    for v in result.summary.get("vehicles", []):
+        if isinstance(v, dict) and v.get("id") in addresses:
+            v.update(addresses[v["id"]].to_json())
+    result.summary["networks"] = networks_summary(addresses)
+    return addresses
 
 
 def swarm_config_from_args(args: argparse.Namespace, cfg: PlanConfig) -> SwarmConfig:
@@ -329,7 +355,8 @@ def run(args: argparse.Namespace) -> int:
                 if s.get("min_separation_m") is not None:  # the files' micrometre rounding
                     s["min_separation_m"] = round(s["min_separation_m"] - 2 * ROUNDING_BOUND_M, 6)
                 s["trajectory_file_rounding_m"] = ROUNDING_BOUND_M
-                write_outputs(result, cfg, Path(args.out), (), progress, show)
+                write_outputs(result, cfg, Path(args.out), (), progress, show,
+                              args.vehicles_per_network)
             return _report(result, args)
         if args.vehicles != 1 or args.obstacles:
             result, swarm_plan = plan_swarm_drawing(drawing, cfg, args.vehicles,
@@ -346,7 +373,8 @@ def run(args: argparse.Namespace) -> int:
     if len(trajectories) != len(result.missions):
         raise UsageError(f"internal: {len(trajectories)} trajectories for "
                          f"{len(result.missions)} missions")
-    write_outputs(result, cfg, Path(args.out), trajectories)
+    write_outputs(result, cfg, Path(args.out), trajectories,
+                  per_network=args.vehicles_per_network)
     return _report(result, args)
 
 

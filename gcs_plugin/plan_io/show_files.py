@@ -16,7 +16,7 @@ lowered by twice the rounding bound so that it holds for the files as written.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +24,11 @@ import numpy as np
 from gcs_plugin.plan_io.trajectory_files import COLUMNS, trajectory_path
 from mission.files import plan_to_text, wpl_to_text
 from mission.model import MissionItem, Trajectory, VehicleMission
+from mission.networks import MavlinkAddress
 from mission.show_plan import ShowPlan
 
 _HOME_RE = re.compile(r'("plannedHomePosition": \[\s*)([^,\s]+)(,\s*)([^,\s]+)(,\s*)([^\s\]]+)')
+_MAVLINK_RE = re.compile(r'("mavlink": \{\{\s*"network": )(\d+)(,\s*"systemId": )(\d+)')
 _TAIL_RE = re.compile(r"(, )([^,\[\]]+)(, )([^,\[\]]+)(, )([^,\[\]]+)(\]\}[,]?)$")
 _POSITIONAL = (16, 21, 22)
 CHUNK_MEMBERS = 256
@@ -40,9 +42,12 @@ def _positional(items: Sequence[MissionItem]) -> list[int]:
     return [i for i, it in enumerate(items) if it.command in _POSITIONAL]
 
 
-def plan_template(vm: VehicleMission, fences: tuple) -> str:
-    """The representative's .plan text with home and positional coordinates as fields."""
-    text = plan_to_text(vm.items, vm.home, vm.cruise_speed_m_s, vm.cruise_speed_m_s, fences)
+def plan_template(vm: VehicleMission, fences: tuple, mavlink: tuple[int, int] | None = None
+                  ) -> str:
+    """The representative's .plan text with home and positional coordinates as fields (and,
+    with `mavlink`, the address as the named fields `net`, `sid`)."""
+    text = plan_to_text(vm.items, vm.home, vm.cruise_speed_m_s, vm.cruise_speed_m_s, fences,
+                        mavlink=mavlink)
     lines = text.split("\n")
     item_lines = [k for k, line in enumerate(lines) if '"type": "SimpleItem"' in line]
     pos = set(_positional(vm.items))
@@ -61,6 +66,11 @@ def plan_template(vm: VehicleMission, fences: tuple) -> str:
                                   joined)
     if count != 1:
         raise ValueError("no plannedHomePosition in the .plan text")
+    if mavlink is not None:
+        joined, count = _MAVLINK_RE.subn(lambda m: f"{m.group(1)}{{net}}{m.group(3)}{{sid}}",
+                                         joined)
+        if count != 1:
+            raise ValueError("no mavlink address in the .plan text")
     return joined
 
 
@@ -140,14 +150,18 @@ class TrajectoryTemplate:
 
 
 def write_show_files(tmp: Path, plan: ShowPlan, missions: Sequence[VehicleMission],
-                     fences: tuple, progress: Callable[[str, int, int], None] | None = None
-                     ) -> None:
-    """Every vehicle's .plan, .waypoints and trajectory CSV of `plan` into `tmp`."""
+                     fences: tuple, progress: Callable[[str, int, int], None] | None = None,
+                     addresses: Mapping[int, MavlinkAddress] | None = None) -> None:
+    """Every vehicle's .plan, .waypoints and trajectory CSV of `plan` into `tmp`; `addresses`
+    (vehicle id → `mission.networks.MavlinkAddress`) goes into each .plan."""
     done, total = 0, len(missions)
     for f in plan.families:
         rep = missions[int(f.members[0])]
         positional = _positional(rep.items)
-        plan_tpl, wpl_tpl = plan_template(rep, fences), wpl_template(rep)
+        rep_address = addresses[rep.vehicle_id] if addresses else None
+        plan_tpl = plan_template(rep, fences, (rep_address.network, rep_address.system_id)
+                                 if rep_address else None)
+        wpl_tpl = wpl_template(rep)
         traj_tpl = TrajectoryTemplate(rep.trajectory)
         members = f.members.tolist()
         for c0 in range(0, len(members), CHUNK_MEMBERS):
@@ -156,7 +170,10 @@ def write_show_files(tmp: Path, plan: ShowPlan, missions: Sequence[VehicleMissio
             for v, csv_text in zip(chunk, csvs, strict=True):
                 vm = missions[v]
                 vals = _values(vm, positional)
-                (tmp / f"vehicle_{vm.vehicle_id}.plan").write_text(plan_tpl.format(*vals))
+                a = addresses[vm.vehicle_id] if addresses else None
+                named = {"net": a.network, "sid": a.system_id} if a else {}
+                (tmp / f"vehicle_{vm.vehicle_id}.plan").write_text(plan_tpl.format(*vals,
+                                                                                  **named))
                 (tmp / f"vehicle_{vm.vehicle_id}.waypoints").write_text(wpl_tpl.format(*vals))
                 trajectory_path(tmp, vm.vehicle_id).write_text(csv_text, newline="")
                 done += 1
