@@ -7,7 +7,10 @@ Baselines in the same run: the same filterpy GHFilter with a 2-vector numpy stat
 documented multi-variable use) and per-point pymap3d calls instead of one vectorized call.
 Target: all stages < 50 ms in total with the default PlanConfig (6 m canvas); a 20 m canvas
 (a longer, denser path: more samples, waypoints and items) is run as a stress case.
-Prints a table, then one JSON line.
+The user's command beside the core: `dronepaint plan` of the same stroke (written as a drawing
+file) as a subprocess, its wall time including the interpreter's start and imports, and the
+same with `--help` (start and imports alone); target: exit 0 with one plan written.
+Prints a table, then one JSON line; exits 1 when a target is missed.
 
 Run: .venv/bin/python bench/bench_trajectory.py [--repeat N]
 """
@@ -18,7 +21,9 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -34,7 +39,7 @@ from filterpy.gh import GHFilter
 from mission.canvas import canvas_to_enu, pixels_to_canvas
 from mission.config import PlanConfig, SafetyLimits
 from mission.drawing import validate_drawing
-from mission.files import plan_to_text, wpl_to_text
+from mission.files import plan_to_text, wpl_to_text, write_drawing
 from mission.geo import enu_to_geodetic
 from mission.model import Drawing, GeoPoint, Stroke, Trajectory, VehicleMission
 from mission.resample import drop_jitter, resample_equidistant
@@ -104,6 +109,28 @@ def run_once(stroke: Stroke, cfg: PlanConfig) -> dict[str, float]:
     return ms
 
 
+def command_case(stroke: Stroke) -> dict:
+    """`dronepaint plan` of the stroke as a subprocess (wall s), beside `dronepaint plan --help`
+    (the interpreter's start and the imports alone)."""
+    dronepaint = str(Path(sys.executable).parent / "dronepaint")
+    with tempfile.TemporaryDirectory(prefix="bench_trajectory.") as tmp:
+        drawing = Path(tmp) / "stroke.json"
+        write_drawing(drawing, Drawing((640, 480), (stroke,)))
+        origin = f"{ORIGIN.lat_deg},{ORIGIN.lon_deg},{ORIGIN.alt_amsl_m}"
+        argv = [dronepaint, "plan", str(drawing), "--origin", origin, "--endurance-s", "7200",
+                "--out", str(Path(tmp) / "out")]
+        t0 = time.perf_counter()
+        r = subprocess.run(argv, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        plans = len(list((Path(tmp) / "out").glob("*.plan")))
+    t0 = time.perf_counter()
+    subprocess.run([dronepaint, "plan", "--help"], capture_output=True, text=True)
+    start = time.perf_counter() - t0
+    return {"rc": r.returncode, "wall_ms": round(wall * 1e3, 1), "plans": plans,
+            "start_and_imports_ms": round(start * 1e3, 1),
+            "stderr_tail": r.stderr.strip().splitlines()[-1:] if r.returncode else []}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=9)
@@ -151,8 +178,14 @@ def main() -> int:
     print(f"baseline geo (per-point pymap3d, {samples0} samples): "
           f"{per_point_geo_ms * samples0:.1f} ms = x"
           f"{per_point_geo_ms * samples0 / med0['geo(all samples)']:.0f} the vectorized call")
+    cmd = command_case(stroke)
+    print(f"command: dronepaint plan of the stroke: exit {cmd['rc']}, {cmd['wall_ms']:.0f} ms "
+          f"wall ({cmd['start_and_imports_ms']:.0f} ms of it: start and imports, "
+          f"`dronepaint plan --help`), {cmd['plans']} plan written")
+    ok = totals[labels[0]] < 50 and cmd["rc"] == 0 and cmd["plans"] == 1
     print(json.dumps({
-        "bench": "trajectory", "points": N_POINTS, "repeat": args.repeat,
+        "bench": "trajectory", "points": N_POINTS, "repeat": args.repeat, "command": cmd,
+        "targets_met": ok,
         "ms": {lb: {k: round(v, 3) for k, v in results[lb][0].items()} for lb in labels},
         "total_ms": {lb: round(totals[lb], 3) for lb in labels},
         "items": {lb: results[lb][1]["_items"] for lb in labels},
@@ -160,7 +193,7 @@ def main() -> int:
         "baseline_ms": {"smoothing_numpy_state": round(base_smooth_ms, 2),
                         "geo_per_point": round(per_point_geo_ms * samples0, 2)},
         "load_avg_1min": round(os.getloadavg()[0], 2)}))
-    return 0
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":
