@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from gesture.datasets import CLASSES, RELAXED_FILE, LandmarkSet
+from gesture.reject import RejectRule
 from gesture.stats import proportion_ci
 from gesture.streams import StreamScore, evaluate_streams
 from gesture.training import WEBCAM_FILE, TrainConfig, error_counts, train, validation_mask
@@ -65,13 +66,15 @@ def holdout_by_person(data: LandmarkSet, cfg: TrainConfig, k: int = 5,
     """Train once per person fold and score it (see module). `folds` limits which are run."""
     fold = person_folds(data, k, cfg.split_seed)
     pred = np.full(len(data), -1)
+    probs = np.zeros((len(data), len(CLASSES)))
     scores: list[StreamScore] = []
     per_fold = {}
     for f in range(k) if folds is None else folds:
         test = fold == f
         inner = validation_mask(data, np.random.default_rng(cfg.split_seed + 1 + f)) & ~test
         clf, _ = train(data, inner, cfg, exclude=test)
-        pred[test] = clf.predict_points(data.points[test])
+        probs[test] = clf.probs_from_points(data.points[test])
+        pred[test] = clf.reject.decide(probs[test])
         rel = test & (data.source == RELAXED_FILE)
         gest = test & (data.labels != "none")
         st = evaluate_streams(clf, data.points[rel], data.points[gest], data.labels[gest],
@@ -82,7 +85,35 @@ def holdout_by_person(data: LandmarkSet, cfg: TrainConfig, k: int = 5,
         if log is not None:
             log(f"person fold {f + 1}/{k}: {int(test.sum())} rows, relaxed-stream false "
                 f"commands {st['relaxed'].n_false}")
-    return summarize(data, fold, pred, scores, per_fold)
+    out = summarize(data, fold, pred, scores, per_fold)
+    out["threshold_curve"] = threshold_curve(data, probs, pred >= 0)
+    return out
+
+
+def _target_masks(data: LandmarkSet, done: np.ndarray) -> dict[str, np.ndarray]:
+    kz = done & (data.source == WEBCAM_FILE)
+    return {"hagrid_people": done & ((data.source == HAGRID512) | (data.source == RELAXED_FILE)),
+            "relaxed_rejected": done & (data.source == RELAXED_FILE),
+            "thumbs_up_kept": done & (data.labels == "thumbs up"),
+            "webcam_rotated": kz & rotated_rows(data.points)}
+
+
+def threshold_curve(data: LandmarkSet, probs: np.ndarray, done: np.ndarray,
+                    grid: tuple[float, ...] = (0.0, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
+                    ) -> list[dict]:
+    """The four accuracy targets of out-of-fold probabilities `probs` (rows `done`) if one
+    common threshold t replaced the fitted per-class ones (t = 0: the most probable class).
+    A threshold only turns gestures into `none`, so it buys relaxed hands rejected with thumbs
+    up and webcam hands lost: the curve shows whether any t meets the targets together."""
+    y = data.label_idx()
+    masks = _target_masks(data, done)
+    rows = []
+    for t in grid:
+        rule = RejectRule(tuple(0.0 if c == "none" else float(t) for c in CLASSES))
+        ok = rule.decide(probs) == y
+        rows.append({"threshold": t, **{k: round(float(ok[m].mean()), 4) if m.any() else None
+                                        for k, m in masks.items()}})
+    return rows
 
 
 def summarize(data: LandmarkSet, fold: np.ndarray, pred: np.ndarray, scores: list,

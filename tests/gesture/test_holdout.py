@@ -56,3 +56,24 @@ def test_training_never_sees_the_excluded_rows_nor_makes_negatives_from_them():
     _, m_all = train(d, val, cfg)
     assert m["hard_negatives"]["synthetic:transition"] < m_all["hard_negatives"][
         "synthetic:transition"]
+
+
+def test_threshold_curve_trades_relaxed_hands_for_gestures(data):
+    from gesture.datasets import CLASSES
+    from gesture.holdout import threshold_curve
+
+    done = person_folds(data) >= 0
+    y = data.label_idx()
+    sure = np.eye(len(CLASSES))[y]
+    for row in threshold_curve(data, sure, done):       # p = 1 for the right class: all right
+        assert all(row[k] == 1.0 for k in row if k != "threshold"), row
+    # every row 0.6 on its own class, 0.4 on a wrong gesture (none: on "one"; else on "none")
+    loose = np.full((len(y), len(CLASSES)), 0.0)
+    loose[np.arange(len(y)), y] = 0.6
+    loose[np.arange(len(y)), np.where(y == 0, 1, 0)] = 0.4
+    curve = {r["threshold"]: r for r in threshold_curve(data, loose, done, grid=(0.5, 0.7))}
+    assert curve[0.5]["thumbs_up_kept"] == 1.0 and curve[0.5]["relaxed_rejected"] == 1.0
+    assert curve[0.7]["thumbs_up_kept"] == 0.0 and curve[0.7]["relaxed_rejected"] == 1.0
+    assert curve[0.7]["webcam_rotated"] == pytest.approx(
+        np.mean(data.labels[done & (data.source == WEBCAM_FILE) & rotated_rows(data.points)]
+                == "none"), abs=1e-4)
