@@ -1,16 +1,21 @@
 """`dronepaint sim`: run a fleet of simulated PX4 vehicles on PX4 SITL's ports until stopped.
 
-    dronepaint sim (--vehicles N [--origin LAT,LON,ALT] [--spacing M] | --plan PLAN_DIR)
-                   [--base-port P] [--gcs-port G] [--speedup K] [--dynamics pointmass|jsbsim]
+    dronepaint sim (--vehicles N [--origin LAT,LON,ALT] [--spacing M] | --plan PLAN_DIR
+                   [--network N]) [--base-port P] [--gcs-port G] [--speedup K]
+                   [--dynamics pointmass|jsbsim]
                    [--faults SPEC] [--log DIR] [--seed S] [--telemetry-hz HZ] [--duration S]
                    [--light-output N] [--param NAME=VALUE ...] [--accept-servo]
                    [--gnss rtk-fixed|corrections]
 
 Vehicle i (0-based) has system id i+1 and sends to 127.0.0.1:P+i (P default 14540: connect with
 `udpin://0.0.0.0:1454i`) and to 127.0.0.1:G if --gcs-port is given. With --plan, one vehicle per
-PLAN_DIR/vehicle_<id>.plan (in id order) stands at that plan's plannedHomePosition with system
-id <id>. Parameters start at PX4's defaults (PWM_MAIN_FUNCn 0 beyond the motors: no light
-output, as a fresh PX4); --light-output N sets PWM_MAIN_FUNC<N> = 301 ("Peripheral via Actuator
+PLAN_DIR/vehicle_<id>.plan stands at that plan's plannedHomePosition with the plan's MAVLink
+address (network, system id; `mission.networks`; <id> on network 0 in plans from before
+networks): each network's vehicles in system-id order, the i-th sending to its network's base
+port + i; --network N runs network N alone from P (one `dronepaint sim` per network), else
+network k starts at P + 256·k; with several networks the logs go to DIR/network_<k>/.
+Parameters start at PX4's defaults (PWM_MAIN_FUNCn 0 beyond the motors: no light output, as a
+fresh PX4); --light-output N sets PWM_MAIN_FUNC<N> = 301 ("Peripheral via Actuator
 Set 1"), --param sets any parameter, like PX4 SITL's PX4_PARAM_<NAME>; --accept-servo makes the
 vehicles take DO_SET_SERVO, which PX4 rejects. SIGINT / SIGTERM (or
 --duration seconds of wall time) stop it cleanly; flight logs are flushed then. Prints one
@@ -25,6 +30,7 @@ import contextlib
 import math
 import signal
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from gcs_plugin.cli.arg_types import PORT, SEED, float_in, int_in
@@ -33,6 +39,8 @@ from sim_harness.errors import SimConfigError
 from sim_harness.faults import parse_fault_spec
 
 DYNAMICS = ("pointmass", "jsbsim")
+#: with several networks in one `dronepaint sim`, network k sends from --base-port + k * this
+NETWORK_PORT_STRIDE = 256
 
 
 def _origin(text: str) -> tuple[float, float, float]:
@@ -66,7 +74,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="number of vehicles (default 1, or one per plan with --plan)")
     p.add_argument("--plan", default=None, metavar="PLAN_DIR",
                    help="one vehicle at the plannedHomePosition of each "
-                        "PLAN_DIR/vehicle_<id>.plan, system id <id>")
+                        "PLAN_DIR/vehicle_<id>.plan, with the plan's network and system id "
+                        "(<id> in plans from before networks)")
+    p.add_argument("--network", type=int_in(0, 255), default=None, metavar="N",
+                   help="with --plan: run only network N's vehicles, from --base-port (default: "
+                        f"every network, network k from --base-port + {NETWORK_PORT_STRIDE}·k)")
     p.add_argument("--light-output", type=int_in(1, 16), default=None, metavar="N",
                    help="give output N the function 'Peripheral via Actuator Set 1' "
                         "(PWM_MAIN_FUNC<N> = 301; default: PX4's 0, no light output)")
@@ -108,10 +120,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _plan_homes(plan_dir: str) -> tuple[list[int], list[tuple[float, float, float]]]:
-    """(vehicle ids, homes) of PLAN_DIR/vehicle_<id>.plan in id order; UsageError when none."""
+@dataclass(frozen=True)
+class SimNetwork:
+    """One MAVLink network of simulated vehicles: its system ids (in order), their homes, the
+    port its first vehicle sends to, and where its logs go (None: not logged)."""
+
+    network: int
+    system_ids: list[int]
+    homes: list[tuple[float, float, float]]
+    base_port: int
+    log_dir: Path | None
+
+
+def _plan_networks(plan_dir: str) -> dict[int, tuple[list[int], list[tuple[float, ...]]]]:
+    """{network: (system ids, homes)} of PLAN_DIR/vehicle_<id>.plan, each network in system-id
+    order (`mission.networks`; a plan from before networks is network 0, ids = vehicle ids);
+    UsageError when there are none or an address is not unique."""
     from mission.errors import PlanError
     from mission.files import read_plan
+    from mission.networks import address_of, by_network
 
     folder = Path(plan_dir)
     found = []
@@ -121,15 +148,46 @@ def _plan_homes(plan_dir: str) -> tuple[list[int], list[tuple[float, float, floa
             found.append((int(stem), f))
     if not found:
         raise UsageError(f"--plan {plan_dir}: no vehicle_<id>.plan files")
-    ids, homes = [], []
+    addresses, homes = {}, {}
     for vid, f in sorted(found):
         try:
-            home = read_plan(f).home
+            pf = read_plan(f)
+            addresses[vid] = address_of(vid, *(pf.mavlink or (None, None)))
+            nets = by_network(addresses)
         except (PlanError, OSError) as exc:
             raise UsageError(f"--plan: {f}: {exc}") from exc
-        ids.append(vid)
-        homes.append((home.lat_deg, home.lon_deg, home.alt_amsl_m))
-    return ids, homes
+        homes[vid] = (pf.home.lat_deg, pf.home.lon_deg, pf.home.alt_amsl_m)
+    return {net: ([addresses[v].system_id for v in vids], [homes[v] for v in vids])
+            for net, vids in nets.items()}
+
+
+def _networks(args: argparse.Namespace) -> list[SimNetwork]:
+    """The networks this sim runs: --plan's (or the one --network names), else one network 0
+    of --vehicles on the home grid. Network k's logs go to LOG/network_<k>/ when the plan has
+    several networks, else to LOG/."""
+    log = Path(args.log) if args.log else None
+    if args.plan is None:
+        if args.network not in (None, 0):
+            raise UsageError("--network needs --plan (without it the sim is network 0)")
+        n = args.vehicles or 1
+        return [SimNetwork(0, list(range(1, n + 1)), [], args.base_port, log)]
+    plan = _plan_networks(args.plan)
+    several = len(plan) > 1
+    if args.network is not None and args.network not in plan:
+        raise UsageError(f"--network {args.network}: the plan's networks are {sorted(plan)}")
+    chosen = [args.network] if args.network is not None else sorted(plan)
+    out = []
+    for net in chosen:
+        ids, homes = plan[net]
+        base = args.base_port if args.network is not None else args.base_port + \
+            NETWORK_PORT_STRIDE * net
+        out.append(SimNetwork(net, ids, homes, base,
+                              (log / f"network_{net}") if log and several else log))
+    total = sum(len(n.system_ids) for n in out)
+    if args.vehicles is not None and args.vehicles != total:
+        raise UsageError(f"--vehicles {args.vehicles} but --plan has {total} plans"
+                         + (f" on network {args.network}" if args.network is not None else ""))
+    return out
 
 
 def _params(args: argparse.Namespace) -> dict[str, float]:
@@ -154,25 +212,23 @@ def _params(args: argparse.Namespace) -> dict[str, float]:
 
 def _validate(args: argparse.Namespace) -> None:
     """Checks across options (each numeric option is range-checked by its argparse type)."""
-    args.system_ids, args.homes = None, None
-    if args.plan is not None:
-        args.system_ids, args.homes = _plan_homes(args.plan)
-        if args.vehicles is not None and args.vehicles != len(args.homes):
-            raise UsageError(f"--vehicles {args.vehicles} but --plan has {len(args.homes)} plans")
-        args.vehicles = len(args.homes)
-    args.vehicles = args.vehicles or 1
+    args.networks = _networks(args)
     args.params = _params(args)
-    last = args.base_port + args.vehicles - 1
-    if args.base_port < 1 or last > 65535:
-        raise UsageError(f"--base-port {args.base_port} + {args.vehicles} vehicles leaves 1..65535")
+    for net in args.networks:
+        last = net.base_port + len(net.system_ids) - 1
+        if net.base_port < 1 or last > 65535:
+            where = f" (network {net.network} from {net.base_port})" if args.plan else ""
+            raise UsageError(f"--base-port {args.base_port}{where} + {len(net.system_ids)} "
+                             f"vehicles leaves 1..65535")
     try:
         spec = parse_fault_spec(args.faults)
     except SimConfigError as exc:
         raise UsageError(f"--faults: {exc}") from exc
-    ids = args.system_ids or list(range(1, args.vehicles + 1))
+    ids = {i for net in args.networks for i in net.system_ids}
     unknown = [k for k in spec if k != "*" and int(k) not in ids]
     if unknown:
-        raise UsageError(f"--faults names vehicles {unknown}, the fleet has system ids {ids}")
+        raise UsageError(f"--faults names vehicles {unknown}, the fleet has system ids "
+                         f"{sorted(ids)}")
 
 
 def _noise(text: str) -> float:
@@ -190,31 +246,46 @@ def _noise(text: str) -> float:
     return v
 
 
-async def _serve(args: argparse.Namespace) -> int:
+def _fleet(args: argparse.Namespace, net: SimNetwork):
+    """The Fleet of one network (faults by system id, for the ids this network has)."""
+    from sim_harness.faults import parse_fault_spec
     from sim_harness.fleet import Fleet
 
-    fleet = Fleet(
-        args.vehicles, origin=args.origin, spacing_m=args.spacing, base_port=args.base_port,
-        gcs_port=args.gcs_port, speedup=args.speedup, dynamics=args.dynamics,
-        faults=args.faults or None, log_dir=args.log, seed=args.seed,
-        telemetry_hz=args.telemetry_hz, homes=args.homes, system_ids=args.system_ids,
+    spec = {k: v for k, v in parse_fault_spec(args.faults).items()
+            if k == "*" or int(k) in net.system_ids}
+    return Fleet(
+        len(net.system_ids), origin=args.origin, spacing_m=args.spacing,
+        base_port=net.base_port, gcs_port=args.gcs_port, speedup=args.speedup,
+        dynamics=args.dynamics, faults=spec or None, log_dir=net.log_dir, seed=args.seed,
+        telemetry_hz=args.telemetry_hz, homes=net.homes or None, system_ids=net.system_ids,
         params=args.params, accept_servo=args.accept_servo,
         gnss=getattr(args, "gnss", "rtk-fixed"), gps_noise_m=args.noise,
     )
+
+
+def _started_line(args: argparse.Namespace, net: SimNetwork, fleet) -> str:
+    n = len(fleet.system_ids)
+    ports = f"{fleet.ports[0]}..{fleet.ports[-1]}" if n > 1 else fleet.ports[0]
+    ids = fleet.system_ids
+    id_text = f"{ids[0]}..{ids[-1]}" if ids == list(range(ids[0], ids[-1] + 1)) \
+        else ",".join(map(str, ids))
+    where = f"network {net.network}: " if args.plan is not None else ""
+    return (f"dronepaint sim: {where}{n} vehicle(s), system ids {id_text}, sending to udp ports "
+            f"{ports}" + (f" and {args.gcs_port}" if args.gcs_port else "")
+            + f", speedup {args.speedup:g}")
+
+
+async def _serve(args: argparse.Namespace) -> int:
+    fleets = [(net, _fleet(args, net)) for net in args.networks]
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
     try:
-        async with fleet:
-            ports = f"{fleet.ports[0]}..{fleet.ports[-1]}" if args.vehicles > 1 else fleet.ports[0]
-            ids = fleet.system_ids
-            id_text = f"{ids[0]}..{ids[-1]}" if ids == list(range(ids[0], ids[-1] + 1)) \
-                else ",".join(map(str, ids))
-            print(f"dronepaint sim: {args.vehicles} vehicle(s), system ids {id_text}, "
-                  f"sending to udp ports {ports}"
-                  + (f" and {args.gcs_port}" if args.gcs_port else "")
-                  + f", speedup {args.speedup:g}", file=sys.stderr, flush=True)
+        async with contextlib.AsyncExitStack() as stack:
+            for net, fleet in fleets:
+                await stack.enter_async_context(fleet)
+                print(_started_line(args, net, fleet), file=sys.stderr, flush=True)
             if args.speedup != 1.0:
                 print("dronepaint sim: note: offboard from a ground station needs --speedup 1 "
                       "(its setpoints run on wall time; PX4 SITL runs in real time only)",
@@ -224,10 +295,12 @@ async def _serve(args: argparse.Namespace) -> int:
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
-    rtf = fleet.real_time_factor()
-    print(f"dronepaint sim: stopped at vehicle time {fleet.t_s:.1f} s "
-          f"(real-time factor {rtf:.2f})"
-          + (f", logs in {args.log}" if args.log else ""), file=sys.stderr, flush=True)
+    for net, fleet in fleets:
+        where = f"network {net.network} " if len(fleets) > 1 else ""
+        print(f"dronepaint sim: {where}stopped at vehicle time {fleet.t_s:.1f} s "
+              f"(real-time factor {fleet.real_time_factor():.2f}, worst lag "
+              f"{fleet.loop_lag_max_s * 1000:.0f} ms)"
+              + (f", logs in {net.log_dir}" if net.log_dir else ""), file=sys.stderr, flush=True)
     return 0
 
 
