@@ -8,7 +8,10 @@ max/rms error vs the processed trajectory, fit time; baseline = a uniform-knot l
 with the same number of pieces (no corner knots, no adaptive split): error ratio baseline/ours.
 Flight (2 simulated Crazyflies over UDP, real cflib): trajectory upload time, tracking error
 of the flown square (sim truth vs plan), start skew with one broadcast packet vs per-link starts.
-Prints a table and a final JSON line.
+Targets: every fit < 1 cm max error, never 1 mm worse than the baseline, better on the shapes
+with corners (on the circle both fit alike); each flight's tracking max
+< 5 cm, LED switch error max < 50 ms; the broadcast start skew < 10 ms. Prints a table and a
+final JSON line; exits 1 when a target is missed.
 """
 
 from __future__ import annotations
@@ -182,7 +185,22 @@ async def _flight(start_mode: str) -> dict:
         srv.close()
 
 
-def main() -> None:
+def targets_met(rows: list[dict], flights: list[dict]) -> dict[str, bool]:
+    corners = [r for r in rows if r["shape"] != "circle"]
+    out = {"fit_under_1cm": all(r["err_max_cm"] < 1.0 for r in rows),
+           "fit_with_corners_better_than_baseline": all(r["baseline_ratio"] > 1.0
+                                                        for r in corners),
+           "fit_never_1mm_worse_than_baseline": all(
+               r["err_max_cm"] <= r["baseline_err_max_cm"] + 0.1 for r in rows)}
+    for f in flights:
+        out[f"{f['start']}_tracking_max_under_5cm"] = f["track_err_max_cm"] < 5.0
+        out[f"{f['start']}_led_error_max_under_50ms"] = f["led_err_max_ms"] < 50.0
+        if f["start"] == "broadcast":
+            out["broadcast_start_skew_under_10ms"] = f["start_skew_ms"] < 10.0
+    return out
+
+
+def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--no-flight", action="store_true")
     args = ap.parse_args()
@@ -202,9 +220,12 @@ def main() -> None:
                   f"mean {f['track_err_mean_cm']} cm max {f['track_err_max_cm']} cm, "
                   f"start skew {f['start_skew_ms']} ms, LED switch error mean "
                   f"{f['led_err_mean_ms']} ms max {f['led_err_max_ms']} ms")  # fmt: skip
+    targets = targets_met(rows, flights)
     print(json.dumps({"bench": "crazyflie", "fit": rows, "flights": flights,
-                      "fit_err_max_cm_worst": max(r["err_max_cm"] for r in rows)}))  # fmt: skip
+                      "fit_err_max_cm_worst": max(r["err_max_cm"] for r in rows),
+                      "targets": targets}))  # fmt: skip
+    return 0 if all(targets.values()) else 1
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
