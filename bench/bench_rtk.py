@@ -9,7 +9,8 @@ second of real RTCM3 frames (1005 + MSM7 1077/1087/1097, ~1.2 kB/s); `dronepaint
 every frame. Measured from the vehicles' side (the sim's logs): RTCM bytes/s each vehicle
 reassembled, the MAVLink bytes/s that took (GPS_RTCM_DATA: 12 bytes MAVLink 2 framing + flags +
 len + the data, trailing zeros truncated), the latency from the caster's push (wall clock) to the
-vehicle's reassembled frame (p50/p95/max), every vehicle's fix at the end. Table + JSON line.
+vehicle's reassembled frame (p50/p95/max), every vehicle's fix at the end. Table + JSON line;
+exits 1 when a target (`targets_met`) is missed.
 """
 
 from __future__ import annotations
@@ -253,10 +254,25 @@ def main() -> int:
            "missed_frames": sum(v["missed"] for v in res["stats"]["vehicles"].values()),
            "send_errors": sum(v["errors"] for v in res["stats"]["vehicles"].values()),
            "sim": m["sim"]}
+    out["delivered_vs_caster"] = round(out["rtcm_bytes_per_s_per_vehicle_median"]
+                                       / max(out["caster_bytes_per_s"], 1e-9), 3)
+    out["targets"] = targets_met(out, fixed, n, args.receivers)
     for k, v in out.items():
         print(f"{k:40s} {v}")
     print(json.dumps(out))
-    return 0
+    return 0 if all(out["targets"].values()) else 1
+
+
+def targets_met(out: dict, fixed: int, n: int, receivers: str) -> dict[str, bool]:
+    """No frame missed, no send error, each vehicle gets >= 95 % of the caster's bytes (the
+    baseline: what the caster pushed in the same run), caster-to-vehicle p95 < 1 s; with the
+    simulated vehicles every one RTK fixed at the end."""
+    t = {"no_missed_frames": out["missed_frames"] == 0, "no_send_errors": out["send_errors"] == 0,
+         "each_vehicle_gets_95pct_of_the_caster": out["delivered_vs_caster"] >= 0.95,
+         "latency_p95_under_1s": out["latency_ms_p95"] < 1000.0}
+    if receivers == "sim":
+        t["every_vehicle_rtk_fixed"] = fixed == n
+    return t
 
 
 if __name__ == "__main__":
