@@ -153,7 +153,8 @@ async def test_a_release_that_fails_for_one_vehicle_trips_the_hold():
         b.at(47.0001, 4)
         await asyncio.sleep(0.02)
         assert a.sent == [5]
-        assert len(trips) == 1 and "vehicle 2 was not released from release point 1 (4 attempts)" in trips[0]
+        assert len(trips) == 1
+        assert "vehicle 2 was not released from release point 1 (4 attempts)" in trips[0]
         assert rel.releases[0]["resent"] == [2]
         assert rel.to_json()["tripped"] == trips[0]
     finally:
