@@ -69,7 +69,8 @@ def _scan(p: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     point's best so far (exact: the box distance is a lower bound). Needs ≥ 2 vertices."""
     a, ab = v[:-1], np.diff(v, axis=0)
     len2 = np.einsum("sd,sd->s", ab, ab)
-    inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0)
+    # a segment shorter than ~1e-154 m is a point (1/len2 would overflow to inf, and 0·inf is NaN)
+    inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > np.finfo(float).tiny)
     starts = np.arange(0, len(a), BLOCK)
     seg_lo = np.minimum.reduceat(np.minimum(a, v[1:]), starts)
     seg_hi = np.maximum.reduceat(np.maximum(a, v[1:]), starts)
@@ -118,6 +119,7 @@ def segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nda
                         f"{b.shape}")
     ab = b - a
     len2 = np.einsum("nd,nd->n", ab, ab)
-    inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0)
+    # a segment shorter than ~1e-154 m is a point (1/len2 would overflow to inf, and 0·inf is NaN)
+    inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > np.finfo(float).tiny)
     t = np.clip(np.einsum("nd,nd->n", p - a, ab) * inv_len2, 0.0, 1.0)
     return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
