@@ -19,11 +19,13 @@ than silently falling back to a heuristic. At drone-show scale `sparse_assignmen
 same problem on a sparse graph in O(N·k) memory (`mission.auction`): each drone's k nearest
 targets (k-d tree), the k nearest to it mapped onto the target layout axis by axis, and one
 target of a full matching by sorted order; an ε-scaling auction finds the graph's optimum
-(distances rounded to 1 µm; the same optimum as scipy's LAPJVsp, which it replaces because
-LAPJVsp took 61 s on 16,000 random drones). With k = 64 it is within 0.004 % of the true optimum
-on 3,000 and 16,000 random drones (`bench/bench_plan.py` measures it, the optimum from the dense
-Hungarian at 3,000 and from `mission.auction_certify` at 16,000); translated and scaled grid
-layouts are matched exactly. With spare targets (M > N) the graph goes to LAPJVsp instead.
+(distances rounded to 1 µm: the same optimum as scipy's LAPJVsp on that graph, which took
+10 s there against the auction's 3.9 s on 16,000 random drones, and its prices certify the
+result, `mission.auction_certify`). With k = 64 it is within 0.004 % of the true optimum on
+3,000 and 16,000 random drones (`bench/bench_plan.py` measures it, the optimum from the dense
+Hungarian at 3,000 and certified on all pairs at 16,000); translated and scaled grid layouts are
+matched exactly; crowded candidates (a ground grid onto a vertical wall) came out 1.7 % above.
+With spare targets (M > N) the graph goes to LAPJVsp instead.
 `assign` picks dense up to `DENSE_ASSIGNMENT_N` drones, sparse beyond.
 """
 
