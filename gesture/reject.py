@@ -12,6 +12,11 @@ hand, a fist, another gesture read as k) is an unwanted command, a miss only mak
 hold the gesture a little longer, hence false_accept_cost > 1 (default 3). The ceiling keeps a
 class with few validation rows from being shut off.
 
+`raise_to_reject` then lifts every gesture threshold to the lowest common floor at which a given
+share of the validation rows of one kind of negative (the relaxed hands) is rejected: those are
+the hands an operator shows most, and with the cost rule alone the few of them in a validation
+split hardly moved the thresholds.
+
 `fa_miss_curve` reports the trade-off on any labelled rows: for a sweep of one common threshold,
 the false-accept rate (negatives read as any gesture) against the miss rate (gesture rows not read
 as their gesture), plus the point the per-class thresholds reach.
@@ -69,6 +74,26 @@ def fit_thresholds(probs: np.ndarray, y: np.ndarray, false_accept_cost: float = 
                 for t in grid]
         out[c] = float(grid[int(np.argmin(cost))])
     return RejectRule(tuple(out))
+
+
+def raise_to_reject(neg_probs: np.ndarray, rule: RejectRule, target: float,
+                    ceiling: float = 0.97, step: float = 0.01) -> RejectRule:
+    """`rule` with every gesture threshold raised to at least the lowest floor f (a multiple of
+    `step`, at most `ceiling`) at which `target` of the negative rows `neg_probs` (N, C) are
+    rejected; `rule` itself when it already rejects that many (or there are no rows)."""
+    neg_probs = np.asarray(neg_probs)
+    th = np.asarray(rule.thresholds, dtype=np.float64)
+    if not len(neg_probs):
+        return rule
+
+    def lifted(f: float) -> RejectRule:
+        return RejectRule(tuple(0.0 if c == NONE else float(max(th[c], f))
+                                for c in range(len(CLASSES))))
+
+    floor = 0.0
+    while np.mean(lifted(floor).decide(neg_probs) == NONE) < target and floor < ceiling:
+        floor = min(round(floor + step, 6), ceiling)
+    return rule if floor == 0.0 else lifted(floor)
 
 
 def accept_rates(pred: np.ndarray, y: np.ndarray) -> dict:

@@ -59,3 +59,26 @@ def test_curve_trades_false_accepts_for_misses():
     assert fa == sorted(fa, reverse=True) and miss == sorted(miss)
     assert fa[-1] < fa[0] and miss[-1] > miss[0]
     assert set(curve["per_class"]) >= {"thresholds", "false_accept", "miss"}
+
+
+def test_thresholds_are_lifted_until_the_relaxed_hands_are_rejected():
+    from gesture.reject import raise_to_reject
+
+    # 100 relaxed hands read as five with p = 0.50 .. 0.99
+    p = np.linspace(0.50, 0.99, 100)
+    neg = _probs(np.full(100, FIVE), p)
+    rule = RejectRule(tuple(0.0 if c == "none" else 0.6 if c == "one" else 0.5 for c in CLASSES))
+    out = raise_to_reject(neg, rule, target=0.9, ceiling=0.97)
+    rejected = np.mean(out.decide(neg) == NONE)
+    assert rejected >= 0.9
+    # the lowest such floor: one step lower rejects fewer than 90 %
+    floor = out.thresholds[FIVE]
+    lower = RejectRule(tuple(0.0 if c == NONE else max(rule.thresholds[c], floor - 0.01)
+                             for c in range(len(CLASSES))))
+    assert np.mean(lower.decide(neg) == NONE) < 0.9
+    assert all(out.thresholds[c] == max(rule.thresholds[c], floor)
+               for c in range(len(CLASSES)) if c != NONE) and out.thresholds[NONE] == 0.0
+    # never above the ceiling, and unchanged when already enough are rejected or no rows
+    assert max(raise_to_reject(neg, rule, target=1.0, ceiling=0.9).thresholds) == 0.9
+    assert raise_to_reject(neg, rule, target=0.0) is rule
+    assert raise_to_reject(neg[:0], rule, target=0.9) is rule
