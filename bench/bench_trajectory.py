@@ -131,6 +131,18 @@ def command_case(stroke: Stroke) -> dict:
             "stderr_tail": r.stderr.strip().splitlines()[-1:] if r.returncode else []}
 
 
+def baselines_ms(stroke: Stroke) -> tuple[float, float]:
+    """(numpy-state smoothing of the stroke, one per-point pymap3d call), ms."""
+    t0 = time.perf_counter()
+    baseline_smooth(stroke.t_s, stroke.points_px)
+    base_smooth_ms = (time.perf_counter() - t0) * 1e3
+    pts = np.random.default_rng(1).normal(0, 10, (1000, 3))
+    t0 = time.perf_counter()
+    for e, n, u in pts:
+        pymap3d.enu2geodetic(e, n, u, ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_amsl_m)
+    return base_smooth_ms, (time.perf_counter() - t0) * 1e3 / len(pts)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=9)
@@ -150,15 +162,7 @@ def main() -> int:
         med = {k: statistics.median(r[k] for r in runs) for k in names}
         results[label] = (med, runs[0])
 
-    t0 = time.perf_counter()
-    baseline_smooth(stroke.t_s, stroke.points_px)
-    base_smooth_ms = (time.perf_counter() - t0) * 1e3
-    pts = np.random.default_rng(1).normal(0, 10, (1000, 3))
-    t0 = time.perf_counter()
-    for e, n, u in pts:
-        pymap3d.enu2geodetic(e, n, u, ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_amsl_m)
-    per_point_geo_ms = (time.perf_counter() - t0) * 1e3 / len(pts)
-
+    base_smooth_ms, per_point_geo_ms = baselines_ms(stroke)
     labels = list(results)
     print(f"one {N_POINTS:,}-point hand stroke, median of {args.repeat} runs; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
