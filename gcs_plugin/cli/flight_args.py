@@ -1,7 +1,8 @@
 """Command-line options shared by the commands that fly PX4 vehicles (`fly`, `run`): the vehicles'
-MAVSDK URLs (`parse_urls`), RTK corrections and the required GPS fix (`add_rtk_arguments`,
-`rtk_session`), and the battery checks before arming (`add_battery_check_arguments`,
-`battery_check_options`). Their defaults are `gcs_plugin.flight_defaults`'.
+MAVLink URLs per network (`parse_networks`, `parse_urls`), RTK corrections and the required GPS
+fix (`add_rtk_arguments`, `rtk_session`), and the battery checks before arming
+(`add_battery_check_arguments`, `battery_check_options`). Their defaults are
+`gcs_plugin.flight_defaults`'.
 """
 
 from __future__ import annotations
@@ -11,6 +12,33 @@ import re
 
 from gcs_plugin.errors import UsageError
 from gcs_plugin.flight_defaults import BATTERY_RESERVE_FRAC, ENDURANCE_S, FIX_WAIT_S, REQUIRE_FIX
+
+
+def parse_networks(connect: str | None, ports: str | None,
+                   networks: list[str] | None = None) -> dict[int, list[str]]:
+    """{network: its URLs}: --connect / --ports are network 0, each `--network N=PORTS|URLS`
+    (e.g. `1=15540-15689`, `2=udpin://0.0.0.0:16540,udpin://0.0.0.0:16541`) network N. A
+    network given twice, or none at all, is a UsageError (exit 2)."""
+    out: dict[int, list[str]] = {}
+    if connect or ports:
+        out[0] = parse_urls(connect, ports)
+    for text in networks or ():
+        key, sep, value = text.partition("=")
+        if not sep or not key.strip().isdigit() or not 0 <= int(key) <= 255:
+            raise UsageError(f"--network: expected N=PORTS or N=URL[,URL…] with N in 0..255, "
+                             f"got {text!r}")
+        net = int(key)
+        if net in out:
+            raise UsageError(f"--network {net} given twice (--ports / --connect are network 0)")
+        value = value.strip()
+        out[net] = parse_urls(value, None) if "://" in value else parse_urls(None, value)
+    if not out:
+        raise UsageError("no vehicles to connect to: give --connect, --ports or --network")
+    urls = [u for us in out.values() for u in us]
+    dup = sorted({u for u in urls if urls.count(u) > 1})
+    if dup:
+        raise UsageError(f"{dup[0]} is given for more than one vehicle")
+    return dict(sorted(out.items()))
 
 
 def parse_urls(connect: str | None, ports: str | None) -> list[str]:

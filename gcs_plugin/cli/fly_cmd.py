@@ -23,7 +23,7 @@ from gcs_plugin.cli.flight_args import (
     add_battery_check_arguments,
     add_rtk_arguments,
     battery_check_options,
-    parse_urls,
+    parse_networks,
     rtk_session,
 )
 from gcs_plugin.cli.fly_interrupt import interruptible
@@ -49,14 +49,20 @@ def register(subparsers) -> None:
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("plan_dir", metavar="PLAN_DIR", type=Path)
-    g = p.add_mutually_exclusive_group(required=True)
+    g = p.add_mutually_exclusive_group()
     g.add_argument("--connect", metavar="URL[,URL...]",
-                   help="MAVSDK connection URLs, e.g. udpin://0.0.0.0:14540")
+                   help="connection URLs (network 0), e.g. udpin://0.0.0.0:14540")
     g.add_argument("--ports", metavar="A-B",
-                   help="UDP ports to listen on (udpin://0.0.0.0:P), e.g. 14540-14542")
+                   help="UDP ports to listen on (udpin://0.0.0.0:P; network 0), e.g. "
+                        "14540-14542")
     g.add_argument("--crazyflie", metavar="URI[,URI...]",
                    help="fly Crazyflies instead (radio://0/80/2M/E7E7E7E7E7, udp://HOST:PORT); "
                         "see gcs_plugin.indoor.crazyflie_fly")
+    p.add_argument("--network", action="append", default=[], metavar="N=PORTS|URLS",
+                   help="MAVLink network N's vehicles (repeatable; the plan gives each vehicle a "
+                        "network, mission.networks): N=A-B listens on those UDP ports, "
+                        "N=URL[,URL...] connects there; vehicles are matched to the plan's slots "
+                        "of their own network")
     add_indoor_arguments(p)
     p.add_argument("--cf-broadcast", metavar="URI",
                    help="Crazyflie: broadcast URI for the synchronized start (simulator: udp://)")
@@ -68,10 +74,13 @@ def register(subparsers) -> None:
     _add_guard_options(p)
     _add_timing_options(p)
     add_rtk_arguments(p)
-    p.add_argument("--mavsdk", choices=("auto", "per_vehicle", "pooled"), default="auto",
-                   help="MAVSDK instances: one per vehicle up to 12 vehicles, else a pool of 8 "
-                        "shared ones (auto, default); pooled links take the plans' ids in order "
-                        "as system ids")
+    # links.px4.LINK_KINDS (not imported here: MAVSDK loads only when a command flies)
+    p.add_argument("--mavsdk", choices=("auto", "per_vehicle", "pooled", "pymavlink"),
+                   default="auto",
+                   help="the MAVLink library: MAVSDK with one instance per vehicle up to 12 "
+                        "vehicles, pymavlink beyond (auto, default); per_vehicle; pooled (8 "
+                        "shared MAVSDK instances; each network's links take its plans' system "
+                        "ids in order); pymavlink (README: why MAVSDK does not fly 100)")
     add_battery_check_arguments(
         p, "before arming, a vehicle whose reported charge cannot cover the planned flight plus "
            "the reserve is refused")
@@ -99,13 +108,15 @@ def _add_slot_options(p: argparse.ArgumentParser) -> None:
     --home-tolerance, --skip-slots, --log."""
     p.add_argument("--params-dir", metavar="DIR", type=Path,
                    help="where each vehicle's own PX4 parameters are saved before tuning, "
-                        "params_saved_sys<ID>.json (default PLAN_DIR)")
+                        "params_saved_sys<ID>.json (params_saved_net<N>_sys<ID>.json on "
+                        "network N > 0; default PLAN_DIR)")
     p.add_argument("--home-tolerance", type=float, default=DEFAULT_HOME_TOLERANCE_M, metavar="M",
                    help="refuse (exit 2, nothing armed) when a vehicle stands farther than M "
                         "metres from its plan slot's home (default 1, for RTK); vehicles are "
                         "matched to slots by where they stand")
     p.add_argument("--skip-slots", metavar="ID[,ID...]",
-                   help="plan vehicle ids to leave out when fewer vehicles fly than the plan has")
+                   help="plan vehicle ids (or ranges A-B) to leave out when fewer vehicles fly "
+                        "than the plan has")
     p.add_argument("--log", metavar="DIR", type=Path, help="where to write logs (default PLAN_DIR)")
 
 
@@ -164,43 +175,62 @@ async def wait_for_fix(args, links, ids, console) -> dict:
         raise
 
 
-async def _fly(args, urls: list[str], plans: dict, log_dir: Path) -> dict:
+async def _fly(args, networks: dict[int, list[str]], plans: dict, log_dir: Path) -> dict:
     from rich.console import Console
 
-    from gcs_plugin.links.px4 import PER_VEHICLE_LIMIT, px4_links
     from gcs_plugin.plan_io.trajectory_files import plan_light
     from gcs_plugin.preflight.lights import px4_light_kwargs
 
     console = Console(stderr=True)
-    pooled = args.mavsdk == "pooled" or (args.mavsdk == "auto" and len(urls) > PER_VEHICLE_LIMIT)
-    pool = None
+    closers: list = []
     try:
-        light = plan_light(args.plan_dir)
-        light_kw = px4_light_kwargs(light)
-        if pooled:
-            # Shared instances tell vehicles apart by system id: the plans' ids, in order.
-            links, pool = px4_links(urls, list(plans)[: len(urls)], mavsdk="pooled", **light_kw)
-        else:
-            links, _ = px4_links(urls, mavsdk="per_vehicle", **light_kw)
+        links = _network_links(args, networks, plans, px4_light_kwargs(plan_light(args.plan_dir)),
+                               closers)
         first_home = next((p.home for p in plans.values() if p.home is not None), None)
-        rtk = rtk_session(args, links, first_home, console.print)
+        every = [link for net in links.values() for link in net]
+        rtk = rtk_session(args, every, first_home, console.print)
         async with rtk or contextlib.nullcontext():
             summary = await _fly_links(args, links, plans, log_dir, console, rtk)
         return summary
     finally:
-        if pool is not None:
-            pool.close()
+        for closer in closers:
+            closer.close()
 
 
-async def _fly_links(args, links, plans: dict, log_dir: Path, console, rtk) -> dict:
+def _network_links(args, networks: dict[int, list[str]], plans: dict, link_kw: dict,
+                   closers: list) -> dict[int, list]:
+    """Each network's links (`links.px4.px4_links`, one library for all of them, chosen by the
+    vehicles of every network together); what must be closed afterwards goes to `closers`."""
+    from gcs_plugin.links.px4 import link_kind, px4_links
+
+    kind = link_kind(args.mavsdk, sum(len(u) for u in networks.values()))
+    out = {}
+    for net, urls in networks.items():
+        ids = None
+        if kind == "pooled":  # shared instances tell vehicles apart by system id, in plan order
+            ids = sorted(p.system_id for p in plans.values() if p.network == net)[: len(urls)]
+            if len(ids) < len(urls):
+                raise UsageError(f"network {net}: {len(urls)} URLs but the plan has "
+                                 f"{len(ids)} vehicles there")
+        links, closer = px4_links(urls, ids, mavsdk=kind, network=net, **link_kw)
+        if closer is not None:
+            closers.append(closer)
+        out[net] = links
+    return out
+
+
+async def _fly_links(args, links_by_network: dict[int, list], plans: dict, log_dir: Path,
+                     console, rtk) -> dict:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     from gcs_plugin.plan_io.trajectory_files import plan_separation_limit_m
-    from gcs_plugin.preflight.home_check import pair_by_position
+    from gcs_plugin.preflight.home_check import pair_by_network
     from gcs_plugin.rtk.fix import FixTooLow
     from gcs_plugin.swarm.flight import FlyOptions, fly_swarm
 
-    console.print(f"connecting to {len(links)} vehicle(s)…")
+    links = [link for net in links_by_network.values() for link in net]
+    console.print(f"connecting to {len(links)} vehicle(s) on network(s) "
+                  f"{', '.join(map(str, links_by_network))}…")
     try:
         await wait_for_fix(args, links, None, console)
     except FixTooLow as exc:
@@ -209,12 +239,16 @@ async def _fly_links(args, links, plans: dict, log_dir: Path, console, rtk) -> d
         st = rtk.source.status
         state = "connected" if st.connected else f"down: {st.last_error}"
         raise FixTooLow(f"{exc} [RTK source {st.source}: {st.frames} frames, {state}]") from None
-    pairs, slots = await pair_by_position(
-        links, plans, tolerance_m=args.home_tolerance, skip=skip_slots(args.skip_slots),
-        connect_timeout_s=args.connect_timeout)
-    for plan, link in pairs:
+    pairs, slots = await pair_by_network(
+        links_by_network, plans, tolerance_m=args.home_tolerance,
+        skip=skip_slots(args.skip_slots), connect_timeout_s=args.connect_timeout)
+    for plan, link in pairs[:20]:
         console.print(f"{link.name} stands {slots.distance_m[link.name]:.2f} m from the home "
                       f"of vehicle_{plan.vehicle_id}: it flies vehicle_{plan.vehicle_id}")
+    if len(pairs) > 20:
+        worst = max(slots.distance_m.values())
+        console.print(f"… {len(pairs) - 20} more: every vehicle within {worst:.2f} m of its "
+                      f"slot's home (fly_summary.json slots)")
     await _recheck_separation(args, pairs, console)
     min_sep = plan_separation_limit_m(args.plan_dir, MIN_SEPARATION_M)
     opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
@@ -312,8 +346,10 @@ def run(args) -> int:
     if getattr(args, "crazyflie", None):
         from gcs_plugin.indoor.crazyflie_fly import run_fly
 
+        if args.network:
+            raise UsageError("--network is for MAVLink vehicles, not --crazyflie")
         return run_fly(args)
-    urls = parse_urls(args.connect, args.ports)
+    networks = parse_networks(args.connect, args.ports, args.network)
     check_numeric_options(args)
     DropoutPolicy.parse(args.policy)
     if args.rtk:
@@ -326,9 +362,12 @@ def run(args) -> int:
     route_mavsdk_log("WARN")  # MAVSDK's own lines go to Python logging, not stdout
     args.connect_timeout = getattr(args, "connect_timeout", 30.0)
     log_dir = args.log or args.plan_dir
-    summary = asyncio.run(interruptible(_fly(args, urls, plans, log_dir)))
+    summary = asyncio.run(interruptible(_fly(args, networks, plans, log_dir)))
     for v in summary["vehicles"]:
         print(_vehicle_line(v), file=sys.stderr if not v["ok"] else sys.stdout)
+    if len(summary["vehicles"]) > 1:
+        ok = sum(1 for v in summary["vehicles"] if v["ok"])
+        print(f"{ok} of {len(summary['vehicles'])} vehicles ok")
     print(f"start spread {summary['start_spread_s']} s; summary in {log_dir / 'fly_summary.json'}")
     return 1 if summary["failed"] else 0
 

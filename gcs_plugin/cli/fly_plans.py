@@ -13,11 +13,14 @@ PLAN_RE = re.compile(r"^vehicle_(\d+)\.plan$")
 
 
 def load_plans(plan_dir: Path):
-    """{vehicle id: VehiclePlan} from PLAN_DIR/vehicle_<id>.plan."""
+    """{vehicle id: VehiclePlan} from PLAN_DIR/vehicle_<id>.plan, each with its MAVLink address
+    (`mission.networks`: network 0 and the vehicle id in plans from before networks)."""
     from gcs_plugin.plan_io.trajectory_files import plan_light, plan_origin
     from gcs_plugin.swarm.flight import VehiclePlan
+    from mission.errors import PlanError
     from mission.files import read_plan
     from mission.items import fence_items
+    from mission.networks import address_of, by_network
 
     if not plan_dir.is_dir():
         raise UsageError(f"{plan_dir}: not a directory (expected the output of dronepaint plan)")
@@ -32,6 +35,10 @@ def load_plans(plan_dir: Path):
         except (UnicodeDecodeError, RecursionError, ValueError, TypeError) as exc:
             raise UsageError(f"{f}: not a readable .plan file ({type(exc).__name__})") from None
         vid = int(m.group(1))
+        try:
+            address = address_of(vid, *(pf.mavlink or (None, None)))
+        except PlanError as exc:
+            raise UsageError(f"{f}: {exc}") from None
         cruise = pf.cruise_speed_m_s or 1.0  # 0: not in the file (NaN stays and fails)
         check_loaded_plan(vid, pf, cruise)
         fence = ()
@@ -39,16 +46,22 @@ def load_plans(plan_dir: Path):
             fence = fence_items(pf.fence_polygons[0])
         plans[vid] = VehiclePlan(vid, tuple(pf.items), pf.home, cruise, tuple(fence),
                                  light=light, trajectory=_trajectory_file(plan_dir, vid),
-                                 plan_origin=origin)
+                                 plan_origin=origin, network=address.network,
+                                 system_id_in_plan=address.system_id)
     if not plans:
         raise UsageError(f"{plan_dir}: no vehicle_<id>.plan files")
     if len(plans) > MAX_VEHICLES:
         raise UsageError(f"{plan_dir}: {len(plans)} plans is more than this tool flies "
                          f"({MAX_VEHICLES})")
+    try:
+        by_network({v: address_of(v, p.network, p.system_id) for v, p in plans.items()})
+    except PlanError as exc:
+        raise UsageError(f"{plan_dir}: {exc}") from None
     return dict(sorted(plans.items()))
 
 
-MAX_VEHICLES = 256
+#: plans one `fly` reads (each network holds at most 250; see mission.networks)
+MAX_VEHICLES = 20000
 
 
 def _trajectory_file(plan_dir: Path, vehicle_id: int):
@@ -67,21 +80,31 @@ def check_loaded_plan(vehicle_id: int, pf, cruise_speed_m_s: float) -> dict:
     from mission.config import SafetyLimits
     from mission.plan_checks import check_plan_items
 
-    if not (1 <= vehicle_id <= 255):
-        raise UsageError(f"vehicle_{vehicle_id}.plan: a MAVLink system id is 1..255")
+    if vehicle_id < 1:
+        raise UsageError(f"vehicle_{vehicle_id}.plan: a vehicle id is 1 or more")
     fence = pf.fence_polygons[0] if pf.fence_polygons else None
     return check_plan_items(pf.items, pf.home, SafetyLimits(), vehicle_id, cruise_speed_m_s,
                             fence)
 
 
 def skip_slots(text: str | None) -> list[int]:
-    """--skip-slots 2,5 → [2, 5]."""
+    """--skip-slots 2,5,151-300 → [2, 5, 151, …, 300]."""
     if not text:
         return []
+    out: list[int] = []
     try:
-        return [int(v) for v in text.split(",") if v.strip()]
+        for part in (v.strip() for v in text.split(",")):
+            if not part:
+                continue
+            a, _, b = part.partition("-")
+            lo, hi = int(a), int(b or a)
+            if lo > hi:
+                raise ValueError
+            out.extend(range(lo, hi + 1))
     except ValueError:
-        raise UsageError(f"--skip-slots must be plan vehicle ids like 2,5, got {text!r}") from None
+        raise UsageError(f"--skip-slots must be plan vehicle ids like 2,5,151-300, got "
+                         f"{text!r}") from None
+    return out
 
 
 def match_plans(plans: dict, system_ids: list[int]) -> list[int]:

@@ -4,12 +4,13 @@ Connection URLs are MAVSDK's current form: `udpin://0.0.0.0:14541` (listen, as w
 `udpout://HOST:PORT`, `tcpout://HOST:PORT`, `serial:///dev/ttyUSB0:57600`.
 
 One `Mavsdk` instance per vehicle, or `MavsdkHost`s shared by several links
-(`PX4Link(url, host=...)`, `MavsdkPool`, in `px4_hosts`); `px4_links` picks: per vehicle up to
-`PER_VEHICLE_LIMIT` (12) vehicles — each instance has its own io/callback threads, so one slow
-vehicle never queues behind another's callbacks, and a vehicle needs no known system id —
-and a pool of up to 8 shared instances beyond, because the MAVLink channel table is per process
-(16 channels, one per instance; see `MavsdkPool`). `bench/bench_upload.py --mavsdk ...`
-measures the three.
+(`PX4Link(url, host=...)`, `MavsdkPool`, in `px4_hosts`); `px4_links` makes every command's PX4
+links and picks (`link_kind`): per vehicle up to `PER_VEHICLE_LIMIT` (12) vehicles — each
+instance has its own io/callback threads, so one slow vehicle never queues behind another's
+callbacks, and a vehicle needs no known system id — and pymavlink's `MavlinkLink`
+(`links.mavlink_link`) beyond: one MAVSDK process, pooled or not, stopped keeping up at 80-100
+vehicles (README "MAVSDK instances"). The pool stays selectable (`--mavsdk pooled`).
+`bench/bench_upload.py --mavsdk ...` measures them.
 
 Every step raises a `LinkError` subclass naming the vehicle (`name`, e.g. "px4:3") and the step;
 every wait has a timeout. Native `*_async` calls are bridged to asyncio (see `mavsdk_bridge`), so
@@ -51,6 +52,7 @@ from mavsdk.plugins.rtk import RtcmData, Rtk, RtkError
 from mavsdk.plugins.telemetry import Telemetry, TelemetryResult
 
 from gcs_plugin.errors import CommandDenied, LinkError, LinkTimeout
+from gcs_plugin.links.mavlink_link import link_name
 from gcs_plugin.links.mavsdk_bridge import _post, call_native
 from gcs_plugin.links.px4_hosts import MavsdkHost, MavsdkPool, gcs_configuration
 from gcs_plugin.links.px4_missions import REJECTED_MISSION, PX4MissionTransfer
@@ -72,32 +74,54 @@ _DENIED_ACTION = {
 RTCM_CALL_MAX_BYTES = 4 * 180
 
 
-# One Mavsdk instance per vehicle up to this many vehicles; beyond, a MavsdkPool.
+# One Mavsdk instance per vehicle up to this many vehicles; beyond, pymavlink links (`auto`).
 PER_VEHICLE_LIMIT = 12
+LINK_KINDS = ("auto", "per_vehicle", "pooled", "pymavlink")
+
+
+def link_kind(mavsdk: str, n_vehicles: int) -> str:
+    """The links `px4_links` makes for `n_vehicles` (all networks of one process together):
+    "auto" is MAVSDK per vehicle up to PER_VEHICLE_LIMIT, pymavlink beyond (README "MAVSDK
+    instances": one MAVSDK process stops keeping up past a few dozen vehicles)."""
+    if mavsdk not in LINK_KINDS:
+        raise ValueError(f"mavsdk must be one of {', '.join(LINK_KINDS)}, not {mavsdk!r}")
+    if mavsdk == "auto":
+        return "per_vehicle" if n_vehicles <= PER_VEHICLE_LIMIT else "pymavlink"
+    return mavsdk
 
 
 def px4_links(urls: Sequence[str], system_ids: Sequence[int] | None = None, *,
-              mavsdk: str = "auto", pool_size: int = 8,
-              **link_kw) -> tuple[list[PX4Link], MavsdkPool | None]:
-    """Links for `urls`, and the pool to close after them (None when each has its own).
+              mavsdk: str = "auto", pool_size: int = 8, network: int = 0,
+              **link_kw) -> tuple[list, object | None]:
+    """Links for `urls` on MAVLink network `network`, and what to close after them (a
+    `MavsdkPool` or a `MavlinkNetwork`; None when each link owns its own). Every command that
+    flies PX4 vehicles (`fly`, `run`, `replay`, the demo) makes its links here.
 
-    `mavsdk`: "per_vehicle", "pooled" or "auto" (per vehicle up to PER_VEHICLE_LIMIT
-    vehicles). Pooled links share instances and are told apart by system id, so
-    `system_ids` is required then.
+    `mavsdk`: `link_kind`'s choices. "per_vehicle": one Mavsdk instance per link; "pooled": up
+    to `pool_size` shared instances, links told apart by system id (`system_ids` required);
+    "pymavlink": `MavlinkLink`s sharing one `MavlinkNetwork`, each taking the autopilot on its
+    URL (or the one with its system id, when `system_ids` are given). A link on a network other
+    than 0 is named "px4:net<N>:<id>".
     """
-    kind = mavsdk
-    if kind == "auto":
-        kind = "per_vehicle" if len(urls) <= PER_VEHICLE_LIMIT else "pooled"
+    kind = link_kind(mavsdk, len(urls))
+    ids = list(system_ids) if system_ids is not None else [None] * len(urls)
+    if len(ids) != len(urls):
+        raise ValueError(f"{len(ids)} system ids for {len(urls)} URLs")
+    if kind == "pymavlink":
+        from gcs_plugin.links.mavlink_link import MavlinkLink
+        from gcs_plugin.links.mavlink_network import MavlinkNetwork
+
+        net = MavlinkNetwork(network)
+        return [MavlinkLink(u, system_id=i, network=net, **link_kw)
+                for u, i in zip(urls, ids, strict=True)], net
     if kind == "per_vehicle":
-        ids = list(system_ids) if system_ids is not None else [None] * len(urls)
-        return [PX4Link(u, system_id=i, **link_kw) for u, i in zip(urls, ids, strict=True)], None
-    if kind != "pooled":
-        raise ValueError(f"mavsdk must be auto, per_vehicle or pooled, not {mavsdk!r}")
+        return [PX4Link(u, system_id=i, network=network, **link_kw)
+                for u, i in zip(urls, ids, strict=True)], None
     if system_ids is None:
         raise ValueError("pooled MAVSDK instances need the vehicles' system ids")
     pool = MavsdkPool(pool_size)
-    links = [PX4Link(u, system_id=i, host=pool.next_host(), **link_kw)
-             for u, i in zip(urls, system_ids, strict=True)]
+    links = [PX4Link(u, system_id=i, host=pool.next_host(), network=network, **link_kw)
+             for u, i in zip(urls, ids, strict=True)]
     return links, pool
 
 
@@ -117,11 +141,13 @@ class PX4Link(PX4Telemetry, PX4Parameters, PX4MissionTransfer):
         light_on_above_us: float = 1500.0,
         light_set: int = 1,
         clock: Callable[[], float] = time.time,
+        network: int = 0,
     ) -> None:
         self.url = url
+        self.network = network  # the MAVLink network it talks on (mission.networks)
         self.system_id = system_id or 0
         self._expected_system_id = system_id
-        self.name = name or (f"px4:{system_id}" if system_id else f"px4@{url}")
+        self.name = name or link_name(system_id, network, url)
         self.enu_origin = enu_origin
         self._host = host
         self._own_mavsdk: Mavsdk | None = None
@@ -177,7 +203,7 @@ class PX4Link(PX4Telemetry, PX4Parameters, PX4MissionTransfer):
         self._system = system
         self.system_id = sysid
         if self.name.startswith("px4@"):
-            self.name = f"px4:{sysid}"
+            self.name = link_name(sysid, self.network, self.url)
         self._act = Action(system)
         self._mission = MissionRaw(system)
         self._telemetry = Telemetry(system)

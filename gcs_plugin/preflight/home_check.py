@@ -10,6 +10,11 @@ are listed. The mapping and the distances go into `fly_summary.json`.
 
 Horizontal distance only: vehicles stand on the ground, and GPS altitude at rest wanders by
 metres without RTK, which says nothing about where the vehicle stands.
+
+Several MAVLink networks (`pair_by_network`): each network's vehicles are matched to that
+network's plan slots only (`mission.networks`: a plan gives every vehicle a network); the same
+system id on two networks is two vehicles. A plan network no link was given for, unless every
+slot of it is skipped, or a network the plan does not have, refuses the flight.
 """
 
 from __future__ import annotations
@@ -40,10 +45,14 @@ class SlotAssignment:
     slots: dict[str, int]
     distance_m: dict[str, float]
     skipped: tuple[int, ...] = ()
+    networks: dict[str, int] | None = None   # link name → its MAVLink network (several)
 
     def to_json(self) -> dict:
-        return {"slots": dict(self.slots), "skipped": list(self.skipped),
-                "distance_m": {k: round(v, 3) for k, v in self.distance_m.items()}}
+        out = {"slots": dict(self.slots), "skipped": list(self.skipped),
+               "distance_m": {k: round(v, 3) for k, v in self.distance_m.items()}}
+        if self.networks is not None:
+            out["networks"] = dict(self.networks)
+        return out
 
 
 def horizontal_distances_m(standing: Sequence[GeoPoint], homes: Sequence[GeoPoint]) -> np.ndarray:
@@ -143,3 +152,48 @@ async def pair_by_position(links: Sequence[VehicleLink], plans: Mapping[int, obj
         raise
     by_name = {link.name: link for link in up}
     return [(plans[i], by_name[n]) for n, i in assignment.slots.items()], assignment
+
+
+async def pair_by_network(links_by_network: Mapping[int, Sequence[VehicleLink]],
+                          plans: Mapping[int, object], *, skip: Sequence[int] = (), **kw
+                          ) -> tuple[list[tuple[object, VehicleLink]], SlotAssignment]:
+    """`pair_by_position` in each network, on that network's plan slots (`plans`: plan vehicle
+    id → VehiclePlan with `.home` and `.network`); see the module docstring. Any refusal
+    closes every link and raises one `WorldMismatch` naming each network's problem."""
+    every = [link for links in links_by_network.values() for link in links]
+    wanted = {getattr(p, "network", 0) for p in plans.values()}
+    skip = set(int(s) for s in skip)
+    problems = [f"--skip-slots {sorted(skip - set(plans))}: no such plan (plans: "
+                f"{min(plans)}..{max(plans)})"] if skip - set(plans) else []
+    problems += [f"network {n}: the plan has no vehicle on it" for n in links_by_network
+                 if n not in wanted]
+    problems += [f"network {n}: the plan's vehicles {sorted(_ids_on(plans, n))[:5]}… have "
+                 f"no link (give --network {n}=PORTS, or --skip-slots them)"
+                 for n in sorted(wanted - set(links_by_network))
+                 if not _ids_on(plans, n) <= skip]
+    results: list = []
+    if not problems:
+        results = await asyncio.gather(*(
+            pair_by_position(links, {i: plans[i] for i in _ids_on(plans, n)},
+                             skip=sorted(skip & _ids_on(plans, n)), **kw)
+            for n, links in links_by_network.items()), return_exceptions=True)
+        for n, r in zip(links_by_network, results, strict=True):
+            if isinstance(r, BaseException):
+                if not isinstance(r, WorldMismatch):
+                    raise r
+                problems.append(f"network {n}: {r}" if len(links_by_network) > 1 else str(r))
+    if problems:
+        await asyncio.gather(*(link.close() for link in every), return_exceptions=True)
+        raise WorldMismatch("; ".join(problems))
+    pairs = [pair for r in results for pair in r[0]]
+    merged = SlotAssignment(
+        {k: v for r in results for k, v in r[1].slots.items()},
+        {k: v for r in results for k, v in r[1].distance_m.items()},
+        tuple(sorted(s for r in results for s in r[1].skipped)),
+        {link.name: n for n, r in zip(links_by_network, results, strict=True)
+         for _, link in r[0]} if len(links_by_network) > 1 else None)
+    return pairs, merged
+
+
+def _ids_on(plans: Mapping[int, object], network: int) -> set[int]:
+    return {i for i, p in plans.items() if getattr(p, "network", 0) == network}

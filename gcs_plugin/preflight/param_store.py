@@ -2,8 +2,9 @@
 ground station that dies mid-show (kill -9, power cut) never loses them.
 
 File: `DIR/params_saved_sys<SYSID>.json` (DIR = `fly --params-dir`, default the plan folder: the
-folder a show is flown from again), one per MAVLink system id, written atomically (temp file,
-fsync, rename) BEFORE the first parameter is set:
+folder a show is flown from again; `params_saved_net<N>_sys<SYSID>.json` on MAVLink networks other
+than 0, where the same system id is another vehicle), one per vehicle, written atomically (temp
+file, fsync, rename) BEFORE the first parameter is set:
 
     {"system_id": 1, "vehicle": "px4:1", "saved": {NAME: the vehicle's own value},
      "tuned": {NAME: the value fly set}, "t_unix_s": ...}
@@ -39,8 +40,9 @@ class TuningPrep:
     path: Path
 
 
-def saved_params_path(params_dir: Path, system_id: int) -> Path:
-    return Path(params_dir) / f"params_saved_sys{int(system_id)}.json"
+def saved_params_path(params_dir: Path, system_id: int, network: int = 0) -> Path:
+    net = f"net{int(network)}_" if network else ""
+    return Path(params_dir) / f"params_saved_{net}sys{int(system_id)}.json"
 
 
 def _same(a: float, b: float) -> bool:
@@ -55,7 +57,7 @@ def read_saved(path: Path) -> dict | None:
     except FileNotFoundError:
         return None
     except (OSError, ValueError) as exc:
-        raise LinkError(f"sys{path.stem.removeprefix('params_saved_sys')}", "read saved params",
+        raise LinkError(path.stem.removeprefix("params_saved_"), "read saved params",
                         f"{path}: {exc}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("saved"), dict):
         raise LinkError("?", "read saved params", f"{path}: no 'saved' table")
@@ -77,7 +79,7 @@ async def prepare_tuning(link, params: Mapping[str, float], params_dir: Path,
                          timeout_s: float = 10.0) -> TuningPrep:
     """Before tuning: restore what an interrupted run left, then save the vehicle's own values of
     `params` (plus any the old file held) to the file. Raises LinkError (nothing is tuned)."""
-    path = saved_params_path(params_dir, link.system_id)
+    path = saved_params_path(params_dir, link.system_id, getattr(link, "network", 0))
     old = read_saved(path)
     restored: dict[str, float] = {}
     keep_saved: dict[str, float] = {}
@@ -93,7 +95,8 @@ async def prepare_tuning(link, params: Mapping[str, float], params_dir: Path,
     for name in params:
         own[name] = keep_saved[name] if name in keep_saved else \
             float(await link.get_param(name, timeout_s))
-    write_saved(path, {"system_id": link.system_id, "vehicle": link.name, "saved": own,
+    write_saved(path, {"system_id": link.system_id, "network": getattr(link, "network", 0),
+                       "vehicle": link.name, "saved": own,
                        "tuned": {k: float(v) for k, v in params.items()},
                        "t_unix_s": time.time()})
     return TuningPrep(own, restored, path)

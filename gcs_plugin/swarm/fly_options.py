@@ -29,6 +29,15 @@ class VehiclePlan:
     # `plan_origin` (the plan's --origin, the same frame for every vehicle); None: not written
     trajectory: Trajectory | None = None
     plan_origin: GeoPoint | None = None
+    # the vehicle's MAVLink address (`mission.networks`): the network it talks on and its
+    # system id there; None: the plan's vehicle id on network 0 (plans from before networks)
+    network: int = 0
+    system_id_in_plan: int | None = None
+
+    @property
+    def system_id(self) -> int:
+        """The MAVLink system id the plan gives this vehicle on its network."""
+        return self.system_id_in_plan if self.system_id_in_plan is not None else self.vehicle_id
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,8 @@ def flight_summary(swarm: SwarmController, vs: dict[str, FlyVehicle], opts: FlyO
 
 
 def _vehicle_entry(name: str, v: FlyVehicle, tr: VehicleTrack | None, opts: FlyOptions) -> dict:
-    entry: dict = {"id": v.plan.vehicle_id, "vehicle": name, "mode": opts.mode,
+    entry: dict = {"id": v.plan.vehicle_id, "vehicle": name, "network": v.plan.network,
+                   "system_id": v.plan.system_id, "mode": opts.mode,
                    "items_total": len(v.plan.items)}
     state = tr.state.value if tr else "not started"
     ok = v.ok and tr is not None and tr.state is FlightState.FINISHED
