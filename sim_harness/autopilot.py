@@ -133,20 +133,25 @@ class AutopilotEvent:
 _NOISE_BATCH = 256
 #: the position estimate's error per metre of GPS noise (`gps_noise_m`), modelled on PX4's EKF
 #: on SIH at RTK-level GPS noise (2 cm) and calibrated against PX4 itself (../shared/data/
-#: px4_sitl: estimate vs SIH truth; the px4 tier: the same plan flown on PX4 and on the sim):
-#: - a bias held for the whole flight (PX4: 0.5-2.2 cm horizontally, 0.2-7.5 cm vertically,
-#:   from flight to flight): 0.75 × the GPS noise horizontally in a seeded direction and
-#:   1.25 × it vertically with a seeded sign — the typical size, never drawn near zero (a sim
-#:   whose estimate happened to be unbiased would be kinder than PX4);
-#: - a fast part, first-order Gauss-Markov with 2 s correlation, σ 1.0 × the GPS noise
-#:   horizontally and 1.5 × that vertically. PX4's EKF-vs-truth jitter is half that (0.7-1.2 cm
-#:   per axis), but PX4 also wanders from what the point mass does not model (its controller
-#:   acting on the EKF's GPS-rate steps, IMU noise on the attitude): with 0.5 × the sim tracked
-#:   its estimate better than PX4 did (tier offboard square: 1.9 vs 2.5 cm mean; corner trace
-#:   0.88 × PX4), with 1.0 × it is 2.7 vs 2.5 cm and 0.91-1.25 × PX4 on the traces.
-EST_NOISE_PER_GPS = 1.0
-EST_BIAS_H_PER_GPS = 0.75
-EST_BIAS_V_PER_GPS = 1.25
+#: px4_sitl: estimate vs SIH truth; the px4 tier: the same plan through `dronepaint fly` on PX4
+#: and on the sim):
+#: - a bias held for the whole flight: 1.5 × the GPS noise horizontally in a seeded direction,
+#:   3 × it vertically with a seeded sign (3 / 6 cm at RTK level). PX4's EKF was off SIH's
+#:   truth by 0.5-2.2 cm horizontally and 0.2-7.5 cm vertically, from flight to flight; the
+#:   sim takes the upper end and never a value near zero, since one flight of each is compared
+#:   and an unbiased sim flight would be kinder than most PX4 flights;
+#: - a fast part, first-order Gauss-Markov with 2 s correlation (PX4: 1-3 s), σ 1.1 × the GPS
+#:   noise horizontally, 1.5 × that vertically: twice PX4's EKF-vs-truth jitter (0.7-1.2 cm
+#:   per axis), for what the point mass lacks (PX4's controller acting on the EKF's GPS-rate
+#:   steps, IMU noise on the attitude); with 0.5 × the sim tracked its estimate better than
+#:   PX4 did (offboard square 1.9 vs PX4's 1.7-2.8 cm), with 1.25 × it was near 2 × PX4's
+#:   best flight.
+#: On the px4 tier's offboard square (drag lead 0.5 s, MPC_XY_P 1.8) PX4 flew 1.7-2.8 cm
+#: mean on its estimate and 3.1-6.6 cm on SIH's truth over 8 flights; the sim (8 seeds,
+#: virtual time) 2.9 and 5.5 on average. Recorded traces: 0.91-1.28 × PX4.
+EST_NOISE_PER_GPS = 1.1
+EST_BIAS_H_PER_GPS = 1.5
+EST_BIAS_V_PER_GPS = 3.0
 
 # PX4 failsafe parameter values -> action
 _DLL_ACT = MappingProxyType({0: "none", 1: "hold", 2: "rtl", 3: "land", 5: "disarm", 6: "disarm"})

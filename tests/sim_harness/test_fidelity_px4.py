@@ -4,7 +4,8 @@ Each recorded flight's setup (waypoints, parameters, speed; for offboard the set
 the README) is flown through the Autopilot in virtual time with RTK-level estimate noise and
 measured exactly as /work/shared/data/px4_sitl/README.md defines the errors. Bands:
 
-- mean and max error within [0.75, 1.4] x PX4's and the stroke time within +-15 %;
+- mean and max error within [0.9, 1.4] x PX4's (issue 19: never kinder than 0.9 x PX4) and the
+  stroke time within +-15 %;
 - the sim's flown path within 10 cm (mean) of PX4's flown path and vice versa;
 - plus the absolute facts of DESIGN.md: dense defaults at least 2x slower than planned with a
   max error of at least 0.5 m; tuned corners at most 15 cm mean; position-only offboard lags at
@@ -53,12 +54,12 @@ def _sim(name: str) -> fid.StrokeResult:
 def test_errors_and_time_match_px4(shared_data, name):
     rec = fid.measure_recorded(fid.load_recorded(shared_data / "px4_sitl", name))
     sim = _sim(name)
-    assert 0.75 * rec.mean_err_m <= sim.mean_err_m <= 1.4 * rec.mean_err_m, (
+    assert 0.9 * rec.mean_err_m <= sim.mean_err_m <= 1.4 * rec.mean_err_m, (
         name,
         sim.mean_err_m,
         rec.mean_err_m,
     )
-    assert 0.75 * rec.max_err_m <= sim.max_err_m <= 1.4 * rec.max_err_m, (
+    assert 0.9 * rec.max_err_m <= sim.max_err_m <= 1.4 * rec.max_err_m, (
         name,
         sim.max_err_m,
         rec.max_err_m,
@@ -146,6 +147,6 @@ JSBSIM_FLIGHTS = {
 def test_jsbsim_backend_matches_px4_too(shared_data, name):
     rec = fid.measure_recorded(fid.load_recorded(shared_data / "px4_sitl", name))
     sim = JSBSIM_FLIGHTS[name]()
-    assert 0.75 * rec.mean_err_m <= sim.mean_err_m <= 1.4 * rec.mean_err_m
-    assert 0.75 * rec.max_err_m <= sim.max_err_m <= 1.4 * rec.max_err_m
+    assert 0.9 * rec.mean_err_m <= sim.mean_err_m <= 1.4 * rec.mean_err_m
+    assert 0.9 * rec.max_err_m <= sim.max_err_m <= 1.4 * rec.max_err_m
     assert abs(sim.stroke_time_s - rec.stroke_time_s) <= 0.15 * rec.stroke_time_s
