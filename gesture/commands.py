@@ -5,9 +5,11 @@ no hand was found) and returns the commands of that frame:
 
 - a gesture becomes *active* after it was read with confidence >= `enter` for `hold_s` seconds and
   `hold_frames` frames in a row (`long_hold_*` for take-off, confirm and land); its mapped command
-  is emitted once. It stays active while read with confidence >= `stay`; `release_frames` frames of
-  anything else release it. So one wrong frame never triggers or ends anything, and a one-shot
-  command (take-off, land, ...) fires again only after the hand showed something else.
+  is emitted once. It stays active while read with confidence >= `stay` (or while it is the most
+  probable class at >= `stay` of a frame the classifier's reject rule read as `none`);
+  `release_frames` frames of anything else release it. So one wrong frame never triggers or
+  ends anything, and a one-shot command (take-off, land, ...) fires again only after the hand
+  showed something else.
 - "draw" and "erase" open a stroke: the confirming frame's command carries the pen, then a "pen"
   command with `pen_px` and `depth_m` follows on every frame the gesture is still read; the stroke
   is closed by exactly one "pen_up" — when the draw/erase gesture is released (by the five /
@@ -187,6 +189,23 @@ class CommandRecognizer:
     def stroke_open(self) -> bool:
         return self._stroke_open
 
+    def _counted(self, reading: GestureReading | None) -> str | None:
+        """The gesture this frame counts as, None if none is read with enough confidence. The
+        active gesture also stays while it is the most probable class at >= `stay` in the
+        reading's probabilities although the classifier's reject rule read the frame as `none`:
+        the reject thresholds keep odd hands from starting commands, not held ones from
+        continuing (they broke strokes otherwise)."""
+        if reading is None:
+            return None
+        cfg = self.config
+        if reading.gesture == self._active:
+            return reading.gesture if reading.confidence >= cfg.stay_confidence else None
+        if self._active is not None and reading.gesture == "none" and reading.probs:
+            p = reading.probs.get(self._active, 0.0)
+            if p >= cfg.stay_confidence and p >= max(reading.probs.values()):
+                return self._active
+        return reading.gesture if reading.confidence >= cfg.enter_confidence else None
+
     def _cmd(self, kind: str, t_s: float, hand: HandLandmarks | None,
              reading: GestureReading | None) -> Command:
         cfg = self.config
@@ -218,11 +237,7 @@ class CommandRecognizer:
             return out
         self._last_hand_t = t
         self._lost_sent = False
-        g = None
-        if reading is not None:
-            need = cfg.stay_confidence if reading.gesture == self._active else cfg.enter_confidence
-            if reading.confidence >= need:
-                g = reading.gesture
+        g = self._counted(reading)
         # the active gesture: kept, or released after release_frames other frames
         if self._active is not None:
             if g == self._active:

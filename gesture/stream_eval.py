@@ -86,7 +86,8 @@ def replay_as_stream(data: LandmarkSet, probs: np.ndarray, config: CommandConfig
         conf = float(probs[i, k])
         if reject is not None and int(reject.decide(probs[i:i + 1])[0]) != k:
             k, conf = NONE, 1.0 - conf
-        reading = GestureReading(CLASSES[k], conf)
+        reading = GestureReading(CLASSES[k], conf,
+                                 {c: float(v) for c, v in zip(CLASSES, probs[i], strict=True)})
         for cmd in rec.update(reading, _hand(data.points[i], t), t):
             if cmd.kind in _NOT_COUNTED:
                 continue

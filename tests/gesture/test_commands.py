@@ -227,3 +227,40 @@ def test_property_commands_need_a_held_confident_gesture(seq):
                 assert t - run_t0 >= (cfg.long_hold_s if long else cfg.hold_s) - 1e-9
                 open_ = cmd.kind in ("draw", "erase")
         assert rec.stroke_open == open_
+
+
+def _rejected(active: str, p_active: float, other: str, p_other: float) -> GestureReading:
+    """A frame the classifier's reject rule read as `none` (its most probable gesture was below
+    the threshold), with the probabilities it saw."""
+    probs = {"none": 1.0 - p_active - p_other, active: p_active, other: p_other}
+    return GestureReading("none", 1.0 - max(p_active, p_other), probs)
+
+
+def test_a_rejected_frame_of_the_held_gesture_keeps_the_stroke(rec_clock, hand):
+    rec, clock = rec_clock
+    cmds = run(rec, clock, [("one", 0.99)] * 12, hand)
+    assert cmds[0].kind == "draw" and rec.stroke_open
+    out = []
+    for _ in range(30):   # "one" most probable at 0.7, below a 0.89 reject threshold
+        clock.t += DT
+        out += rec.update(_rejected("one", 0.7, "five", 0.2), hand)
+    assert [c.kind for c in out] == ["pen"] * 30 and rec.active_gesture == "one"
+    for _ in range(3):    # the same frames with another gesture most probable: released
+        clock.t += DT
+        out += rec.update(_rejected("one", 0.3, "five", 0.6), hand)
+    assert out[-1].kind == "pen_up" and rec.active_gesture is None
+
+
+def test_a_rejected_frame_never_starts_a_command(rec_clock, hand):
+    rec, clock = rec_clock
+    out = []
+    for _ in range(90):   # thumbs up most probable at 0.88, rejected: no take-off
+        clock.t += DT
+        out += rec.update(_rejected("thumbs up", 0.88, "five", 0.05), hand)
+    assert out == [] and rec.active_gesture is None
+    run(rec, clock, [("one", 0.99)] * 12, hand)
+    assert rec.stroke_open
+    for _ in range(3):    # nor does a rejected frame keep the held gesture below `stay` (0.6)
+        clock.t += DT
+        out += rec.update(_rejected("one", 0.5, "five", 0.1), hand)
+    assert [c.kind for c in out] == ["pen_up"] and rec.active_gesture is None
