@@ -250,16 +250,19 @@ class SimVehicles:
                 self.proc.wait(5)
 
 
-def sim_score(log: Path, plan_dir: Path, vehicle_id: int) -> StrokeScore:
+def sim_score(log: Path, plan_dir: Path, vehicle_id: int,
+              source: str = "truth") -> StrokeScore:
     """The sim's own flight log (positions from its home = the plan's home) against the plan's
-    stroke, scored exactly as PX4's ground truth is."""
+    stroke, scored exactly as PX4's are: its true position (`truth`: east_m/north_m/up_m) or
+    the estimate it flies on (`estimate`: est_east_m/…, what PX4's telemetry reports)."""
     import csv as _csv
 
     rows = list(_csv.DictReader((log / f"vehicle_{vehicle_id}.csv").open()))
     home = json.loads((plan_dir / f"vehicle_{vehicle_id}.plan").read_text())[
         "mission"]["plannedHomePosition"]
+    pre = "" if source == "truth" else "est_"
     t = np.array([float(r["t_s"]) for r in rows])
-    enu = np.array([[float(r["east_m"]), float(r["north_m"]), float(r["up_m"])] for r in rows])
+    enu = np.array([[float(r[f"{pre}{k}_m"]) for k in ("east", "north", "up")] for r in rows])
     e0, n0, u0 = pymap3d.geodetic2enu(*home[:3], *ORIGIN)
     return score_stroke(t, enu + np.array([e0, n0, u0]), read_stroke(
         plan_dir / f"vehicle_{vehicle_id}.trajectory.csv"))

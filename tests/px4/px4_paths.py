@@ -15,7 +15,8 @@ The stroke window is found geometrically, the way the recorded PX4 flights in
 each true sample is projected onto the stroke polyline, searching only near the previous
 projection (so a closed square's end is not mistaken for its start); the window runs from the
 last sample still at the start (smallest arc position before the vehicle gets a third of the way
-round) to the first sample where the arc position reaches its maximum.
+round, within DEPART_M of it: a vehicle resting there jitters) to the first sample where the arc
+position reaches its maximum.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from tests.geometry_oracle import distance_to_polyline
 
 START_RADIUS_M = 0.5   # progress is tracked once the vehicle is this close to the stroke start
 SEARCH_M = 1.0         # a projection moves at most this far along the stroke per sample
+DEPART_M = 0.10        # the stroke starts when the vehicle leaves its resting place for good
 
 
 @dataclass(frozen=True)
@@ -137,7 +139,11 @@ def score_stroke(t_s: np.ndarray, pos_enu_m: np.ndarray, stroke: Stroke) -> Stro
     a = arc[first:]
     third = np.nonzero(a > cum[-1] / 3)[0]
     head = a[: third[0]] if len(third) else a
-    k0 = first + int(len(head) - 1 - np.argmin(head[::-1]))
+    # the last sample within DEPART_M of the smallest arc position: a vehicle resting at the
+    # start jitters by its estimate's noise, and after its transit PX4 overshoots the start
+    # and rests a few cm into the stroke (seen: 7 cm for 2 s); the single smallest sample can
+    # lie seconds before it moves off
+    k0 = first + int(np.flatnonzero(head <= head.min() + DEPART_M)[-1])
     k1 = k0 + int(np.argmax(arc[k0:] >= np.nanmax(arc[k0:]) - 0.01))
     d = distance_to_polyline(pos_enu_m[k0:k1 + 1], verts)
     return StrokeScore(float(d.mean()), float(d.max()), float(t_s[k1] - t_s[k0]),
