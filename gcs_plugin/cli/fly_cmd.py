@@ -277,10 +277,11 @@ async def _fly_links(args, links_by_network: dict[int, list], plans: dict, log_d
                 progress.update(bars[name], completed=tr.items_reached,
                                 state=f"{tr.state.value} {mode}")
 
-        extras = (lambda: {"rtk": rtk.to_json()}) if rtk is not None else None
+        def extras() -> dict:  # in every fly_summary.json written, the last one too
+            return {"slots": slots.to_json(), **({"rtk": rtk.to_json()} if rtk else {})}
+
         summary = await fly_swarm(pairs, opts, log_dir=log_dir, on_update=on_update,
                                   extras=extras)
-    summary["slots"] = slots.to_json()
     return summary
 
 

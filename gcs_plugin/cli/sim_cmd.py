@@ -13,7 +13,8 @@ PLAN_DIR/vehicle_<id>.plan stands at that plan's plannedHomePosition with the pl
 address (network, system id; `mission.networks`; <id> on network 0 in plans from before
 networks): each network's vehicles in system-id order, the i-th sending to its network's base
 port + i; --network N runs network N alone from P (one `dronepaint sim` per network), else
-network k starts at P + 256·k; with several networks the logs go to DIR/network_<k>/.
+network k starts at P + 256·k; --part K/M runs the K-th of M parts of them (same ports), for a
+fleet too large for one process; with several networks the logs go to DIR/network_<k>/.
 Parameters start at PX4's defaults (PWM_MAIN_FUNCn 0 beyond the motors: no light output, as a
 fresh PX4); --light-output N sets PWM_MAIN_FUNC<N> = 301 ("Peripheral via Actuator
 Set 1"), --param sets any parameter, like PX4 SITL's PX4_PARAM_<NAME>; --accept-servo makes the
@@ -79,6 +80,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--network", type=int_in(0, 255), default=None, metavar="N",
                    help="with --plan: run only network N's vehicles, from --base-port (default: "
                         f"every network, network k from --base-port + {NETWORK_PORT_STRIDE}·k)")
+    p.add_argument("--part", type=_part, default=(1, 1), metavar="K/M",
+                   help="with --plan: run the K-th of M equal parts of each network's vehicles "
+                        "(in system-id order, each on its own port as without --part), so that "
+                        "M processes share a large fleet (e.g. --part 2/3)")
     p.add_argument("--light-output", type=int_in(1, 16), default=None, metavar="N",
                    help="give output N the function 'Peripheral via Actuator Set 1' "
                         "(PWM_MAIN_FUNC<N> = 301; default: PX4's 0, no light output)")
@@ -122,13 +127,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 @dataclass(frozen=True)
 class SimNetwork:
-    """One MAVLink network of simulated vehicles: its system ids (in order), their homes, the
-    port its first vehicle sends to, and where its logs go (None: not logged)."""
+    """One MAVLink network of simulated vehicles (or the part of it this process runs): its
+    system ids (in order), their homes, the port each sends to, and where its logs go (None:
+    not logged)."""
 
     network: int
     system_ids: list[int]
     homes: list[tuple[float, float, float]]
-    base_port: int
+    ports: list[int]
     log_dir: Path | None
 
 
@@ -170,7 +176,10 @@ def _networks(args: argparse.Namespace) -> list[SimNetwork]:
         if args.network not in (None, 0):
             raise UsageError("--network needs --plan (without it the sim is network 0)")
         n = args.vehicles or 1
-        return [SimNetwork(0, list(range(1, n + 1)), [], args.base_port, log)]
+        if args.part != (1, 1):
+            raise UsageError("--part needs --plan")
+        return [SimNetwork(0, list(range(1, n + 1)), [],
+                           list(range(args.base_port, args.base_port + n)), log)]
     plan = _plan_networks(args.plan)
     several = len(plan) > 1
     if args.network is not None and args.network not in plan:
@@ -181,12 +190,18 @@ def _networks(args: argparse.Namespace) -> list[SimNetwork]:
         ids, homes = plan[net]
         base = args.base_port if args.network is not None else args.base_port + \
             NETWORK_PORT_STRIDE * net
-        out.append(SimNetwork(net, ids, homes, base,
-                              (log / f"network_{net}") if log and several else log))
-    total = sum(len(n.system_ids) for n in out)
+        k, m = args.part
+        lo, hi = (k - 1) * len(ids) // m, k * len(ids) // m
+        if lo < hi:
+            out.append(SimNetwork(net, ids[lo:hi], homes[lo:hi],
+                                  list(range(base + lo, base + hi)),
+                                  (log / f"network_{net}") if log and several else log))
+    total = sum(len(plan[net][0]) for net in chosen)
     if args.vehicles is not None and args.vehicles != total:
         raise UsageError(f"--vehicles {args.vehicles} but --plan has {total} plans"
                          + (f" on network {args.network}" if args.network is not None else ""))
+    if not out:
+        raise UsageError(f"--part {k}/{m}: no vehicle in this part")
     return out
 
 
@@ -215,9 +230,8 @@ def _validate(args: argparse.Namespace) -> None:
     args.networks = _networks(args)
     args.params = _params(args)
     for net in args.networks:
-        last = net.base_port + len(net.system_ids) - 1
-        if net.base_port < 1 or last > 65535:
-            where = f" (network {net.network} from {net.base_port})" if args.plan else ""
+        if net.ports[0] < 1 or net.ports[-1] > 65535:
+            where = f" (network {net.network} at {net.ports[0]})" if args.plan else ""
             raise UsageError(f"--base-port {args.base_port}{where} + {len(net.system_ids)} "
                              f"vehicles leaves 1..65535")
     try:
@@ -229,6 +243,14 @@ def _validate(args: argparse.Namespace) -> None:
     if unknown:
         raise UsageError(f"--faults names vehicles {unknown}, the fleet has system ids "
                          f"{sorted(ids)}")
+
+
+def _part(text: str) -> tuple[int, int]:
+    """--part K/M → (K, M), 1 <= K <= M <= 64 (argparse type)."""
+    k, sep, m = text.partition("/")
+    if not (sep and k.isdigit() and m.isdigit() and 1 <= int(k) <= int(m) <= 64):
+        raise argparse.ArgumentTypeError(f"{text!r} is not K/M with 1 <= K <= M <= 64")
+    return int(k), int(m)
 
 
 def _noise(text: str) -> float:
@@ -255,7 +277,7 @@ def _fleet(args: argparse.Namespace, net: SimNetwork):
             if k == "*" or int(k) in net.system_ids}
     return Fleet(
         len(net.system_ids), origin=args.origin, spacing_m=args.spacing,
-        base_port=net.base_port, gcs_port=args.gcs_port, speedup=args.speedup,
+        ports=net.ports, gcs_port=args.gcs_port, speedup=args.speedup,
         dynamics=args.dynamics, faults=spec or None, log_dir=net.log_dir, seed=args.seed,
         telemetry_hz=args.telemetry_hz, homes=net.homes or None, system_ids=net.system_ids,
         params=args.params, accept_servo=args.accept_servo,
@@ -267,7 +289,7 @@ def _started_line(args: argparse.Namespace, net: SimNetwork, fleet) -> str:
     n = len(fleet.system_ids)
     ports = f"{fleet.ports[0]}..{fleet.ports[-1]}" if n > 1 else fleet.ports[0]
     ids = fleet.system_ids
-    id_text = f"{ids[0]}..{ids[-1]}" if ids == list(range(ids[0], ids[-1] + 1)) \
+    id_text = f"{ids[0]}..{ids[-1]}" if n > 1 and ids == list(range(ids[0], ids[-1] + 1)) \
         else ",".join(map(str, ids))
     where = f"network {net.network}: " if args.plan is not None else ""
     return (f"dronepaint sim: {where}{n} vehicle(s), system ids {id_text}, sending to udp ports "

@@ -189,7 +189,7 @@ async def pair_by_network(links_by_network: Mapping[int, Sequence[VehicleLink]],
     merged = SlotAssignment(
         {k: v for r in results for k, v in r[1].slots.items()},
         {k: v for r in results for k, v in r[1].distance_m.items()},
-        tuple(sorted(s for r in results for s in r[1].skipped)),
+        tuple(sorted(skip)),
         {link.name: n for n, r in zip(links_by_network, results, strict=True)
          for _, link in r[0]} if len(links_by_network) > 1 else None)
     return pairs, merged
