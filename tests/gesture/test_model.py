@@ -10,7 +10,7 @@ from gesture.classifier import DEFAULT_MODEL, GestureClassifier
 from gesture.datasets import CLASSES, read_shared_data, sha256_file
 from gesture.errors import ModelError
 from gesture.features import FEATURE_VERSION
-from gesture.training import validation_mask
+from gesture.training import TrainConfig, relabelled, validation_mask
 from tests.gesture.helpers import GESTURE_DATA
 
 KZ = "kazuhito_format_keypoints.csv"
@@ -23,9 +23,11 @@ def clf():
 
 @pytest.fixture(scope="module")
 def data_val():
+    """The shared rows labelled as the model was trained (HaGRID mute as one) and its split."""
     data, _ = read_shared_data(GESTURE_DATA)
-    split_seed = GestureClassifier.load_default().metadata["config"]["split_seed"]
-    return data, validation_mask(data, np.random.default_rng(split_seed))
+    cfg = TrainConfig.from_json(GestureClassifier.load_default().metadata["config"])
+    val = validation_mask(data, np.random.default_rng(cfg.split_seed))
+    return relabelled(data, cfg.relabel_orig), val
 
 
 @pytest.fixture(scope="module")
@@ -53,27 +55,29 @@ def test_validation_accuracy_per_source(probs, data_val):
     data, val = data_val
     hg512 = val & (data.source == "hagrid512_landmarks_trainval.csv")  # held-out people
     assert hg512.sum() == 84 and _acc(probs, data, hg512) >= 83 / 84
-    assert _acc(probs, data, val & (data.source == "hagrid_landmarks_train.csv")) >= 0.98
+    # hagrid_train's random 15 %, its `mute` rows scored as `one` (trained so): measured 0.976
+    assert _acc(probs, data, val & (data.source == "hagrid_landmarks_train.csv")) >= 0.97
     for author in ("0xSamantha", "CharlesCai7 (caiysh)", "Federico Ribaldi",
                    "Nikita Kiselov (kinivi)"):
         assert _acc(probs, data, val & (data.group == author)) >= 0.97, author
-    # Kazuhito's last 20 % per class: new poses and label noise (see README); measured 0.827
-    # (0.924 before the relaxed-hand negatives and the reject thresholds: issue 16's price)
-    assert _acc(probs, data, val & (data.group == "Kazuhito Takahashi")) >= 0.82
-    # relaxed hands of the 35 no_gesture users validated on (not trained on): measured 0.887
-    assert _acc(probs, data, val & (data.source == "hagrid_no_gesture_train.csv")) >= 0.87
+    # Kazuhito's last 20 % per class: new poses and label noise (see README); measured 0.666:
+    # the price of the reject floor (0.89) that rejects 97 % of the validation relaxed hands
+    # (0.815 without it, 0.924 before the relaxed-hand negatives: README "Held out by person")
+    assert _acc(probs, data, val & (data.group == "Kazuhito Takahashi")) >= 0.66
+    # relaxed hands of the no_gesture users validated on (not trained on): measured 0.984 (61/62)
+    assert _acc(probs, data, val & (data.source == "hagrid_no_gesture_train.csv")) >= 0.98
 
 
 def test_every_webcam_authors_rows_including_rotated_hands(probs, data_val):
-    """All rows of each author (80 % of them were trained on): measured 0.956 for Kazuhito,
-    whose held-out 20 % holds pointers aimed at the camera that look like fists in 2-D, and
-    0.985-1.0 for the others. The honest per-author figure is the held-out-by-person one
-    below. Label smoothing does not memorize the
-    odd training rows plain cross-entropy fitted (kazuhito_format_keypoints.csv line 5321,
-    a 0xSamantha "Thumbs Up", is a scrambled track)."""
+    """All rows of each author (80 % of them were trained on): measured 0.888 for Kazuhito
+    (0.956 before the reject floor), whose held-out 20 % holds pointers aimed at the camera that
+    look like fists in 2-D, and 0.985-1.0 for the others. The honest per-author figure is the
+    held-out-by-person one below. Label smoothing does not memorize the odd training rows
+    plain cross-entropy fitted (kazuhito_format_keypoints.csv line 5321, a 0xSamantha
+    "Thumbs Up", is a scrambled track)."""
     data, _ = data_val
     for author in np.unique(data.group[data.source == KZ]):
-        need = 0.95 if author == "Kazuhito Takahashi" else 0.98
+        need = 0.88 if author == "Kazuhito Takahashi" else 0.98
         assert _acc(probs, data, data.group == author) >= need, author
 
 
@@ -133,15 +137,19 @@ def test_held_out_people_figures_issue_16(clf):
     """The "Done when" lines of issue 16, as measured by person (README table): which are met
     and which are not is recorded here so that a retrained model cannot silently fall back."""
     h = clf.metadata["metrics_holdout_by_person"]
-    assert h["hagrid_people"]["accuracy"] >= 0.95          # 0.955 (goal 0.9975: not met)
+    assert h["hagrid_people"]["accuracy"] >= 0.965         # 0.968 (goal 0.9975: not met)
     assert h["hagrid_people_gestures"]["wrong"] <= 1       # 83 / 84
-    assert h["relaxed_rejected"]["accuracy"] >= 0.94       # 0.943 (goal 0.95: not met)
-    assert h["thumbs_up_kept"]["accuracy"] >= 0.98         # 0.983 (goal 0.99: not met)
-    # false commands < 1 per 10 min of relaxed-hand streams (goal met: 3 in 40 min)
+    assert h["relaxed_rejected"]["accuracy"] >= 0.95       # 0.961 (goal 0.95: met)
+    assert h["thumbs_up_kept"]["accuracy"] >= 0.985        # 0.986 (goal 0.99: not met)
+    # false commands < 1 per 10 min of relaxed-hand streams (goal met: 1 in 40 min)
     assert 10 * h["streams_relaxed"]["false_per_relaxed_min"] < 1.0
     sp = h["streams_spliced"]
-    assert sp["right_commands"] >= 0.95 * sp["intended_commands"]  # 176 / 185
-    assert h["webcam_rotated"]["accuracy"] >= 0.70          # 0.721 (goal 0.98: not met)
+    assert sp["right_commands"] >= 0.94 * sp["intended_commands"]  # 174 / 185
+    assert h["webcam_rotated"]["accuracy"] >= 0.76          # 0.764 (goal 0.98: not met)
+    for key in ("hagrid_people", "relaxed_rejected", "thumbs_up_kept", "webcam_rotated"):
+        lo, hi = h[key]["ci95"]
+        assert lo <= h[key]["accuracy"] <= hi, key
+    assert len(h["threshold_curve"]) >= 5
 
 
 def test_disputed_rows_were_not_trained_on(clf):
