@@ -103,7 +103,7 @@ def _same(a, b) -> bool:
 
 async def _refly(drawing, n: int, speed_m_s: float, mode: str) -> dict:
     """Take off, paint `drawing`, land on n simulated vehicles; flown-vs-processed errors."""
-    from gcs_plugin.links.px4 import PX4Link
+    from gcs_plugin.links.px4 import px4_links
     from gcs_plugin.operator.executor import SwarmExecutor
     from gcs_plugin.operator.live_config import outdoor_live_config
     from gcs_plugin.operator.session import Session
@@ -117,8 +117,8 @@ async def _refly(drawing, n: int, speed_m_s: float, mode: str) -> dict:
                        telemetry_hz=TELEMETRY_HZ) as fleet:
         cfg = outdoor_live_config(GeoPoint(*fleet.homes[0]), speed_m_s=speed_m_s, mode=mode)
         session = Session(drawing.image_size_px)
-        links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=TELEMETRY_HZ,
-                         **px4_light_kwargs(cfg.plan.light)) for p in ports]
+        links, _ = px4_links([f"udpin://0.0.0.0:{p}" for p in ports],
+                             telemetry_rate_hz=TELEMETRY_HZ, **px4_light_kwargs(cfg.plan.light))
         ex = SwarmExecutor(links, cfg, session)
         try:
             await ex.connect()

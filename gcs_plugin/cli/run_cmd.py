@@ -191,12 +191,13 @@ def _links(args, urls: list[str]) -> list:
         from gcs_plugin.indoor.live_crazyflie import crazyflie_links
 
         return crazyflie_links(urls)
-    from gcs_plugin.links.px4 import PX4Link
+    from gcs_plugin.links.px4 import px4_links
     from gcs_plugin.preflight.lights import px4_light_kwargs
     from mission.config import LightConfig
 
-    return [PX4Link(u, telemetry_rate_hz=TELEMETRY_HZ, **px4_light_kwargs(LightConfig()))
-            for u in urls]
+    # the links every PX4 command makes (MAVSDK per vehicle up to 12, pymavlink beyond)
+    links, _ = px4_links(urls, telemetry_rate_hz=TELEMETRY_HZ, **px4_light_kwargs(LightConfig()))
+    return links
 
 
 def _executor(args, links, cfg, session, model, now, log):

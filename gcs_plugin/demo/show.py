@@ -103,13 +103,13 @@ async def _perform(cfg: DemoConfig, live_cfg: LiveConfig, session: Session, port
                    log: Callable[[str], None]) -> tuple[SwarmExecutor, VirtualOperator]:
     """Connect to the fleet on `ports`, let the virtual operator perform the show through the
     live loop (and the console, when asked), then stop everything."""
-    from gcs_plugin.links.px4 import PX4Link
+    from gcs_plugin.links.px4 import px4_links
     from gcs_plugin.preflight.lights import px4_light_kwargs
 
     plan_cfg = live_cfg.plan
     model = ConsoleModel(session, canvas_width_m=cfg.canvas_width_m, spacing_m=plan_cfg.spacing_m)
-    links = [PX4Link(f"udpin://0.0.0.0:{p}", telemetry_rate_hz=cfg.telemetry_hz,
-                     **px4_light_kwargs(plan_cfg.light)) for p in ports]
+    links, _ = px4_links([f"udpin://0.0.0.0:{p}" for p in ports],
+                         telemetry_rate_hz=cfg.telemetry_hz, **px4_light_kwargs(plan_cfg.light))
     executor = SwarmExecutor(links, live_cfg, session, model=model, log=log)
     perception = Perception(GestureClassifier.load_default(),
                             CommandRecognizer(CommandConfig.from_toml(), clock=lambda: 0.0))

@@ -61,7 +61,7 @@ class MavlinkLink(MavlinkTelemetry, MavlinkTransfers):
                  clock: Callable[[], float] = time.time) -> None:
         self.url = url
         self._net = network if network is not None else MavlinkNetwork()
-        self._own_net = network is None
+        self._net.attach(self)
         self.network = self._net.network
         self._expected_system_id = system_id
         self.system_id = system_id or 0
@@ -135,14 +135,13 @@ class MavlinkLink(MavlinkTelemetry, MavlinkTransfers):
                                     (msg_id, interval_us), 3.0)
 
     async def close(self) -> None:
+        """Release the port; the network closes its sockets with its last link."""
         self._setpoint = None
-        self._net.remove(self)
         if self._port is not None:
             self._port.release(self.system_id)
         self._port = None
         self._connected = False
-        if self._own_net:
-            self._net.close()
+        self._net.detach(self)
 
     def _require(self, step: str) -> None:
         if self._port is None:

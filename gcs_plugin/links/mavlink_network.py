@@ -110,7 +110,8 @@ class MavlinkNetwork:
     def __init__(self, network: int = 0) -> None:
         self.network = network
         self.ports: dict[str, MavlinkPort] = {}
-        self.links: set = set()
+        self.links: set = set()        # connected links (ticked)
+        self.members: set = set()      # every link made on this network (attach/detach)
         self._task: asyncio.Task | None = None
         self._opening: dict[str, asyncio.Future] = {}
 
@@ -147,6 +148,16 @@ class MavlinkNetwork:
 
     def remove(self, link) -> None:
         self.links.discard(link)
+
+    def attach(self, link) -> None:
+        self.members.add(link)
+
+    def detach(self, link) -> None:
+        """A link is closed; the network closes itself with its last one."""
+        self.members.discard(link)
+        self.links.discard(link)
+        if not self.members:
+            self.close()
 
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()
