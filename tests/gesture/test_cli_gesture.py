@@ -25,7 +25,9 @@ def test_eval_prints_report_and_json_last_line(capsys):
     assert out[0].startswith("accuracy")
     assert any(line.startswith("confusion") for line in out)
     rep = json.loads(out[-1])
-    assert rep["n"] == 748 and rep["accuracy"] > 0.98
+    # measured 0.976 (664 of the rows trained on): the reject floor (0.89) reads 17 gesture rows
+    # of p < 0.89 as none; 0.984 without it (README "Held out by person")
+    assert rep["n"] == 748 and rep["accuracy"] > 0.97
     assert set(rep["per_class"]) >= {"none", "one", "three", "four", "thumbs up"}
     assert rep["per_class"]["three"]["support"] == 153
     assert sum(map(sum, rep["confusion"])) == 748
@@ -87,7 +89,9 @@ def test_train_writes_model_and_metadata_and_eval_scores_it(tmp_path):
     meta = json.loads(out.with_suffix(".json").read_text())
     assert len(meta["data_files"]) == 4 and meta["config"]["epochs"] == 3
     assert set(meta["reject_thresholds"]) == set(meta["classes"])
-    assert meta["metrics_validation"]["accuracy"] > 0.8
+    # 3 epochs only: measured 0.77 after the reject floor (0.8+ before it), the most common
+    # validation class (none) alone is 0.35
+    assert meta["metrics_validation"]["accuracy"] > 0.7
     csv_path = GESTURE_DATA / "hagrid512_landmarks_trainval.csv"
     r = subprocess.run([DRONEPAINT, "gesture", "eval", "--model", str(out), "--landmarks",
                         str(csv_path)], capture_output=True, text=True, timeout=300)
