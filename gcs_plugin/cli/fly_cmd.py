@@ -221,12 +221,9 @@ def _network_links(args, networks: dict[int, list[str]], plans: dict, link_kw: d
 
 async def _fly_links(args, links_by_network: dict[int, list], plans: dict, log_dir: Path,
                      console, rtk) -> dict:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
     from gcs_plugin.plan_io.trajectory_files import plan_separation_limit_m
-    from gcs_plugin.preflight.home_check import pair_by_network
     from gcs_plugin.rtk.fix import FixTooLow
-    from gcs_plugin.swarm.flight import FlyOptions, fly_swarm
+    from gcs_plugin.swarm.flight import fly_swarm
 
     links = [link for net in links_by_network.values() for link in net]
     console.print(f"connecting to {len(links)} vehicle(s) on network(s) "
@@ -239,19 +236,87 @@ async def _fly_links(args, links_by_network: dict[int, list], plans: dict, log_d
         st = rtk.source.status
         state = "connected" if st.connected else f"down: {st.last_error}"
         raise FixTooLow(f"{exc} [RTK source {st.source}: {st.frames} frames, {state}]") from None
+    pairs, slots = await _pair(args, links_by_network, plans, console)
+    await _recheck_separation(args, pairs, console)
+    opts = _fly_options(args, plan_separation_limit_m(args.plan_dir, MIN_SEPARATION_M))
+
+    def extras() -> dict:  # in every fly_summary.json written, the last one too
+        return {"slots": slots.to_json(), **({"rtk": rtk.to_json()} if rtk else {})}
+
+    with _FlightProgress(pairs, console) as on_update:
+        return await fly_swarm(pairs, opts, log_dir=log_dir, on_update=on_update,
+                               extras=extras)
+
+
+async def _pair(args, links_by_network, plans, console):
+    """Vehicles to plan slots, each network on its own (`preflight.home_check`), printed."""
+    from gcs_plugin.preflight.home_check import pair_by_network
+
     pairs, slots = await pair_by_network(
         links_by_network, plans, tolerance_m=args.home_tolerance,
         skip=skip_slots(args.skip_slots), connect_timeout_s=args.connect_timeout)
-    for plan, link in pairs[:20]:
+    for plan, link in pairs[:SHOWN_VEHICLES]:
         console.print(f"{link.name} stands {slots.distance_m[link.name]:.2f} m from the home "
                       f"of vehicle_{plan.vehicle_id}: it flies vehicle_{plan.vehicle_id}")
-    if len(pairs) > 20:
+    if len(pairs) > SHOWN_VEHICLES:
         worst = max(slots.distance_m.values())
-        console.print(f"… {len(pairs) - 20} more: every vehicle within {worst:.2f} m of its "
-                      f"slot's home (fly_summary.json slots)")
-    await _recheck_separation(args, pairs, console)
-    min_sep = plan_separation_limit_m(args.plan_dir, MIN_SEPARATION_M)
-    opts = FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
+        console.print(f"… {len(pairs) - SHOWN_VEHICLES} more: every vehicle within "
+                      f"{worst:.2f} m of its slot's home (fly_summary.json slots)")
+    return pairs, slots
+
+
+#: up to this many vehicles fly prints each one's slot and shows a progress bar per vehicle;
+#: beyond, one bar for the swarm (a bar per vehicle of 300 costs the event loop its time)
+SHOWN_VEHICLES = 20
+
+
+class _FlightProgress:
+    """rich progress: a bar per vehicle, or one for the swarm past SHOWN_VEHICLES; entering
+    gives the `on_update(name, track)` for `fly_swarm`."""
+
+    def __init__(self, pairs, console) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+        self.progress = Progress(TextColumn("{task.description}"), BarColumn(),
+                                 MofNCompleteColumn(), TextColumn("{task.fields[state]}"),
+                                 console=console)
+        self.pairs = pairs
+        self.swarm = len(pairs) > SHOWN_VEHICLES
+        self.done: dict[str, int] = {}
+        self.states: dict[str, str] = {}
+
+    def __enter__(self):
+        p = self.progress.__enter__()
+        if self.swarm:
+            total = sum(len(plan.items) for plan, _ in self.pairs)
+            self.bar = p.add_task(f"{len(self.pairs)} vehicles, mission items", total=total,
+                                  state="")
+        else:
+            self.bars = {link.name: p.add_task(f"vehicle {plan.vehicle_id} ({link.name})",
+                                               total=len(plan.items), state="")
+                         for plan, link in self.pairs}
+        return self.on_update
+
+    def on_update(self, name, tr) -> None:
+        if self.swarm:
+            self.done[name], self.states[name] = tr.items_reached, tr.state.value
+            counts = {s: list(self.states.values()).count(s) for s in set(self.states.values())}
+            self.progress.update(self.bar, completed=sum(self.done.values()),
+                                 state=", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
+        elif name in self.bars:
+            mode = tr.status.flight_mode if tr.status else ""
+            self.progress.update(self.bars[name], completed=tr.items_reached,
+                                 state=f"{tr.state.value} {mode}")
+
+    def __exit__(self, *exc) -> None:
+        self.progress.__exit__(*exc)
+
+
+def _fly_options(args, min_sep: float):
+    """FlyOptions from the command line (`min_sep`: the plan's separation limit)."""
+    from gcs_plugin.swarm.flight import FlyOptions
+
+    return FlyOptions(mode=args.mode, land_at_end=args.land_at_end,
                       policy=DropoutPolicy.parse(args.policy),
                       corridor_m=args.corridor if args.corridor is not None
                       else corridor_for(min_sep, args.separation_buffer),
@@ -265,24 +330,6 @@ async def _fly_links(args, links_by_network: dict[int, list], plans: dict, log_d
                       min_separation_m=min_sep, require_fix=args.require_fix,
                       fix_wait_s=args.fix_wait,
                       **_safety_options(args))
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("{task.fields[state]}"), console=console) as progress:
-        bars = {link.name: progress.add_task(f"vehicle {plan.vehicle_id} ({link.name})",
-                                             total=len(plan.items), state="")
-                for plan, link in pairs}
-
-        def on_update(name, tr) -> None:
-            if name in bars:
-                mode = tr.status.flight_mode if tr.status else ""
-                progress.update(bars[name], completed=tr.items_reached,
-                                state=f"{tr.state.value} {mode}")
-
-        def extras() -> dict:  # in every fly_summary.json written, the last one too
-            return {"slots": slots.to_json(), **({"rtk": rtk.to_json()} if rtk else {})}
-
-        summary = await fly_swarm(pairs, opts, log_dir=log_dir, on_update=on_update,
-                                  extras=extras)
-    return summary
 
 
 async def _recheck_separation(args, pairs, console) -> None:

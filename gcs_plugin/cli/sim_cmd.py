@@ -73,17 +73,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--vehicles", type=int_in(1, 250), default=None,
                    help="number of vehicles (default 1, or one per plan with --plan)")
-    p.add_argument("--plan", default=None, metavar="PLAN_DIR",
-                   help="one vehicle at the plannedHomePosition of each "
-                        "PLAN_DIR/vehicle_<id>.plan, with the plan's network and system id "
-                        "(<id> in plans from before networks)")
-    p.add_argument("--network", type=int_in(0, 255), default=None, metavar="N",
-                   help="with --plan: run only network N's vehicles, from --base-port (default: "
-                        f"every network, network k from --base-port + {NETWORK_PORT_STRIDE}·k)")
-    p.add_argument("--part", type=_part, default=(1, 1), metavar="K/M",
-                   help="with --plan: run the K-th of M equal parts of each network's vehicles "
-                        "(in system-id order, each on its own port as without --part), so that "
-                        "M processes share a large fleet (e.g. --part 2/3)")
+    _add_plan_options(p)
     p.add_argument("--light-output", type=int_in(1, 16), default=None, metavar="N",
                    help="give output N the function 'Peripheral via Actuator Set 1' "
                         "(PWM_MAIN_FUNC<N> = 301; default: PX4's 0, no light output)")
@@ -136,6 +126,21 @@ class SimNetwork:
     homes: list[tuple[float, float, float]]
     ports: list[int]
     log_dir: Path | None
+
+
+def _add_plan_options(p: argparse.ArgumentParser) -> None:
+    """--plan, --network, --part: the vehicles of a plan, by MAVLink network."""
+    p.add_argument("--plan", default=None, metavar="PLAN_DIR",
+                   help="one vehicle at the plannedHomePosition of each "
+                        "PLAN_DIR/vehicle_<id>.plan, with the plan's network and system id "
+                        "(<id> in plans from before networks)")
+    p.add_argument("--network", type=int_in(0, 255), default=None, metavar="N",
+                   help="with --plan: run only network N's vehicles, from --base-port (default: "
+                        f"every network, network k from --base-port + {NETWORK_PORT_STRIDE}·k)")
+    p.add_argument("--part", type=_part, default=(1, 1), metavar="K/M",
+                   help="with --plan: run the K-th of M equal parts of each network's vehicles "
+                        "(in system-id order, each on its own port as without --part), so that "
+                        "M processes share a large fleet (e.g. --part 2/3)")
 
 
 def _plan_networks(plan_dir: str) -> dict[int, tuple[list[int], list[tuple[float, ...]]]]:
