@@ -58,7 +58,12 @@ def test_landmarks_match_the_pre_numpy2_reference(reference, current):
     diffs["video"] = max(_max_abs_diff(r, h) for r, h in
                          zip(reference["video_one_png"], current["video_one_png"], strict=True))
     print(f"max |landmark - reference| per input: {diffs}")
-    assert max(diffs.values()) <= 1e-6, diffs
+    # Bit-exact (0.0) only on the CPU the reference was recorded on: TFLite's XNNPACK picks its
+    # kernels by the CPU's instruction set. On a later machine (AMD EPYC without AVX-512) the same
+    # packages gave up to 7e-5 on the photos and 6e-4 on the video (tracking mode carries each
+    # frame's hand box into the next). 1e-3 of the image is 0.64 px at 640 px: far below what
+    # moves a gesture, far above float noise a numpy or OpenCV change would hide behind.
+    assert max(diffs.values()) <= 1e-3, diffs
 
 
 @pytest.fixture(scope="module")
