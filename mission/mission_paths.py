@@ -14,7 +14,6 @@ from mission.config import LightConfig
 from mission.errors import PlanError
 from mission.items import light_of_item
 from mission.model import GeoPoint, MissionItem, Trajectory
-from mission.sync_points import is_release_hold
 
 NAV_WAYPOINT = 16
 DO_CHANGE_SPEED = 178
@@ -69,15 +68,14 @@ def waypoint_plan_from_items(items, origin: GeoPoint, home: GeoPoint | None = No
     Leg speeds follow DO_CHANGE_SPEED (param2; `cruise_speed_m_s` before the first), the light
     follows the plan's light items (`mission.items.light_of_item` with `light`, default
     DO_SET_ACTUATOR set 1), corners are the first and
-    last waypoint, turns sharper than `corner_angle_deg` and release points (a stop without
-    planned hold: `mission.sync_points`). `mission.px4_tuning.px4_params_for`
+    last waypoint and turns sharper than `corner_angle_deg`. `mission.px4_tuning.px4_params_for`
     takes it to choose the PX4 parameters for the flight.
     """
     from mission.waypoints import WaypointPlan
 
     light_cfg = light or LightConfig()
     speed, light = float(cruise_speed_m_s), False
-    speeds, lights, holds, released = [], [], [], []
+    speeds, lights, holds = [], [], []
     n_wp = 0
     for it in items:
         if it.command == DO_CHANGE_SPEED and it.param2 > 0:
@@ -88,9 +86,7 @@ def waypoint_plan_from_items(items, origin: GeoPoint, home: GeoPoint | None = No
             if n_wp > 0:
                 speeds.append(speed)
                 lights.append(light)
-            # a release point (mission.sync_points): a stop whose wait is the ground station's
-            released.append(is_release_hold(it))
-            holds.append(0.0 if released[-1] else max(float(it.param1), 0.0))
+            holds.append(max(float(it.param1), 0.0))
             n_wp += 1
     pos = path_from_items(items, origin, home)
     k = len(pos)
@@ -102,7 +98,6 @@ def waypoint_plan_from_items(items, origin: GeoPoint, home: GeoPoint | None = No
         n1, n2 = np.linalg.norm(d1, axis=1), np.linalg.norm(d2, axis=1)
         cosang = np.einsum("ij,ij->i", d1, d2) / np.maximum(n1 * n2, 1e-12)
         corner[1:-1] = cosang < np.cos(np.radians(corner_angle_deg))
-    corner |= np.array(released, dtype=bool).reshape(k)
     return WaypointPlan(index=np.arange(k), pos_enu_m=pos,
                         leg_speed_m_s=np.array(speeds, dtype=float),
                         leg_light_on=np.array(lights, dtype=bool), corner=corner,

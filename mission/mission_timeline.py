@@ -7,20 +7,16 @@ commanded speed (`mission.safety.flight_time_s`'s phases), the stroke on PX4's w
 with the stroke's parameters (`mission.px4_tuning.px4_waypoint_times_s`: corner stops, waypoint
 speed caps, holds), then the end action (NAV_LAND: straight down at MPC_LAND_SPEED; RTL: up to
 the return altitude, home, down; hold: stays). `waypoint_times_s` maps each NAV_WAYPOINT's item
-seq to its planned time (MAVSDK's `current` moves past it then: after its hold): the schedule the
-live `ScheduleGuard` holds the swarm to. A hold (param1) is the vehicle waiting at its waypoint:
-two rows at that position, arriving and leaving; `waypoint_rows` maps each NAV_WAYPOINT's seq to
-its (arrival, leaving) rows. A release hold (`mission.sync_points`) is a stop the ground station
-ends: no planned time (one row). Separation of mission flights is verified on these timelines
-for every timing within a lag (`mission.lagged_separation`), or between release points for any
-timing (`mission.sync_epochs`), because PX4 flies the mission on its own clock, not on the
+seq to its planned time: the schedule the live `ScheduleGuard` holds the swarm to. Separation of
+mission flights is verified on these timelines for every timing within a lag
+(`mission.lagged_separation`), because PX4 flies the mission on its own clock, not on the
 planner's.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -38,13 +34,11 @@ NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 20, 21, 22
 @dataclass(frozen=True)
 class MissionTimeline:
     """t_s (K,) planned times from the common start; pos_enu_m (K, 3) ENU from the origin;
-    waypoint_times_s: NAV_WAYPOINT item seq → planned time of leaving it (after its hold);
-    waypoint_rows: NAV_WAYPOINT item seq → its (arrival, leaving) rows of t_s / pos_enu_m."""
+    waypoint_times_s: NAV_WAYPOINT item seq → planned time of reaching it."""
 
     t_s: np.ndarray
     pos_enu_m: np.ndarray
     waypoint_times_s: dict[int, float]
-    waypoint_rows: dict[int, tuple[int, int]] = field(default_factory=dict)
 
 
 def mission_timeline(plan, origin: GeoPoint, params: Mapping[str, float] | None,
@@ -69,7 +63,8 @@ def mission_timeline(plan, origin: GeoPoint, params: Mapping[str, float] | None,
         pts += [home_enu, np.array([home_enu[0], home_enu[1], first[2]])]
         ts += [0.0, phases["takeoff"]]
     t0 = phases["takeoff"] + phases["transit"]
-    rows = _stroke_rows(wp.pos_enu_m, t0 + stroke_t, wp.hold_s, pts, ts)
+    pts += list(wp.pos_enu_m)
+    ts += list(t0 + stroke_t)
     t_end = ts[-1]
     last = wp.pos_enu_m[-1]
     if phases["end_action"] == "land":
@@ -87,24 +82,5 @@ def mission_timeline(plan, origin: GeoPoint, params: Mapping[str, float] | None,
             ts.append(t_end + phases["end"] * float(f))
     seqs = [it.seq for it in items if it.command == NAV_WAYPOINT]
     return MissionTimeline(np.asarray(ts, dtype=float), np.asarray(pts, dtype=float),
-                           {s: float(t0 + t) for s, t in zip(seqs, stroke_t, strict=True)},
-                           dict(zip(seqs, rows, strict=True)))
-
-
-def _stroke_rows(pos: np.ndarray, leave_t: np.ndarray, hold_s: np.ndarray, pts: list,
-                 ts: list) -> list[tuple[int, int]]:
-    """Append each waypoint to `pts`/`ts`: one row when it is flown through or left at once,
-    two (arriving, leaving) when it holds; `leave_t` is when PX4 leaves it (its hold counted).
-    Returns each waypoint's (arrival, leaving) rows."""
-    rows = []
-    for p, t, h in zip(pos, leave_t, hold_s, strict=True):
-        if h > 0:
-            pts += [p, p]
-            ts += [max(float(t - h), ts[-1] if ts else 0.0), float(t)]
-            rows.append((len(ts) - 2, len(ts) - 1))
-        else:
-            pts.append(p)
-            ts.append(float(t))
-            rows.append((len(ts) - 1, len(ts) - 1))
-    return rows
+                           {s: float(t0 + t) for s, t in zip(seqs, stroke_t, strict=True)})
 

@@ -47,9 +47,7 @@ def synchronize_starts(missions: Sequence[VehicleMission], wps: Sequence[Waypoin
     "holds_s" per vehicle id, "residual_lag_s" per vehicle id: the largest time by which PX4's
     model is behind the verified plan (+ offset) at a sync point: 0 by construction, kept as a
     check}. A hold never makes a later sync point late: each waits the least slack ahead."""
-    # the plan leaves waypoint k at its index's time plus its hold (`wp.index` is the first
-    # sample of a hold); PX4's model times (`px4_waypoint_times_s`) are leaving times too
-    plans = [np.asarray(vm.trajectory.t_s)[np.asarray(wp.index)] + wp.hold_s for vm, wp in zip(
+    plans = [np.asarray(vm.trajectory.t_s)[np.asarray(wp.index)] for vm, wp in zip(
         missions, wps, strict=True)]
     models = [_model_times_s(vm, wp, cfg) for vm, wp in zip(missions, wps, strict=True)]
     offset = max(float(np.max(m[sync_points(wp)] - p[sync_points(wp)]))

@@ -26,10 +26,7 @@ _spec.loader.exec_module(long_functions_tool)
 
 # files with functions over LIMIT lines (committed tree) that engineers A, B (gcs_plugin) and D
 # (sim_harness) were still shortening when this test was added
-BEING_SHORTENED = frozenset({
-    "sim_harness/autopilot.py",
-    "sim_harness/flight_task.py",
-})
+BEING_SHORTENED: frozenset[str] = frozenset()  # every file is short now
 
 
 def _long_functions(roots: tuple[Path, ...]) -> list[tuple[str, str]]:

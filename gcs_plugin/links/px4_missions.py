@@ -18,9 +18,6 @@ from gcs_plugin.errors import LinkError, LinkTimeout, MissionRejected
 from gcs_plugin.links.mavsdk_bridge import call_native
 from mission.model import MissionItem
 
-#: set_mission_current sends MISSION_SET_CURRENT again after this long without progress (s)
-RESEND_S = 0.25
-
 # what MAVSDK answers when the vehicle refuses a mission (final; a lost transfer is retried)
 REJECTED_MISSION = {
     MissionRawResult.ERROR,
@@ -93,41 +90,6 @@ class PX4MissionTransfer:
             break
         if mission_type == 0:
             self._mission_total = len(raw)
-
-    async def set_mission_current(self, seq: int, timeout_s: float = 5.0) -> None:
-        """Make mission item `seq` (ahead of the current one) the current item: in a running
-        mission PX4 goes on from there at once, which is how `dronepaint fly` releases a swarm
-        held at its release points together. MISSION_SET_CURRENT is sent as a plain message
-        (MAVSDK's mavlink_direct) and sent again every RESEND_S until the vehicle's mission
-        progress shows it at `seq` or past it (it runs DO items at once). MAVSDK's own
-        set_current waits for MISSION_CURRENT to repeat `seq` and sends again on any other
-        value: 0.45-0.6 s per release with 8 simulated vehicles, and no answer for 3 s now and
-        then under load. LinkTimeout after `timeout_s`."""
-        import json
-
-        from mavsdk.exceptions import MavsdkError
-        from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
-
-        self._require("set_mission_current")
-        if getattr(self, "_direct", None) is None:
-            self._direct = MavlinkDirect(self._system)
-        msg = MavlinkMessage("MISSION_SET_CURRENT", 0, 0, self.system_id, 1, json.dumps(
-            {"target_system": self.system_id, "target_component": 1, "seq": int(seq)}))
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        while True:
-            try:
-                self._direct.send_message(msg)
-            except MavsdkError as exc:
-                raise LinkError(self.name, "set_mission_current", str(exc)) from exc
-            left = deadline - loop.time()
-            try:
-                await self.progress_hub.wait_for(lambda p: p.current >= seq,
-                                                 max(min(RESEND_S, left), 0.0))
-                return
-            except TimeoutError:
-                if loop.time() >= deadline:
-                    raise LinkTimeout(self.name, "set_mission_current", timeout_s) from None
 
     def _check_mission_result(self, step: str, result: MissionRawResult, n: int) -> None:
         if result == MissionRawResult.SUCCESS:

@@ -141,14 +141,11 @@ async def arm(swarm: SwarmController, vs: dict[str, FlyVehicle], names: list[str
 
 async def guarded(swarm: SwarmController, vs: dict[str, FlyVehicle], names: Sequence[str],
                   opts: FlyOptions, body, *, planned_s: dict | None = None,
-                  start_unix_s: float | None = None, stop: asyncio.Event | None = None,
-                  lockstep: dict | None = None):
+                  start_unix_s: float | None = None, stop: asyncio.Event | None = None):
     """Await `body` (the monitor or the streams) with the swarm-wide live guards beside it
     (`gcs_plugin.swarm.separation_guard`): a pair closing below the minimum less the buffer, or
     (mission mode) a vehicle off its verified timing by more than the tolerance, holds every
-    vehicle (`SwarmController.hold_everyone`) and sets `stop` (offboard streams end). With
-    `lockstep` (mission mode: the `SyncReleaser` keyword arguments `release_seqs`,
-    `release_points`, `radii_m`) the swarm is released from its release points together."""
+    vehicle (`SwarmController.hold_everyone`) and sets `stop` (offboard streams end)."""
     from gcs_plugin.swarm.separation_guard import ScheduleGuard, SeparationGuard
 
     links = {n: vs[n].link for n in names}
@@ -180,8 +177,6 @@ async def guarded(swarm: SwarmController, vs: dict[str, FlyVehicle], names: Sequ
 
         guards["schedule"] = ScheduleGuard(links, ids, planned_s, opts.timing_tolerance_s,
                                            trip, start_unix_s=start_unix_s, is_active=active)
-    if lockstep is not None:
-        guards["lockstep"] = _releaser(swarm, links, ids, lockstep, trip)
     tasks = [asyncio.create_task(g.run()) for g in guards.values()]
     try:
         return await body
@@ -190,15 +185,3 @@ async def guarded(swarm: SwarmController, vs: dict[str, FlyVehicle], names: Sequ
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
         swarm.guards.update({k: g.to_json() for k, g in guards.items()})
-
-
-def _releaser(swarm: SwarmController, links: dict, ids: dict, lockstep: dict, trip):
-    """The lockstep releaser (`gcs_plugin.swarm.sync_release`): it releases only while every
-    vehicle is flying (not held by a guard or the operator, dropped, failed or sent home)."""
-    from gcs_plugin.swarm.sync_release import SyncReleaser
-
-    def flying(name: str) -> bool:
-        tr = swarm.tracks.get(name)
-        return tr is not None and tr.state is FlightState.FLYING
-
-    return SyncReleaser(links, ids, trip=trip, can_release=flying, **lockstep)

@@ -28,7 +28,7 @@ from gcs_plugin.links.base import VehicleLink
 Trip = Callable[[str], Awaitable[None]]
 
 
-class TripOnce:
+class _Once:
     """Calls `trip` for the first reason only; later breaches are only recorded."""
 
     def __init__(self, trip: Trip) -> None:
@@ -52,7 +52,7 @@ class SeparationGuard:
         self.links, self.ids = dict(links), dict(vehicle_ids)
         self.limit_m = float(min_separation_m) - float(buffer_m)
         self.rate_hz, self.stale_s, self.airborne_m = rate_hz, stale_s, airborne_m
-        self._trip, self._clock = TripOnce(trip), clock
+        self._trip, self._clock = _Once(trip), clock
         self._latest: dict[str, tuple[float, float, float, float, float]] = {}
         self.closest_m = math.inf
         self.closest_pair: tuple[int, int] | None = None
@@ -137,7 +137,7 @@ class ScheduleGuard:
         self.is_active = is_active or (lambda _name: True)
         self.planned = {n: dict(sorted(p.items())) for n, p in planned_s.items()}
         self.start, self._clock, self.poll_s = start_unix_s, clock, poll_s
-        self._trip = TripOnce(trip)
+        self._trip = _Once(trip)
         self._reached: dict[str, int] = {n: -1 for n in self.planned}
         self.worst_spread_s = 0.0
 

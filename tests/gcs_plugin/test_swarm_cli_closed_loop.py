@@ -5,12 +5,8 @@ judged from the simulator's own flight logs (`tests.sim_log_checks`, independent
 - offboard: the plan's verified trajectories are streamed on their own time law and checked
   again before arming; the closest two vehicles came over the whole airborne flight (sim logs)
   must be >= 1.5 m, and each vehicle's light must cover its share of the circle;
-- mission: PX4 times the missions itself; shares that meet end to end cannot be proven apart on
-  PX4's timing within the tolerance, so fly flies them in lockstep (release points cutting each
-  share into pieces proven apart for any timing, the swarm released from each together): the
-  same sim-log separation and coverage, every lit sample flown in AUTO.MISSION;
-- a circle so small that neighbouring shares start 1.9 m apart cannot be proven in mission mode
-  by any number of pieces: fly refuses (exit 2) and arms nothing.
+- mission: PX4 times the missions itself; shares that meet end to end within the timing
+  tolerance cannot be proven apart on PX4's timing, so fly refuses (exit 2) and arms nothing.
 """
 
 from __future__ import annotations
@@ -91,53 +87,11 @@ def test_offboard_swarm_keeps_its_separation_and_paints_its_shares(circle_plan, 
     assert summary["guards"]["separation"]["closest_m"] >= 1.5
 
 
-@pytest.mark.timeout(420)
-def test_mission_mode_flies_the_split_circle_in_lockstep(circle_plan, tmp_path):
-    fly, logs = _fly(circle_plan, tmp_path, "mission", "1")
-    assert fly.returncode == 0, fly.stderr[-3000:]
-    sep = min_separation_airborne(logs, ORIGIN)
-    armed = {vid: [float(r["t_s"]) for r in rows if r["armed"] == "1"]
-             for vid, rows in logs.items()}
-    print(f"mission: closest pair {sep}, armed "
-          f"{ {v: round(t[-1] - t[0], 1) for v, t in armed.items()} } s")
-    assert sep["pair"] is not None and sep["min_m"] >= 1.5, sep
-    for vid, rows in logs.items():
-        cov = light_coverage(rows, lit_stroke_points(circle_plan / f"vehicle_{vid}.trajectory.csv"),
-                             ORIGIN)
-        print(f"vehicle {vid}: {cov}")
-        assert cov["coverage"] >= 0.95 and cov["stray_share"] <= 0.02, (vid, cov)
-        lit = [r for r in rows if r["light_on"] == "1" and r["armed"] == "1"]
-        assert lit and all(r["mode"] == "AUTO_MISSION" for r in lit), vid
-    summary = json.loads((tmp_path / "fly_mission" / "fly_summary.json").read_text())
-    guards = summary["guards"]
-    assert guards["separation"]["tripped"] is None
-    assert guards["lockstep"]["tripped"] is None
-    assert guards["lockstep"]["released"] == guards["lockstep"]["release_points"] > 2
-    assert guards["lockstep_proof"]["min_separation_m"] >= 1.5
-
-
-@pytest.fixture(scope="module")
-def small_circle_plan(tmp_path_factory) -> Path:
-    tmp = tmp_path_factory.mktemp("small_circle")
-    out = tmp / "plan"
-    r = subprocess.run([DRONEPAINT, "plan", str(_circle(tmp / "circle.json")), "--origin",
-                        ",".join(map(str, ORIGIN)), "--out", str(out), "--vehicles", str(N),
-                        "--share", "split", "--canvas-width", "9"],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    return out
-
-
 @pytest.mark.timeout(200)
-def test_mission_mode_refuses_shares_it_cannot_prove_apart(small_circle_plan, tmp_path):
-    """Canvas 9 m (radius 2.5 m): neighbouring shares start 1.9 m apart and a vehicle may still
-    be 0.3 m before its release point when released, so neighbours' pieces come within 1.44 m
-    even cut into 19 pieces of 0.1 m (and the transits of vehicles 2 and 5 pass 1.3 m apart as
-    swept paths); the planner, on its own timing, keeps 1.85 m."""
-    fly, logs = _fly(small_circle_plan, tmp_path, "mission", "5")
+def test_mission_mode_refuses_shares_it_cannot_prove_apart_on_px4_timing(circle_plan, tmp_path):
+    fly, logs = _fly(circle_plan, tmp_path, "mission", "5")
     assert fly.returncode == 2, fly.stderr[-3000:]
     assert "Mission mode cannot guarantee this plan on PX4's own timing" in fly.stderr
-    assert "in lockstep" in fly.stderr
     assert "Traceback" not in fly.stderr
     for vid, rows in logs.items():
         assert rows and all(r["armed"] == "0" for r in rows), vid
