@@ -90,8 +90,9 @@ class MavlinkLink(MavlinkTelemetry, MavlinkTransfers):
 
     # ----------------------------------------------------------------- connection
     async def connect(self, timeout_s: float = 20.0) -> None:
-        """Open the port and wait for the vehicle's autopilot heartbeat (idempotent)."""
-        if self._port is not None and self._connected:
+        """Open the port and wait for the vehicle's autopilot heartbeat (idempotent: once its
+        system id is claimed the link stays on it, heard or not)."""
+        if self._port is not None:
             return
         loop = asyncio.get_running_loop()
         port = await self._net.open(self.url)

@@ -9,14 +9,16 @@ its own plan.
 from __future__ import annotations
 
 import json
+import random
 import re
+import resource
 import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sim_harness.ports import consecutive_free_udp_ports
+from sim_harness.ports import udp_ports_free
 from tests.sim_log_checks import light_coverage, lit_stroke_points, read_rows
 
 DRONEPAINT = str(Path(sys.executable).parent / "dronepaint")
@@ -51,6 +53,7 @@ class ShowRun:
     networks: dict[int, int]                  # network → its number of vehicles
     fly: subprocess.CompletedProcess
     fly_wall_s: float
+    fly_cpu_s: float
     sims: list[dict] = field(default_factory=list)
     uptime: tuple[str, str] = ("", "")
 
@@ -61,6 +64,19 @@ class ShowRun:
     def sim_log_of(self, network: int, system_id: int) -> Path:
         sub = f"network_{network}/" if len(self.networks) > 1 else ""
         return self.sim_log / f"{sub}vehicle_{system_id}.csv"
+
+
+def listen_ports(n: int, lo: int = 20000, hi: int = 32000) -> int:
+    """A base port P with P..P+n-1 free, below Linux's ephemeral range (32768+): the hundreds
+    of sockets the sims send from take ephemeral ports, and one of them inside fly's listen
+    range took its port ("Address already in use")."""
+    rng = random.Random()
+    for _ in range(200):
+        base = rng.randrange(lo, hi - n)
+        if udp_ports_free(range(base, base + n)) and udp_ports_free(range(base, base + n),
+                                                                    "0.0.0.0"):
+            return base
+    raise RuntimeError(f"no run of {n} free UDP ports in {lo}..{hi}")
 
 
 def _uptime() -> str:
@@ -105,7 +121,7 @@ def fly_show(plan_dir: Path, tmp: Path, *, parts: int = 1, speedup: float = 1.0,
     free port range, flown by one `dronepaint fly --land-at-end`."""
     nets = {n["network"]: n["vehicles"]
             for n in json.loads((plan_dir / "summary.json").read_text())["networks"]}
-    base = consecutive_free_udp_ports(sum(nets.values()))
+    base = listen_ports(sum(nets.values()))
     bases, at = {}, base
     for net, size in nets.items():
         bases[net], at = at, at + size
@@ -113,16 +129,21 @@ def fly_show(plan_dir: Path, tmp: Path, *, parts: int = 1, speedup: float = 1.0,
     procs = _start_sims(plan_dir, nets, bases, log, parts, speedup)
     up0 = _uptime()
     ranges = [f"--network={n}={bases[n]}-{bases[n] + size - 1}" for n, size in nets.items()]
-    t0 = time.monotonic()
+    t0, cpu0 = time.monotonic(), _children_cpu_s()
     try:
         fly = subprocess.run([DRONEPAINT, "fly", str(plan_dir), *ranges, "--land-at-end",
                               "--log", str(fly_dir), *fly_args],
                              capture_output=True, text=True, timeout=timeout_s)
     finally:
-        wall = time.monotonic() - t0
+        wall, cpu = time.monotonic() - t0, _children_cpu_s() - cpu0  # the sims: not waited yet
         up1 = _uptime()
         sims = _stop_sims(procs)
-    return ShowRun(plan_dir, log, fly_dir, nets, fly, wall, sims, (up0, up1))
+    return ShowRun(plan_dir, log, fly_dir, nets, fly, wall, cpu, sims, (up0, up1))
+
+
+def _children_cpu_s() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
 
 
 def strokes_flown(run: ShowRun, vehicles: list[dict] | None = None, near_m: float = 0.3,

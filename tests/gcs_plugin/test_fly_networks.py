@@ -123,3 +123,37 @@ def test_network_options_are_checked_before_any_link_is_opened():
                         (["1=14540"], "more than one vehicle"), ([], None)):
         with pytest.raises(UsageError, match=needle or "no vehicles"):
             parse_networks(None, "14540" if bad else None, bad)
+
+
+def _all_flew_their_strokes(run) -> None:
+    assert run.fly.returncode == 0, run.fly.stdout[-2000:] + run.fly.stderr[-3000:]
+    s = run.summary
+    assert s["failed"] == [] and all(v["ok"] for v in s["vehicles"])
+    bad = {i: c for i, c in strokes_flown(run).items()
+           if not (c["coverage"] >= 0.9 and c["stray_share"] <= 0.05)}
+    assert not bad, f"{len(bad)} vehicles did not light their own stroke: {list(bad.items())[:3]}"
+    print(f"fly {run.fly_wall_s:.0f} s wall, {run.fly_cpu_s:.0f} s CPU; sims {run.sims}; "
+          f"load {run.uptime}")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+def test_300_vehicles_on_2_networks_fly_one_plan_from_one_fly(tmp_path):
+    """Issue 17: 2 networks of 150, three sim processes per network (this 2-core machine does
+    not hold 300 simulated vehicles at real time: mission mode is timed by the vehicles, so
+    the sims run at half speed), one fly; every vehicle's own sim log shows its own stroke."""
+    plan_dir = plan_show(tmp_path, 300, 150)
+    run = fly_show(plan_dir, tmp_path, parts=3, speedup=0.5, timeout_s=1500)
+    _all_flew_their_strokes(run)
+    assert {v["network"] for v in run.summary["vehicles"]} == {0, 1}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1200)
+def test_100_vehicles_in_one_fly_at_real_time(tmp_path):
+    """Issue 17: 100 vehicles on one network, the sims at real time (three processes), one fly
+    (pymavlink: past 12 vehicles); how well real time held is measured in
+    bench/bench_fly_scale.py."""
+    plan_dir = plan_show(tmp_path, 100, 250)
+    run = fly_show(plan_dir, tmp_path, parts=3, speedup=1.0, timeout_s=1000)
+    _all_flew_their_strokes(run)

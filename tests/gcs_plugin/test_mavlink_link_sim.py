@@ -159,3 +159,21 @@ def test_px4_modes_and_the_int32_parameter_encoding():
     for v in (0, 1, 301, -7, 2**31 - 1):
         assert decode_param(encode_int32(v), 6) == v
     assert decode_param(0.25, 9) == 0.25
+
+
+@async_test
+async def test_a_silent_vehicle_is_lost_then_found_and_connect_stays_idempotent():
+    from gcs_plugin.links import mavlink_link
+    from sim_harness.faults import VehicleFaults
+
+    async with mavlink_links(1) as (fleet, (link,)):
+        assert link.is_connected
+        fleet.vehicles[0].set_faults(VehicleFaults(silent_at_s=0.0))
+        lost = await link.connected_hub.wait_for(lambda c: not c,
+                                                 mavlink_link.LINK_LOST_S + 3.0)
+        assert lost is False and not link.is_connected
+        await asyncio.wait_for(link.connect(1.0), 0.5)  # already on its vehicle: no new wait
+        fleet.vehicles[0].set_faults(VehicleFaults())
+        assert await link.connected_hub.wait_for(lambda c: c, 5.0)
+        await link.arm()  # and it still commands the same vehicle
+        assert fleet.vehicles[0].autopilot.armed
