@@ -36,6 +36,10 @@ COMMAND_RESEND_S = 1.0
 #: no autopilot heartbeat for this long: the link is lost (MAVSDK's is_connected turns false)
 LINK_LOST_S = 3.0
 SETPOINT_REPEAT_S = 0.05
+#: the light's confirmation (ACTUATOR_OUTPUT_STATUS): at the position rate it was as many
+#: messages as the positions (167,000 of 620,000 in a 300-vehicle flight); PX4 (and the sim)
+#: also send it when an output changes
+LIGHT_STATUS_HZ = 2.0
 _DENIED = {mavlink.MAV_RESULT_DENIED: "COMMAND_DENIED",
            mavlink.MAV_RESULT_TEMPORARILY_REJECTED: "TEMPORARILY_REJECTED",
            mavlink.MAV_RESULT_UNSUPPORTED: "UNSUPPORTED", mavlink.MAV_RESULT_FAILED: "FAILED"}
@@ -128,7 +132,8 @@ class MavlinkLink(MavlinkTelemetry, MavlinkTransfers):
         hz = self._telemetry_rate_hz
         wanted = [(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e6 / hz)]
         if self._light_output is not None:
-            wanted.append((mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, 1e6 / hz))
+            light_hz = min(hz, LIGHT_STATUS_HZ)
+            wanted.append((mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, 1e6 / light_hz))
         wanted += [(m, -1.0) for m in UNUSED_STREAMS]
         for msg_id, interval_us in wanted:
             with contextlib.suppress(LinkError):

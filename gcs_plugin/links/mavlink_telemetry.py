@@ -3,7 +3,8 @@ the link's streams, the same `Broadcast` hubs and samples as `PX4Link`'s (`px4_t
 the streams it asks for.
 
 The vehicle is asked (MAV_CMD_SET_MESSAGE_INTERVAL) for GLOBAL_POSITION_INT at the telemetry rate
-(position and velocity from one message) and, when a light is watched, ACTUATOR_OUTPUT_STATUS;
+(position and velocity from one message) and, when a light is watched, ACTUATOR_OUTPUT_STATUS
+(2 Hz, `mavlink_link.LIGHT_STATUS_HZ`);
 the streams no consumer reads (`UNUSED_STREAMS`: attitude, local position, VFR_HUD, …) are
 switched off, as show ground stations do to keep the radio free: about 20 messages per vehicle
 per second instead of PX4's ~50. Heard: HEARTBEAT (mode, armed, link alive), SYS_STATUS

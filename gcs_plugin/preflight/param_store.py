@@ -20,6 +20,7 @@ have distinct ids.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 import os
@@ -95,10 +96,12 @@ async def prepare_tuning(link, params: Mapping[str, float], params_dir: Path,
     for name in params:
         own[name] = keep_saved[name] if name in keep_saved else \
             float(await link.get_param(name, timeout_s))
-    write_saved(path, {"system_id": link.system_id, "network": getattr(link, "network", 0),
-                       "vehicle": link.name, "saved": own,
-                       "tuned": {k: float(v) for k, v in params.items()},
-                       "t_unix_s": time.time()})
+    # on a worker thread: an fsync can block for a second on a busy disk, and 300 vehicles'
+    # files written from the event loop starved every other vehicle's parameter answers
+    await asyncio.to_thread(write_saved, path, {
+        "system_id": link.system_id, "network": getattr(link, "network", 0),
+        "vehicle": link.name, "saved": own, "tuned": {k: float(v) for k, v in params.items()},
+        "t_unix_s": time.time()})
     return TuningPrep(own, restored, path)
 
 

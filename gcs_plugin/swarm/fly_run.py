@@ -107,10 +107,21 @@ class FlyRun:
     async def write_periodically(self) -> None:
         """Rewrite fly_summary.json during the flight on a worker thread: the summary's
         deviation statistics cost tens of milliseconds per vehicle, and the event loop also
-        streams the offboard setpoints (it fell 0.25 s behind with 8 vehicles)."""
+        streams the offboard setpoints (it fell 0.25 s behind with 8 vehicles). The thread
+        still holds the GIL while it computes, so the next rewrite waits at least
+        SUMMARY_SHARE_INVERSE times as long as the last one took (with 300 vehicles a rewrite
+        every 2 s took the loop's time: no parameter answer was read within 10 s)."""
+        wait_s = self.opts.summary_every_s
         while True:
-            await asyncio.sleep(self.opts.summary_every_s)
+            await asyncio.sleep(wait_s)
+            t0 = time.monotonic()
             await asyncio.to_thread(self.write_summary, False)
+            took_s = time.monotonic() - t0
+            wait_s = max(self.opts.summary_every_s, SUMMARY_SHARE_INVERSE * took_s)
+
+
+#: the periodic summary rewrite takes at most 1/this of the time (`FlyRun.write_periodically`)
+SUMMARY_SHARE_INVERSE = 10
 
 
 async def set_params(v: FlyVehicle, opts: FlyOptions, params: dict[str, float]) -> None:

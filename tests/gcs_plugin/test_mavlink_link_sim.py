@@ -24,12 +24,14 @@ pytestmark = pytest.mark.timeout(120)
 
 
 @contextlib.asynccontextmanager
-async def mavlink_links(n: int, *, speedup: float = 5.0, network: int = 0, **fleet_kw):
+async def mavlink_links(n: int, *, speedup: float = 5.0, network: int = 0,
+                        link_kw: dict | None = None, **fleet_kw):
     """A running Fleet of n vehicles on free ports and a connected, ready MavlinkLink each."""
     ports = free_udp_ports(n)
     net = MavlinkNetwork(network)
     async with Fleet(n, ports=ports, speedup=speedup, **fleet_kw) as fleet:
-        links = [MavlinkLink(f"udpin://127.0.0.1:{p}", network=net) for p in ports]
+        links = [MavlinkLink(f"udpin://127.0.0.1:{p}", network=net, **(link_kw or {}))
+                 for p in ports]
         try:
             await asyncio.gather(*(link.connect(10.0) for link in links))
             await asyncio.gather(*(link.wait_ready(20.0) for link in links))
@@ -177,3 +179,21 @@ async def test_a_silent_vehicle_is_lost_then_found_and_connect_stays_idempotent(
         assert await link.connected_hub.wait_for(lambda c: c, 5.0)
         await link.arm()  # and it still commands the same vehicle
         assert fleet.vehicles[0].autopilot.armed
+
+
+@async_test
+async def test_the_light_is_confirmed_at_once_with_its_status_stream_at_2_hz():
+    from gcs_plugin.links.mavlink_link import LIGHT_STATUS_HZ
+
+    async with mavlink_links(1, speedup=1.0, link_kw={"light_output": 9},
+                             params={"PWM_MAIN_FUNC9": 301}) as (fleet, (link,)):
+        rates = fleet.vehicles[0].endpoint.stream_rates_hz
+        assert rates[375] == pytest.approx(LIGHT_STATUS_HZ)  # ACTUATOR_OUTPUT_STATUS
+        await link.arm()
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        await link.set_light(True)
+        st = await link.status_hub.wait_for(lambda s: s.light_on, 2.0)
+        # the vehicle reports an output change at once, not at the next 0.5 s sample
+        assert st.light_on and loop.time() - t0 < 0.3
+        assert fleet.vehicles[0].autopilot.outputs_us[8] > 1500
