@@ -1,9 +1,11 @@
-"""`dronepaint fly PLAN_DIR (--connect URL[,URL…] | --ports A-B) [--land-at-end] [--log DIR]
-[--mode mission|offboard]`: fly what `dronepaint plan` wrote.
+"""`dronepaint fly PLAN_DIR (--connect URL[,URL…] | --ports A-B) [--network N=PORTS|URLS …]
+[--land-at-end] [--log DIR] [--mode mission|offboard]`: fly what `dronepaint plan` wrote.
 
-Reads `PLAN_DIR/vehicle_<id>.plan`, connects to every URL, matches vehicles to plans by system id
-when every connected vehicle's id has a plan, otherwise in order (sorted plan ids ↔ URLs), flies
-(see `gcs_plugin.swarm.flight`), shows rich progress bars, and writes `DIR/flight_<id>.csv` and
+Reads `PLAN_DIR/vehicle_<id>.plan` (each with its MAVLink network and system id), connects to
+every URL of every network (`--ports` / `--connect` are network 0; links from
+`links.px4.px4_links`: MAVSDK up to 12 vehicles, pymavlink beyond), maps each network's vehicles
+to that network's plan slots by where they stand (`preflight.home_check`), flies (see
+`gcs_plugin.swarm.flight`), shows rich progress bars, and writes `DIR/flight_<id>.csv` and
 `DIR/fly_summary.json` (DIR = --log, default PLAN_DIR). Exit 1 if any vehicle failed.
 
 Before uploading, when 2+ vehicles fly, the separation between them is re-checked on
