@@ -3,7 +3,7 @@ it: `dronepaint plan`, `dronepaint sim --plan --network K --part J/M` processes 
 `dronepaint fly --network …`, all subprocesses (`tests/gcs_plugin/network_show.py`).
 
     .venv/bin/python bench/bench_fly_scale.py [--vehicles 100] [--parts 3] [--show 300]
-        [--show-parts 3] [--show-speedup 0.5] [--no-baseline]
+        [--show-parts 3] [--show-speedup 0.25] [--no-baseline]
 
 1. `--vehicles` (100) on one network, the sims at real time in `--parts` processes, one fly with
    the default links (pymavlink past 12 vehicles). Reported: exit code, vehicles ok, vehicles
@@ -23,8 +23,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import tempfile
+from collections import Counter
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -53,6 +55,9 @@ def _measure(label: str, vehicles: int, per_network: int, parts: int, speedup: f
             rates = [v["link"]["rate_hz"] for v in s["vehicles"] if v.get("link")]
             out["telemetry_hz_min"] = min(rates) if rates else 0.0
             out["start_spread_s"] = s["start_spread_s"]
+            why = Counter(re.sub(r"\d+", "N", v["reason"] or "")[:90]
+                          for v in s["vehicles"] if not v["ok"])
+            out["failures"] = dict(why.most_common(3))
             flown = strokes_flown(run)
             out["strokes_flown"] = sum(1 for c in flown.values()
                                        if c["coverage"] >= 0.9 and c["stray_share"] <= 0.05)
@@ -84,7 +89,7 @@ def main() -> int:
     ap.add_argument("--parts", type=int, default=3)
     ap.add_argument("--show", type=int, default=300)
     ap.add_argument("--show-parts", type=int, default=3)
-    ap.add_argument("--show-speedup", type=float, default=0.5)
+    ap.add_argument("--show-speedup", type=float, default=0.25)
     ap.add_argument("--no-baseline", action="store_true")
     args = ap.parse_args()
     rows = [_measure("real time", args.vehicles, 250, args.parts, 1.0)]
@@ -100,6 +105,8 @@ def main() -> int:
     print(" | ".join(cols))
     for r in rows:
         print(" | ".join(str(r.get(c)) for c in cols) + f"   load {r['load']}")
+        if r.get("failures"):
+            print(f"    failed: {r['failures']}")
     missed = _targets(rows)
     for m in missed:
         print(f"MISSED: {m}")

@@ -139,11 +139,13 @@ def _all_flew_their_strokes(run) -> None:
 @pytest.mark.slow
 @pytest.mark.timeout(1800)
 def test_300_vehicles_on_2_networks_fly_one_plan_from_one_fly(tmp_path):
-    """Issue 17: 2 networks of 150, three sim processes per network (this 2-core machine does
-    not hold 300 simulated vehicles at real time: mission mode is timed by the vehicles, so
-    the sims run at half speed), one fly; every vehicle's own sim log shows its own stroke."""
+    """Issue 17: 2 networks of 150, three sim processes per network (this shared 2-core
+    machine does not hold 300 simulated vehicles at real time: mission mode is timed by the
+    vehicles, so the sims run at a quarter of it; at half, under load 7-8, they fell 14-28 s
+    behind and the vehicles dropped out), one fly; every vehicle's own sim log shows its own
+    stroke."""
     plan_dir = plan_show(tmp_path, 300, 150)
-    run = fly_show(plan_dir, tmp_path, parts=3, speedup=0.5, timeout_s=1500)
+    run = fly_show(plan_dir, tmp_path, parts=3, speedup=0.25, timeout_s=1500)
     _all_flew_their_strokes(run)
     assert {v["network"] for v in run.summary["vehicles"]} == {0, 1}
 
